@@ -1,0 +1,70 @@
+//! The observation: an 11×11×3 patch of the surface under the cup (spec §6, Algorithm 1).
+//!
+//! Grid point `(row i, column j)` sits at `c + ((j − 5)·r/5, (i − 5)·r/5)`, so the patch spans
+//! the cup's footprint `[−r, r]²`. Each cell (side `r/5`) is rendered by `s × s` vertical rays
+//! and averaged to one point; a ray that misses sees the table (`z = 0`). Values are relative
+//! to the grasp centre, in millimetres, laid out `[channel][row][column]` with channels x, y, z.
+
+use crate::math::Vec2;
+use crate::raycast::HeightField;
+use crate::rng::noise_stream;
+use rand_distr::{Distribution, StandardNormal};
+
+/// Grid points per side.
+pub const GRID: usize = 11;
+/// Index of the centre row and column.
+pub const HALF: usize = 5;
+/// Values per patch (3 × 11 × 11).
+pub const PATCH_LEN: usize = 3 * GRID * GRID;
+
+/// A rendered patch, `[channel][row][column]`, millimetres.
+pub type Patch = [f32; PATCH_LEN];
+
+/// Offset of grid row or column `idx` from the centre (metres).
+#[inline]
+pub fn grid_offset(idx: usize, r: f64) -> f64 {
+    (idx as f64 - HALF as f64) * r / HALF as f64
+}
+
+/// Index of a value in the flat layout.
+#[inline]
+pub fn index(channel: usize, row: usize, col: usize) -> usize {
+    channel * GRID * GRID + row * GRID + col
+}
+
+/// Renders the noise-free patch at centre `c` (xy) with centre height `c_z`, radius `r`.
+pub fn render_clean(field: &dyn HeightField, c: Vec2, c_z: f64, r: f64, supersample: u32) -> [f64; PATCH_LEN] {
+    let s = supersample.max(1) as usize;
+    let cell = r / HALF as f64;
+    let offsets: Vec<f64> = (0..s).map(|k| ((k as f64 + 0.5) / s as f64 - 0.5) * cell).collect();
+    let mut out = [0.0; PATCH_LEN];
+    for row in 0..GRID {
+        for col in 0..GRID {
+            let (gx, gy) = (c.x + grid_offset(col, r), c.y + grid_offset(row, r));
+            let mut z = 0.0;
+            for dy in &offsets {
+                for dx in &offsets {
+                    z += field.probe(gx + dx, gy + dy).map_or(0.0, |h| h.height);
+                }
+            }
+            z /= (s * s) as f64;
+            out[index(0, row, col)] = grid_offset(col, r) * 1000.0;
+            out[index(1, row, col)] = grid_offset(row, r) * 1000.0;
+            out[index(2, row, col)] = (z - c_z) * 1000.0;
+        }
+    }
+    out
+}
+
+/// Adds the sensor noise: independent Gaussian noise of standard deviation `sigma · r_mm` on
+/// each value, drawn in layout order from the stream of `noise_seed`, and rounds to f32.
+pub fn add_noise(clean: &[f64; PATCH_LEN], sigma: f64, r_mm: f64, noise_seed: u64) -> Patch {
+    let mut rng = noise_stream(noise_seed);
+    let sd = sigma * r_mm;
+    let mut out = [0f32; PATCH_LEN];
+    for (o, v) in out.iter_mut().zip(clean) {
+        let z: f64 = StandardNormal.sample(&mut rng);
+        *o = (v + sd * z) as f32;
+    }
+    out
+}
