@@ -72,14 +72,26 @@ pub fn solve(p: &WrenchProblem, kind: QpSolverKind) -> QpSolution {
 }
 
 /// The semismooth Newton / active-set solver. `None` when it cannot certify optimality.
+///
+/// Optimality is certified by the Frank–Wolfe gap `gᵀW − min_i g_i` (`g = ∇f(W)`), which
+/// bounds `f(W) − f*` from above for a convex `f` on the simplex: the solver stops when the
+/// gap is below `max(1e-6 · sqrt(f), 1e-12)` N², so `q_φ = sqrt(f)` is within
+/// `gap / (2 sqrt f)` <= 5e-7 N (1e-6 N near `f = 0`) of the optimum.
 pub fn solve_active_set(p: &WrenchProblem) -> Option<QpSolution> {
     let k = p.c * p.g; // 11 × 8
     let gtg = p.g.transpose() * p.g;
     let gta = p.g.transpose() * p.target;
     let mut w = V8::repeat(1.0 / 8.0);
-    let mut converged = false;
-    for _ in 0..100 {
+    for _ in 0..60 {
+        let e = p.g * w - p.target;
         let r = k * w - p.d;
+        let s = r.map(|x| x.max(0.0));
+        let f = e.norm_squared() + s.norm_squared();
+        let grad = (p.g.transpose() * e + k.transpose() * s) * 2.0;
+        let gap = grad.dot(&w) - grad.min();
+        if gap <= (1e-6 * f.sqrt()).max(1e-12) {
+            return Some(QpSolution::from_weights(p, w, QpSolverKind::ActiveSet));
+        }
         let mut h = gtg;
         let mut b = gta;
         for i in 0..LIMITS {
@@ -89,37 +101,23 @@ pub fn solve_active_set(p: &WrenchProblem) -> Option<QpSolution> {
                 b += ki * p.d[i];
             }
         }
-        // Proximal term: makes the model strictly convex without moving its fixed point.
-        let lambda = 1e-9 * (h.trace() / 8.0).max(1e-12);
+        // Proximal term: makes the model strictly convex (GᵀG has rank 6 at most) without
+        // moving the fixed point.
+        let lambda = 1e-7 * (h.trace() / 8.0).max(1e-12);
         let q = (h + M8::identity() * lambda) * 2.0;
         let c = (b + w * lambda) * -2.0;
         let x = simplex_qp(&q, &c, w)?;
         let dir = x - w;
-        if dir.amax() < 1e-15 {
-            converged = true;
-            break;
-        }
         let t = line_search(p, &k, &w, &dir);
+        if t * dir.amax() < 1e-16 {
+            break; // stalled short of the certificate: let the caller fall back
+        }
         w += dir * t;
         w.iter_mut().for_each(|v| *v = v.max(0.0));
         let sum = w.sum();
         w /= sum;
-        if t * dir.amax() < 1e-15 {
-            converged = true;
-            break;
-        }
     }
-    if !converged {
-        return None;
-    }
-    // KKT on the simplex: the gradient is minimal (and equal) on the support.
-    let e = p.g * w - p.target;
-    let s = (k * w - p.d).map(|x| x.max(0.0));
-    let grad = (p.g.transpose() * e + k.transpose() * s) * 2.0;
-    let gmin = grad.min();
-    let scale = 1.0 + grad.amax();
-    let ok = (0..8).all(|i| w[i] <= 1e-12 || grad[i] - gmin <= 1e-7 * scale);
-    ok.then(|| QpSolution::from_weights(p, w, QpSolverKind::ActiveSet))
+    None
 }
 
 /// Minimises `½ xᵀ Q x + cᵀ x` on the simplex from the feasible point `x0` (primal active set;
@@ -134,7 +132,7 @@ fn simplex_qp(q: &M8, c: &V8, x0: V8) -> Option<V8> {
         }
     }
     let scale = 1.0 + q.amax();
-    for _ in 0..200 {
+    for _ in 0..100 {
         let grad = q * x + c;
         // Equality-constrained step on the free set: Q_FF p + ν 1 = −grad_F, Σ p = 0.
         let mut qf = *q;
@@ -154,25 +152,6 @@ fn simplex_qp(q: &M8, c: &V8, x0: V8) -> Option<V8> {
         let y2 = chol.solve(&e);
         let nu = e.dot(&y1) / e.dot(&y2);
         let step = y1 - y2 * nu;
-        if step.amax() <= 1e-15 {
-            // Multipliers of the bounds held at zero: μ_i = grad_i + ν must be >= 0.
-            let mut worst = None;
-            let mut worst_mu = -1e-12 * scale;
-            for i in 0..8 {
-                if fixed[i] {
-                    let mu = grad[i] + nu;
-                    if mu < worst_mu {
-                        worst_mu = mu;
-                        worst = Some(i);
-                    }
-                }
-            }
-            match worst {
-                Some(i) => fixed[i] = false,
-                None => return Some(x),
-            }
-            continue;
-        }
         let mut alpha = 1.0;
         let mut blocking = None;
         for i in 0..8 {
@@ -188,6 +167,21 @@ fn simplex_qp(q: &M8, c: &V8, x0: V8) -> Option<V8> {
         if let Some(i) = blocking {
             x[i] = 0.0;
             fixed[i] = true;
+            continue;
+        }
+        // At the minimum over the working set: a bound held at zero whose multiplier
+        // μ_i = grad_i − grad_F is negative is released (the most negative first).
+        let grad = q * x + c;
+        let free: Vec<usize> = (0..8).filter(|&i| !fixed[i]).collect();
+        let g_free = free.iter().map(|&i| grad[i]).sum::<f64>() / free.len() as f64;
+        let worst = (0..8)
+            .filter(|&i| fixed[i])
+            .map(|i| (i, grad[i] - g_free))
+            .filter(|&(_, mu)| mu < -1e-12 * scale)
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        match worst {
+            Some((i, _)) => fixed[i] = false,
+            None => return Some(x),
         }
     }
     None

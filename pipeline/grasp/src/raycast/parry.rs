@@ -25,13 +25,20 @@ impl HeightField for ParryHeightField<'_> {
         // parry's ray-triangle test is not watertight: a ray exactly through an edge shared
         // by two triangles (octagon vertices often fall on the edges of a regular
         // tessellation) can slip between them and report a hit on a lower sheet, or none.
-        // Rays a nanometre to each side do not pass through the edge; the highest of the five
-        // hits is the top surface (heights differ by at most a nanometre times the slope).
+        // Rays a nanometre to each side do not pass through that edge. The direct hit stands
+        // unless a nudged ray finds the surface clearly (a micrometre) higher.
         const NUDGE: f64 = 1e-9;
-        [(0.0, 0.0), (NUDGE, 0.0), (-NUDGE, 0.0), (0.0, NUDGE), (0.0, -NUDGE)]
+        const SLIP: f64 = 1e-6;
+        let direct = self.cast(x, y);
+        let nudged = [(NUDGE, 0.0), (-NUDGE, 0.0), (0.0, NUDGE), (0.0, -NUDGE)]
             .into_iter()
             .filter_map(|(dx, dy)| self.cast(x + dx, y + dy))
-            .max_by(|a, b| a.height.total_cmp(&b.height))
+            .max_by(|a, b| a.height.total_cmp(&b.height));
+        match (direct, nudged) {
+            (Some(d), Some(n)) if n.height > d.height + SLIP => Some(n),
+            (None, n) => n,
+            (d, _) => d,
+        }
     }
 }
 
