@@ -8,12 +8,15 @@
 
 use crate::config::{MetricConfig, PatchConfig, SamplingConfig};
 use crate::grasp::{center_at, finish, scan_seals};
+use crate::raycast::{HeightField, SurfaceHit};
 use crate::math::{GraspCenter, Pose, Radius, Vec2};
 use crate::patch::{add_noise, render_clean, Patch};
 use crate::rng::{Domain, Streams};
 use crate::scene::{MeshModel, RaycastBackend, Scene};
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
 
 /// Everything that determines the examples of a dataset besides the meshes.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -157,11 +160,37 @@ impl Generator {
 
     /// Draws example `index`, which must belong to the group `scene` was built for.
     pub fn example(&self, mesh_index: usize, scene: &Scene<'_>, index: u64) -> Result<GraspExample, SampleError> {
+        self.draw(mesh_index, scene, index, None)
+    }
+
+    /// [`Generator::example`], also reporting where the time went (for benchmarks).
+    pub fn example_profiled(
+        &self,
+        mesh_index: usize,
+        scene: &Scene<'_>,
+        index: u64,
+    ) -> Result<(GraspExample, Profile), SampleError> {
+        let mut p = Profile::default();
+        let e = self.draw(mesh_index, scene, index, Some(&mut p))?;
+        Ok((e, p))
+    }
+
+    fn draw(
+        &self,
+        mesh_index: usize,
+        scene: &Scene<'_>,
+        index: u64,
+        mut profile: Option<&mut Profile>,
+    ) -> Result<GraspExample, SampleError> {
         let s = &self.cfg.sampling;
         let metric = &self.cfg.metric;
+        let counted = Counted { inner: scene, probes: AtomicU64::new(0) };
+        let field: &dyn HeightField = if profile.is_some() { &counted } else { scene };
+        let clock = |on: bool| on.then(Instant::now);
         let mut rng = self.streams.stream(Domain::Example, index);
         let [x0, y0, x1, y1] = scene.top_bounds;
         let mut attempts = 0u32;
+        let t_seal = clock(profile.is_some());
         let (scan, weight) = loop {
             let radius = Radius::from_mm(uniform(&mut rng, s.radius_mm));
             let center = loop {
@@ -174,11 +203,11 @@ impl Generator {
                     });
                 }
                 let xy = Vec2::new(uniform(&mut rng, [x0, x1]), uniform(&mut rng, [y0, y1]));
-                if let Some(c) = center_at(scene, xy) {
+                if let Some(c) = center_at(field, xy) {
                     break c;
                 }
             };
-            let scan = scan_seals(scene, center, radius, metric);
+            let scan = scan_seals(field, center, radius, metric);
             if scan.sealed() > 0 {
                 break (scan, 1.0);
             }
@@ -186,12 +215,27 @@ impl Generator {
                 break (scan, 1.0 / s.unsealed_keep);
             }
         };
+        let seal_probes = counted.probes.load(Ordering::Relaxed);
+        let t_qp = clock(profile.is_some());
         let noise_sigma = uniform(&mut rng, s.noise_sigma);
         let noise_seed = rng.next_u64();
         let (center, radius) = (scan.center, scan.radius);
         let eval = finish(scan, metric);
-        let clean = render_clean(scene, center.xy(), center.0[2], radius.m(), self.cfg.patch.supersample);
+        let t_patch = clock(profile.is_some());
+        let clean = render_clean(field, center.xy(), center.0[2], radius.m(), self.cfg.patch.supersample);
+        let t_noise = clock(profile.is_some());
         let patch = add_noise(&clean, noise_sigma, radius.mm(), noise_seed);
+        if let (Some(p), Some(t0), Some(t1), Some(t2), Some(t3)) =
+            (profile.as_deref_mut(), t_seal, t_qp, t_patch, t_noise)
+        {
+            p.seal = t1 - t0;
+            p.qp = t2 - t1;
+            p.render = t3 - t2;
+            p.noise = t3.elapsed();
+            p.seal_probes = seal_probes;
+            p.patch_probes = counted.probes.load(Ordering::Relaxed) - seal_probes;
+            p.qps = eval.rotations.iter().filter(|r| r.qp.is_some()).count() as u64;
+        }
         let model = &self.models[mesh_index];
         Ok(GraspExample {
             example_id: index,
@@ -227,6 +271,38 @@ impl Generator {
             i = group_end;
         }
         Ok(out)
+    }
+}
+
+/// Where one example's time went (see [`Generator::example_profiled`]).
+#[derive(Debug, Clone, Default)]
+pub struct Profile {
+    /// Drawing candidates and their seal tests, probes included.
+    pub seal: std::time::Duration,
+    /// The QPs of the kept example's sealed rotations.
+    pub qp: std::time::Duration,
+    /// Rendering the clean patch, probes included.
+    pub render: std::time::Duration,
+    /// Adding the patch noise.
+    pub noise: std::time::Duration,
+    /// Height-field probes made while drawing candidates and testing seals.
+    pub seal_probes: u64,
+    /// Height-field probes made while rendering the patch.
+    pub patch_probes: u64,
+    /// QPs solved.
+    pub qps: u64,
+}
+
+/// A height field that counts its probes.
+struct Counted<'a> {
+    inner: &'a Scene<'a>,
+    probes: AtomicU64,
+}
+
+impl HeightField for Counted<'_> {
+    fn probe(&self, x: f64, y: f64) -> Option<SurfaceHit> {
+        self.probes.fetch_add(1, Ordering::Relaxed);
+        self.inner.probe(x, y)
     }
 }
 

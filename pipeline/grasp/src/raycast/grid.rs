@@ -47,7 +47,8 @@ impl VerticalGrid {
         let t = pose.translation();
         let posed: Vec<Vector> = vertices.iter().map(|v| rot * *v + t).collect();
         let mut tris = Vec::with_capacity(triangles.len());
-        let mut kept: Vec<&[u32; 3]> = Vec::with_capacity(triangles.len());
+        // Top-view bounding box of each kept triangle.
+        let mut boxes: Vec<[f64; 4]> = Vec::with_capacity(triangles.len());
         let mut lo = Vector::splat(f64::INFINITY);
         let mut hi = Vector::splat(f64::NEG_INFINITY);
         for tri in triangles {
@@ -59,7 +60,8 @@ impl VerticalGrid {
                 continue;
             }
             let n = e1.cross(e2).normalize();
-            kept.push(tri);
+            let (tlo, thi) = (a.min(b).min(c), a.max(b).max(c));
+            boxes.push([tlo.x, tlo.y, thi.x, thi.y]);
             tris.push(Tri {
                 ax: a.x,
                 ay: a.y,
@@ -70,31 +72,32 @@ impl VerticalGrid {
                 i11: e1.x / det,
                 dbz: e1.z,
                 dcz: e2.z,
-                zmax: a.z.max(b.z).max(c.z),
+                zmax: thi.z,
                 normal: upward(n),
             });
-            lo = lo.min(a.min(b).min(c));
-            hi = hi.max(a.max(b).max(c));
+            lo = lo.min(tlo);
+            hi = hi.max(thi);
         }
-        // About two cells per triangle: a few triangles per cell on a typical surface.
+        // Cells of about four triangles' area: a handful of triangles per cell on each sheet.
         let area = ((hi.x - lo.x) * (hi.y - lo.y)).max(1e-12);
-        let cell = (area / (2.0 * tris.len().max(1) as f64)).sqrt().max(1e-5);
+        let cell = (area * 4.0 / tris.len().max(1) as f64).sqrt().max(1e-5);
         let nx = (((hi.x - lo.x) / cell).ceil() as usize).clamp(1, 4096);
         let ny = (((hi.y - lo.y) / cell).ceil() as usize).clamp(1, 4096);
         let inv_cell = 1.0 / cell;
-        let cell_range = |tri: &[u32; 3]| {
-            let [a, b, c] = tri.map(|i| posed[i as usize]);
-            let (x0, x1) = (a.x.min(b.x).min(c.x), a.x.max(b.x).max(c.x));
-            let (y0, y1) = (a.y.min(b.y).min(c.y), a.y.max(b.y).max(c.y));
-            let ix = |x: f64| (((x - lo.x) * inv_cell) as usize).min(nx - 1);
-            let iy = |y: f64| (((y - lo.y) * inv_cell) as usize).min(ny - 1);
-            (ix(x0 - 1e-9), ix(x1 + 1e-9), iy(y0 - 1e-9), iy(y1 + 1e-9))
-        };
+        let ix = |x: f64| (((x - lo.x) * inv_cell).max(0.0) as usize).min(nx - 1);
+        let iy = |y: f64| (((y - lo.y) * inv_cell).max(0.0) as usize).min(ny - 1);
+        let ranges: Vec<[u16; 4]> = boxes
+            .iter()
+            .map(|b| [ix(b[0] - 1e-9), ix(b[2] + 1e-9), iy(b[1] - 1e-9), iy(b[3] + 1e-9)].map(|v| v as u16))
+            .collect();
+        // Insert highest triangles first, so every cell's list is sorted by height (ties by
+        // index: the order is fully determined).
+        let mut order: Vec<u32> = (0..tris.len() as u32).collect();
+        order.sort_unstable_by(|&a, &b| tris[b as usize].zmax.total_cmp(&tris[a as usize].zmax).then(a.cmp(&b)));
         let mut counts = vec![0u32; nx * ny + 1];
-        for tri in &kept {
-            let (x0, x1, y0, y1) = cell_range(tri);
-            for y in y0..=y1 {
-                for x in x0..=x1 {
+        for r in &ranges {
+            for y in r[2] as usize..=r[3] as usize {
+                for x in r[0] as usize..=r[1] as usize {
                     counts[y * nx + x + 1] += 1;
                 }
             }
@@ -104,22 +107,15 @@ impl VerticalGrid {
         }
         let mut fill = counts.clone();
         let mut cell_tris = vec![0u32; *counts.last().unwrap() as usize];
-        for (ti, tri) in kept.iter().enumerate() {
-            let (x0, x1, y0, y1) = cell_range(tri);
-            for y in y0..=y1 {
-                for x in x0..=x1 {
+        for &ti in &order {
+            let r = ranges[ti as usize];
+            for y in r[2] as usize..=r[3] as usize {
+                for x in r[0] as usize..=r[1] as usize {
                     let slot = &mut fill[y * nx + x];
-                    cell_tris[*slot as usize] = ti as u32;
+                    cell_tris[*slot as usize] = ti;
                     *slot += 1;
                 }
             }
-        }
-        for c in 0..nx * ny {
-            let list = &mut cell_tris[counts[c] as usize..counts[c + 1] as usize];
-            // Highest first; ties by index so the order is fully determined.
-            list.sort_unstable_by(|&a, &b| {
-                tris[b as usize].zmax.total_cmp(&tris[a as usize].zmax).then(a.cmp(&b))
-            });
         }
         Self { min_x: lo.x, min_y: lo.y, inv_cell, nx, ny, cell_start: counts, cell_tris, tris }
     }
