@@ -15,6 +15,8 @@ pub enum Domain {
     Pose,
     /// One example: radius, centre, keep decision, noise level and noise seed.
     Example,
+    /// The train/test assignment of an example or a mesh.
+    Split,
 }
 
 impl Domain {
@@ -22,6 +24,7 @@ impl Domain {
         match self {
             Self::Pose => b"suction-grasp/v1/pose",
             Self::Example => b"suction-grasp/v1/example",
+            Self::Split => b"suction-grasp/v1/split",
         }
     }
 }
@@ -31,6 +34,7 @@ impl Domain {
 pub struct Streams {
     pose: [u8; 32],
     example: [u8; 32],
+    split: [u8; 32],
 }
 
 impl Streams {
@@ -42,7 +46,7 @@ impl Streams {
             h.update(seed.to_le_bytes());
             h.finalize().into()
         };
-        Self { pose: key(Domain::Pose), example: key(Domain::Example) }
+        Self { pose: key(Domain::Pose), example: key(Domain::Example), split: key(Domain::Split) }
     }
 
     /// The stream of `index` in `domain`.
@@ -50,6 +54,7 @@ impl Streams {
         let key = match domain {
             Domain::Pose => self.pose,
             Domain::Example => self.example,
+            Domain::Split => self.split,
         };
         let mut rng = ChaCha8Rng::from_seed(key);
         rng.set_stream(index);

@@ -1,0 +1,207 @@
+//! Dataset configs (TOML) and the named presets.
+//!
+//! A config says which meshes, how many examples, how they are sharded and split, and the
+//! generator's physics and sampling (every constant of the metric). The resolved config is
+//! written beside the shards as `config.toml`; a folder never mixes two configs.
+
+use serde::{Deserialize, Serialize};
+use suction_grasp::{GeneratorConfig, MetricConfig, PatchConfig, SamplingConfig};
+use suction_mesh::ycb;
+
+/// A dataset: what to generate and how to store it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetConfig {
+    /// Dataset name (the default output folder is `shards/<name>`).
+    pub name: String,
+    /// Dataset seed: every random draw derives from (seed, example index).
+    pub seed: u64,
+    /// Number of examples.
+    pub examples: u64,
+    /// Rows per shard (the last shard may hold fewer).
+    pub rows_per_shard: u64,
+    /// Rows per Parquet row group.
+    pub row_group_rows: u64,
+    /// Where the meshes come from.
+    pub meshes: MeshesConfig,
+    /// The train/test assignment.
+    #[serde(default)]
+    pub split: SplitConfig,
+    /// Label physics.
+    #[serde(default)]
+    pub metric: MetricConfig,
+    /// Patch rendering.
+    #[serde(default)]
+    pub patch: PatchConfig,
+    /// Example sampling.
+    #[serde(default)]
+    pub sampling: SamplingConfig,
+}
+
+/// The mesh library of a dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshesConfig {
+    /// `"builtin"` for the procedural set, or a folder of mesh files or YCB objects.
+    pub source: String,
+    /// Factor applied to file coordinates (0.001 for millimetres).
+    #[serde(default = "one")]
+    pub scale: f64,
+    /// Meshes left out, by name or id prefix (`"012"` drops `012_strawberry`).
+    #[serde(default)]
+    pub exclude: Vec<String>,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// How rows are split into train and test.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SplitConfig {
+    /// `example`: each example independently; `mesh`: whole meshes held out.
+    pub by: SplitBy,
+    /// Share of test examples (or meshes).
+    pub test_fraction: f64,
+    /// With `by = "mesh"`: the test meshes; empty means a deterministic choice of about
+    /// `test_fraction` of them.
+    pub test_meshes: Vec<String>,
+}
+
+impl Default for SplitConfig {
+    fn default() -> Self {
+        Self { by: SplitBy::Example, test_fraction: 0.09, test_meshes: Vec::new() }
+    }
+}
+
+/// The unit of the train/test split.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SplitBy {
+    /// Per example.
+    Example,
+    /// Per mesh.
+    Mesh,
+}
+
+/// The names of the presets.
+pub const PRESETS: [&str; 3] = ["paper", "default", "tiny"];
+
+impl DatasetConfig {
+    /// A named preset: `paper` (2.3 M examples from the paper-like YCB list in
+    /// `meshes/ycb`), `default` (the same on the built-in procedural meshes) or `tiny` (the
+    /// same physics, 3,000 examples in shards of 1,000 rows, for tests).
+    pub fn preset(name: &str) -> Option<Self> {
+        let base = Self {
+            name: name.into(),
+            seed: 0,
+            examples: 2_300_000,
+            rows_per_shard: 10_000,
+            row_group_rows: 2_500,
+            meshes: MeshesConfig { source: "builtin".into(), scale: 1.0, exclude: Vec::new() },
+            split: SplitConfig::default(),
+            metric: MetricConfig::default(),
+            patch: PatchConfig::default(),
+            sampling: SamplingConfig::default(),
+        };
+        match name {
+            "paper" => Some(Self {
+                meshes: MeshesConfig {
+                    source: "meshes/ycb".into(),
+                    scale: 1.0,
+                    exclude: ycb::PAPER_EXCLUDED.iter().map(|s| s.to_string()).collect(),
+                },
+                ..base
+            }),
+            "default" => Some(base),
+            "tiny" => Some(Self { examples: 3_000, rows_per_shard: 1_000, row_group_rows: 500, ..base }),
+            _ => None,
+        }
+    }
+
+    /// Parses a TOML config.
+    pub fn from_toml(text: &str) -> Result<Self, String> {
+        let c: Self = toml::from_str(text).map_err(|e| e.to_string())?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// The config as TOML (the form written beside the shards).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a config always serializes")
+    }
+
+    /// Checks every field; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.examples == 0 {
+            return Err("examples must be >= 1".into());
+        }
+        if self.rows_per_shard == 0 || self.row_group_rows == 0 {
+            return Err("rows_per_shard and row_group_rows must be >= 1".into());
+        }
+        if self.shard_count() > 99_999 {
+            return Err(format!("{} shards is too many (at most 99,999): raise rows_per_shard", self.shard_count()));
+        }
+        if !(self.meshes.scale.is_finite() && self.meshes.scale > 0.0) {
+            return Err(format!("meshes.scale must be > 0, got {}", self.meshes.scale));
+        }
+        if !(0.0..1.0).contains(&self.split.test_fraction) {
+            return Err(format!("split.test_fraction must be in [0, 1), got {}", self.split.test_fraction));
+        }
+        self.generator().validate()
+    }
+
+    /// The generator's part of the config.
+    pub fn generator(&self) -> GeneratorConfig {
+        GeneratorConfig {
+            seed: self.seed,
+            metric: self.metric.clone(),
+            patch: self.patch.clone(),
+            sampling: self.sampling.clone(),
+        }
+    }
+
+    /// Number of shards.
+    pub fn shard_count(&self) -> u64 {
+        self.examples.div_ceil(self.rows_per_shard)
+    }
+
+    /// The examples of shard `k`.
+    pub fn shard_rows(&self, k: u64) -> std::ops::Range<u64> {
+        let start = k * self.rows_per_shard;
+        start..(start + self.rows_per_shard).min(self.examples)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_round_trip_through_toml() {
+        for p in PRESETS {
+            let c = DatasetConfig::preset(p).unwrap();
+            c.validate().unwrap();
+            assert_eq!(DatasetConfig::from_toml(&c.to_toml()).unwrap(), c);
+        }
+        assert_eq!(DatasetConfig::preset("paper").unwrap().shard_count(), 230);
+        assert!(DatasetConfig::preset("nope").is_none());
+    }
+
+    #[test]
+    fn bad_configs_name_the_field() {
+        let mut c = DatasetConfig::preset("tiny").unwrap();
+        c.sampling.radius_mm = [30.0, 10.0];
+        assert!(c.validate().unwrap_err().contains("sampling.radius_mm"));
+        let t = DatasetConfig::preset("tiny").unwrap().to_toml().replace("seed = 0", "seed = 0\nsed = 1");
+        assert!(DatasetConfig::from_toml(&t).unwrap_err().contains("sed"), "unknown keys are refused");
+    }
+
+    #[test]
+    fn shards_cover_the_examples() {
+        let c = DatasetConfig { examples: 2_500, ..DatasetConfig::preset("tiny").unwrap() };
+        assert_eq!(c.shard_count(), 3);
+        assert_eq!(c.shard_rows(2), 2_000..2_500);
+    }
+}

@@ -1,0 +1,516 @@
+//! Sharded, resumable Parquet datasets of suction grasps.
+//!
+//! The fourth and fifth stage of the data flow (grasps → **rows → shards**): a
+//! [`DatasetConfig`] names meshes, size and physics; [`Dataset`] owns an output folder and
+//! generates, resumes, verifies and finalizes its shards.
+//!
+//! Folder layout:
+//! - `config.toml`: the resolved config (a folder never mixes configs).
+//! - `meshes.json`: the meshes used, with their hashes (a changed mesh is refused).
+//! - `part-00000-of-00230.parquet` and its summary `part-00000-of-00230.parquet.json`.
+//! - `manifest.json` and `_SUCCESS`, once every shard is present and verified.
+//!
+//! Every shard is a pure function of (config, meshes, shard index): byte-identical whether
+//! written in one run, after a crash and resume, with any thread count, or by separate jobs.
+
+#![deny(missing_docs)]
+
+pub mod config;
+pub mod shard;
+pub mod slurm;
+pub mod stats;
+
+pub use config::{DatasetConfig, MeshesConfig, SplitBy, SplitConfig, PRESETS};
+pub use shard::{ShardSummary, ShardWriterOptions};
+
+use parquet::file::metadata::KeyValue;
+use rand::RngExt;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use suction_grasp::rng::{Domain, Streams};
+use suction_grasp::{Generator, GraspExample, MeshModel};
+use suction_mesh::{LoadOptions, MeshLibrary, MeshSet};
+use suction_schema::{GraspRow, Split};
+
+/// What went wrong with a dataset. Messages name the file and say what to do.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    /// A file could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The config is invalid.
+    #[error("invalid config: {0}")]
+    Config(String),
+    /// The folder holds another dataset.
+    #[error(
+        "{} holds a dataset made with a different {what}:\n  {detail}\n\
+         hint: choose another output folder, or delete this one to start over",
+        dir.display()
+    )]
+    Mismatch {
+        /// The folder.
+        dir: PathBuf,
+        /// `config` or `mesh set`.
+        what: &'static str,
+        /// The first difference.
+        detail: String,
+    },
+    /// A mesh problem.
+    #[error(transparent)]
+    Mesh(#[from] suction_mesh::MeshError),
+    /// A scene problem.
+    #[error(transparent)]
+    Scene(#[from] suction_grasp::scene::SceneError),
+    /// An example could not be drawn.
+    #[error(transparent)]
+    Sample(#[from] suction_grasp::SampleError),
+    /// Encoding or decoding Parquet failed.
+    #[error("{}: {message}", path.display())]
+    Parquet {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        message: String,
+    },
+    /// A shard range outside the dataset.
+    #[error("shard range {start}..{end} is outside 0..{count}")]
+    ShardRange {
+        /// Start.
+        start: u64,
+        /// End.
+        end: u64,
+        /// Shard count.
+        count: u64,
+    },
+}
+
+/// A mesh as recorded in `meshes.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeshRecord {
+    /// Name.
+    pub name: String,
+    /// Content hash.
+    pub sha256: String,
+    /// Triangles.
+    pub triangles: usize,
+    /// Held out (`split.by = "mesh"`).
+    pub test: bool,
+}
+
+/// `manifest.json`: the finished dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Schema version of the rows.
+    pub schema_version: String,
+    /// Dataset name.
+    pub name: String,
+    /// SHA-256 of `config.toml`.
+    pub config_sha256: String,
+    /// Examples in all shards.
+    pub examples: u64,
+    /// Total bytes of the shards.
+    pub bytes: u64,
+    /// The meshes.
+    pub meshes: Vec<MeshRecord>,
+    /// Every shard.
+    pub shards: Vec<ShardSummary>,
+}
+
+/// Progress of a generation run (implemented by the CLI's progress display).
+pub trait Progress: Sync {
+    /// A shard was found complete and skipped.
+    fn skipped(&self, _index: u64, _rows: u64) {}
+    /// `n` more examples were generated.
+    fn examples(&self, _n: u64) {}
+    /// A shard was written.
+    fn written(&self, _summary: &ShardSummary) {}
+}
+
+/// No progress reporting.
+pub struct Quiet;
+impl Progress for Quiet {}
+
+/// A dataset folder with its config and meshes.
+pub struct Dataset {
+    /// The folder.
+    pub dir: PathBuf,
+    /// The config.
+    pub config: DatasetConfig,
+    config_text: String,
+    generator: Generator,
+    meshes: Vec<MeshRecord>,
+    test_meshes: Vec<bool>,
+    split_streams: Streams,
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> DatasetError + '_ {
+    move |source| DatasetError::Io { path: path.to_path_buf(), source }
+}
+
+impl Dataset {
+    /// Opens (or starts) the dataset `config` in `dir`. Loads and checks the meshes, and
+    /// refuses a folder that holds a dataset of another config or mesh set. `base` resolves
+    /// a relative mesh folder.
+    pub fn create(dir: &Path, config: DatasetConfig, base: &Path) -> Result<Self, DatasetError> {
+        config.validate().map_err(DatasetError::Config)?;
+        let set = match MeshSet::parse(&config.meshes.source) {
+            MeshSet::Folder(p) if p.is_relative() => MeshSet::Folder(base.join(p)),
+            s => s,
+        };
+        let lib = MeshLibrary::load(&set, LoadOptions { scale: config.meshes.scale }, &config.meshes.exclude)?;
+        let test_meshes = choose_test_meshes(&config, &lib.meshes.iter().map(|m| m.name.clone()).collect::<Vec<_>>())?;
+        let meshes: Vec<MeshRecord> = lib
+            .meshes
+            .iter()
+            .zip(&test_meshes)
+            .map(|(m, &test)| MeshRecord { name: m.name.clone(), sha256: m.sha256.clone(), triangles: m.triangles.len(), test })
+            .collect();
+        let models = lib.meshes.into_iter().map(MeshModel::new).collect::<Result<Vec<_>, _>>()?;
+        let generator = Generator::new(models, config.generator())?;
+        let config_text = config.to_toml();
+
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let cfg_path = dir.join("config.toml");
+        match std::fs::read_to_string(&cfg_path) {
+            Ok(existing) if existing != config_text => {
+                let detail = first_difference(&existing, &config_text);
+                return Err(DatasetError::Mismatch { dir: dir.into(), what: "config", detail });
+            }
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                shard::write_atomic(&cfg_path, config_text.as_bytes())?;
+            }
+            Err(e) => return Err(DatasetError::Io { path: cfg_path, source: e }),
+        }
+        let meshes_path = dir.join("meshes.json");
+        let meshes_json = serde_json::to_string_pretty(&meshes).expect("serializable");
+        match std::fs::read_to_string(&meshes_path) {
+            Ok(existing) if existing != meshes_json => {
+                let old: Vec<MeshRecord> = serde_json::from_str(&existing).unwrap_or_default();
+                let detail = mesh_difference(&old, &meshes);
+                return Err(DatasetError::Mismatch { dir: dir.into(), what: "mesh set", detail });
+            }
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                shard::write_atomic(&meshes_path, meshes_json.as_bytes())?;
+            }
+            Err(e) => return Err(DatasetError::Io { path: meshes_path, source: e }),
+        }
+        let split_streams = Streams::new(config.seed);
+        Ok(Self { dir: dir.into(), config, config_text, generator, meshes, test_meshes, split_streams })
+    }
+
+    /// Reads the config of an existing dataset folder and opens it.
+    pub fn open(dir: &Path, base: &Path) -> Result<Self, DatasetError> {
+        let cfg_path = dir.join("config.toml");
+        let text = std::fs::read_to_string(&cfg_path).map_err(io(&cfg_path))?;
+        let config = DatasetConfig::from_toml(&text)
+            .map_err(|e| DatasetError::Config(format!("{}: {e}", cfg_path.display())))?;
+        Self::create(dir, config, base)
+    }
+
+    /// The meshes.
+    pub fn meshes(&self) -> &[MeshRecord] {
+        &self.meshes
+    }
+
+    /// Number of shards.
+    pub fn shard_count(&self) -> u64 {
+        self.config.shard_count()
+    }
+
+    fn split_of(&self, e: &GraspExample) -> Split {
+        let test = match self.config.split.by {
+            SplitBy::Mesh => self.test_meshes[e.mesh_index as usize],
+            SplitBy::Example => {
+                let mut rng = self.split_streams.stream(Domain::Split, e.example_id);
+                rng.random::<f64>() < self.config.split.test_fraction
+            }
+        };
+        if test { Split::Test } else { Split::Train }
+    }
+
+    fn row(&self, shard: u64, e: GraspExample) -> GraspRow {
+        let split = self.split_of(&e);
+        GraspRow {
+            example_id: e.example_id,
+            shard: shard as u32,
+            mesh: e.mesh,
+            mesh_sha256: e.mesh_sha256,
+            mesh_index: e.mesh_index,
+            split,
+            pose_quat: e.pose.quat_wxyz,
+            pose_translation: e.pose.translation,
+            mesh_scale: self.config.meshes.scale,
+            center: e.center.0,
+            radius_mm: e.radius.mm() as f32,
+            noise_sigma: e.noise_sigma as f32,
+            noise_seed: e.noise_seed,
+            weight: e.weight as f32,
+            patch: e.patch.to_vec(),
+            quality: e.quality as f32,
+            quality_per_rotation: e.quality_per_rotation.iter().map(|&q| q as f32).collect(),
+            sealed_fraction: e.sealed_fraction as f32,
+            feasible_fraction: e.feasible_fraction as f32,
+            attempts: e.attempts,
+        }
+    }
+
+    /// Generates the rows of shard `k` (in parallel over pose groups; the result does not
+    /// depend on the thread count).
+    pub fn shard_rows(&self, k: u64, progress: &dyn Progress) -> Result<Vec<GraspRow>, DatasetError> {
+        let range = self.config.shard_rows(k);
+        let per_pose = self.config.sampling.examples_per_pose as u64;
+        // Chunks aligned to pose groups, so each group's scene is built once.
+        let mut bounds = vec![range.start];
+        let mut i = range.start;
+        while i < range.end {
+            i = ((i / per_pose + 1) * per_pose).min(range.end);
+            bounds.push(i);
+        }
+        let chunks: Vec<Vec<GraspExample>> = bounds
+            .par_windows(2)
+            .map(|w| {
+                let examples = self.generator.generate(w[0]..w[1])?;
+                progress.examples(examples.len() as u64);
+                Ok(examples)
+            })
+            .collect::<Result<_, suction_grasp::SampleError>>()?;
+        Ok(chunks.into_iter().flatten().map(|e| self.row(k, e)).collect())
+    }
+
+    fn metadata(&self, k: u64) -> Vec<KeyValue> {
+        use suction_schema::*;
+        vec![
+            KeyValue::new(META_SCHEMA_VERSION.into(), SCHEMA_VERSION.to_string()),
+            KeyValue::new(META_SCHEMA_DOC.into(), SCHEMA_DOC.to_string()),
+            KeyValue::new(META_CONFIG.into(), self.config_text.clone()),
+            KeyValue::new(META_CONFIG_SHA256.into(), suction_mesh::sha256_hex(self.config_text.as_bytes())),
+            KeyValue::new(META_SHARD.into(), format!("{k}/{}", self.shard_count())),
+        ]
+    }
+
+    /// Generates every shard in `shards` that is not already present and verified;
+    /// shards run in parallel. Returns the summaries of the range, in order.
+    pub fn generate(&self, shards: std::ops::Range<u64>, progress: &dyn Progress) -> Result<Vec<ShardSummary>, DatasetError> {
+        let count = self.shard_count();
+        if shards.start > shards.end || shards.end > count {
+            return Err(DatasetError::ShardRange { start: shards.start, end: shards.end, count });
+        }
+        let opts = ShardWriterOptions { row_group_rows: self.config.row_group_rows as usize, ..Default::default() };
+        shards
+            .into_par_iter()
+            .map(|k| {
+                if let Ok(s) = shard::check_shard(&self.dir, k, count) {
+                    progress.skipped(k, s.rows);
+                    return Ok(s);
+                }
+                self.remove_partial(k)?;
+                let rows = self.shard_rows(k, progress)?;
+                let batch = suction_schema::rows_to_batch(&rows, self.config.metric.rotations as usize).map_err(|e| {
+                    DatasetError::Parquet { path: self.dir.join(shard::shard_file_name(k, count)), message: e.to_string() }
+                })?;
+                let s = shard::write_shard(&self.dir, k, count, &batch, &rows, self.metadata(k), &opts)?;
+                progress.written(&s);
+                Ok(s)
+            })
+            .collect()
+    }
+
+    /// Removes leftovers of an interrupted write of shard `k` (only that shard's, so jobs
+    /// writing other shards of the same folder are never disturbed).
+    fn remove_partial(&self, k: u64) -> Result<(), DatasetError> {
+        let name = shard::shard_file_name(k, self.shard_count());
+        for entry in std::fs::read_dir(&self.dir).map_err(io(&self.dir))? {
+            let entry = entry.map_err(io(&self.dir))?;
+            let f = entry.file_name().to_string_lossy().into_owned();
+            // The shard, its summary and any temporary file of it.
+            if f.starts_with(&name) {
+                let _ = std::fs::remove_file(entry.path());
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks every shard and, if all are present and verified, writes `manifest.json` and
+    /// `_SUCCESS`. Returns the problems found (empty on success).
+    pub fn finalize(&self) -> Result<Vec<(u64, String)>, DatasetError> {
+        let count = self.shard_count();
+        let results: Vec<_> = (0..count).into_par_iter().map(|k| (k, shard::check_shard(&self.dir, k, count))).collect();
+        let problems: Vec<(u64, String)> =
+            results.iter().filter_map(|(k, r)| r.as_ref().err().map(|e| (*k, e.clone()))).collect();
+        if !problems.is_empty() {
+            return Ok(problems);
+        }
+        let shards: Vec<ShardSummary> = results.into_iter().map(|(_, r)| r.expect("checked")).collect();
+        let manifest = Manifest {
+            schema_version: suction_schema::SCHEMA_VERSION.into(),
+            name: self.config.name.clone(),
+            config_sha256: suction_mesh::sha256_hex(self.config_text.as_bytes()),
+            examples: shards.iter().map(|s| s.rows).sum(),
+            bytes: shards.iter().map(|s| s.bytes).sum(),
+            meshes: self.meshes.clone(),
+            shards,
+        };
+        shard::write_atomic(&self.dir.join("manifest.json"), serde_json::to_string_pretty(&manifest).expect("serializable").as_bytes())?;
+        shard::write_atomic(&self.dir.join("_SUCCESS"), b"")?;
+        Ok(Vec::new())
+    }
+}
+
+/// Re-checks a finished dataset folder without loading meshes: the manifest, every shard's
+/// size, SHA-256, Parquet footer (row count, config hash, shard index) and row ids. Returns
+/// one line per problem, naming the shard; empty means the dataset is good.
+pub fn verify(dir: &Path) -> Result<Vec<String>, DatasetError> {
+    let mpath = dir.join("manifest.json");
+    let text = match std::fs::read_to_string(&mpath) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Ok(vec![format!(
+                "{}: no manifest.json: the dataset is not finished (run generate, or finalize after batch jobs)",
+                dir.display()
+            )]);
+        }
+        Err(e) => return Err(DatasetError::Io { path: mpath, source: e }),
+    };
+    let manifest: Manifest = match serde_json::from_str(&text) {
+        Ok(m) => m,
+        Err(e) => return Ok(vec![format!("{}: unreadable: {e}", mpath.display())]),
+    };
+    let mut problems = Vec::new();
+    let cfg_path = dir.join("config.toml");
+    match std::fs::read(&cfg_path) {
+        Ok(c) if suction_mesh::sha256_hex(&c) == manifest.config_sha256 => {}
+        Ok(_) => problems.push(format!("{}: does not match the manifest's config hash", cfg_path.display())),
+        Err(e) => problems.push(format!("{}: {e}", cfg_path.display())),
+    }
+    if !dir.join("_SUCCESS").exists() {
+        problems.push(format!("{}: missing _SUCCESS", dir.display()));
+    }
+    let count = manifest.shards.len() as u64;
+    let mut expected_first = 0;
+    let mut shard_problems: Vec<Vec<String>> = manifest
+        .shards
+        .par_iter()
+        .map(|s| {
+            let path = dir.join(&s.file);
+            let mut p = Vec::new();
+            let name = path.display();
+            match std::fs::metadata(&path) {
+                Err(_) => {
+                    p.push(format!("{name}: missing"));
+                    return p;
+                }
+                Ok(m) if m.len() != s.bytes => p.push(format!("{name}: {} bytes, manifest says {} (truncated or altered)", m.len(), s.bytes)),
+                Ok(_) => {}
+            }
+            match shard::file_sha256(&path) {
+                Ok(h) if h == s.sha256 => {}
+                Ok(h) => p.push(format!("{name}: SHA-256 {h} does not match the manifest's {}", s.sha256)),
+                Err(e) => p.push(format!("{name}: {e}")),
+            }
+            match shard::read_footer(&path) {
+                Err(e) => p.push(format!("{name}: {e}")),
+                Ok((rows, kv)) => {
+                    if rows != s.rows {
+                        p.push(format!("{name}: {rows} rows, manifest says {}", s.rows));
+                    }
+                    let get = |k: &str| kv.iter().find(|x| x.key == k).and_then(|x| x.value.clone());
+                    if get(suction_schema::META_CONFIG_SHA256).as_deref() != Some(manifest.config_sha256.as_str()) {
+                        p.push(format!("{name}: written with another config"));
+                    }
+                    if get(suction_schema::META_SHARD) != Some(format!("{}/{count}", s.index)) {
+                        p.push(format!("{name}: its footer names another shard"));
+                    }
+                }
+            }
+            if p.is_empty() {
+                match shard::read_rows(&path) {
+                    Err(e) => p.push(e.to_string()),
+                    Ok(rows) => {
+                        let ids_ok = rows.iter().enumerate().all(|(i, r)| r.example_id == s.first_example + i as u64 && r.shard as u64 == s.index);
+                        if !ids_ok {
+                            p.push(format!("{name}: example ids are not {}..{}", s.first_example, s.first_example + s.rows));
+                        }
+                    }
+                }
+            }
+            p
+        })
+        .collect();
+    for (k, s) in manifest.shards.iter().enumerate() {
+        if s.index != k as u64 || s.first_example != expected_first {
+            problems.push(format!("{}: manifest entry {k} is out of order", dir.display()));
+        }
+        expected_first += s.rows;
+        problems.append(&mut shard_problems[k]);
+    }
+    if expected_first != manifest.examples {
+        problems.push(format!("{}: shards hold {expected_first} rows, manifest says {}", mpath.display(), manifest.examples));
+    }
+    Ok(problems)
+}
+
+fn choose_test_meshes(config: &DatasetConfig, names: &[String]) -> Result<Vec<bool>, DatasetError> {
+    if config.split.by != SplitBy::Mesh {
+        return Ok(vec![false; names.len()]);
+    }
+    let listed: BTreeSet<&str> = config.split.test_meshes.iter().map(String::as_str).collect();
+    if !listed.is_empty() {
+        if let Some(missing) = listed.iter().find(|n| !names.iter().any(|m| m == *n)) {
+            return Err(DatasetError::Config(format!("split.test_meshes names {missing:?}, which is not in the mesh set")));
+        }
+        return Ok(names.iter().map(|n| listed.contains(n.as_str())).collect());
+    }
+    // About test_fraction of the meshes, chosen by the seed; at least one of each kind.
+    let streams = Streams::new(config.seed);
+    let mut keyed: Vec<(f64, usize)> = names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| {
+            let h = suction_mesh::sha256_hex(n.as_bytes());
+            let id = u64::from_str_radix(&h[..16], 16).unwrap_or(0);
+            (streams.stream(Domain::Split, id).random::<f64>(), i)
+        })
+        .collect();
+    keyed.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let k = ((names.len() as f64 * config.split.test_fraction).round() as usize).clamp(1, names.len().saturating_sub(1).max(1));
+    let mut test = vec![false; names.len()];
+    for &(_, i) in keyed.iter().take(k) {
+        test[i] = true;
+    }
+    Ok(test)
+}
+
+fn first_difference(a: &str, b: &str) -> String {
+    for (x, y) in a.lines().zip(b.lines()) {
+        if x != y {
+            return format!("the folder has `{x}` where this run has `{y}`");
+        }
+    }
+    "the configs differ in length".into()
+}
+
+fn mesh_difference(old: &[MeshRecord], new: &[MeshRecord]) -> String {
+    for n in new {
+        match old.iter().find(|o| o.name == n.name) {
+            None => return format!("mesh {} is new", n.name),
+            Some(o) if o.sha256 != n.sha256 => return format!("mesh {} changed (sha256 {} -> {})", n.name, o.sha256, n.sha256),
+            _ => {}
+        }
+    }
+    for o in old {
+        if !new.iter().any(|n| n.name == o.name) {
+            return format!("mesh {} is gone", o.name);
+        }
+    }
+    "the mesh records differ".into()
+}

@@ -1,0 +1,93 @@
+//! Dataset statistics: sealed share, quality quantiles and histogram per mesh, weighted by
+//! the sampling weights (so they describe the unfiltered grasp distribution).
+
+use crate::DatasetError;
+use arrow_array::cast::AsArray;
+use arrow_array::types::Float32Type;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::arrow::ProjectionMask;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+use suction_schema::col;
+
+/// Quantile levels reported.
+pub const QUANTILES: [f64; 5] = [0.05, 0.25, 0.5, 0.75, 0.95];
+/// Histogram bin edges of the quality (N).
+pub const BINS: [f64; 9] = [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 34.999, 35.001];
+
+/// Statistics of one mesh (or of all).
+#[derive(Debug, Clone, Serialize)]
+pub struct MeshStats {
+    /// Mesh name, or `all`.
+    pub mesh: String,
+    /// Rows.
+    pub rows: u64,
+    /// Weighted share of grasps that seal in at least one rotation.
+    pub sealed_share: f64,
+    /// Weighted quality quantiles at [`QUANTILES`] (N).
+    pub quality_quantiles: Vec<f64>,
+    /// Weighted share of grasps per [`BINS`] interval (the last bin is "unsealed": 35 N).
+    pub histogram: Vec<f64>,
+}
+
+fn summarize(mesh: String, mut v: Vec<(f32, f32, bool)>) -> MeshStats {
+    v.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let total: f64 = v.iter().map(|x| x.1 as f64).sum();
+    let sealed: f64 = v.iter().filter(|x| x.2).map(|x| x.1 as f64).sum();
+    let mut quantiles = Vec::new();
+    for q in QUANTILES {
+        let target = q * total;
+        let mut acc = 0.0;
+        let mut value = f64::NAN;
+        for x in &v {
+            acc += x.1 as f64;
+            if acc >= target {
+                value = x.0 as f64;
+                break;
+            }
+        }
+        quantiles.push(value);
+    }
+    let mut hist = vec![0.0; BINS.len() - 1];
+    for x in &v {
+        let q = x.0 as f64;
+        if let Some(b) = (0..hist.len()).find(|&b| q >= BINS[b] && q < BINS[b + 1]) {
+            hist[b] += x.1 as f64 / total;
+        }
+    }
+    MeshStats { mesh, rows: v.len() as u64, sealed_share: sealed / total, quality_quantiles: quantiles, histogram: hist }
+}
+
+/// Reads `mesh`, `quality`, `weight` and `sealed_fraction` from every shard in `dir` and
+/// returns per-mesh statistics (sorted by name) and the overall ones.
+pub fn dataset_stats(dir: &Path) -> Result<(Vec<MeshStats>, MeshStats), DatasetError> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .map_err(|e| DatasetError::Io { path: dir.into(), source: e })?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "parquet"))
+        .collect();
+    files.sort();
+    let mut per: BTreeMap<String, Vec<(f32, f32, bool)>> = BTreeMap::new();
+    for path in &files {
+        let err = |message: String| DatasetError::Parquet { path: path.clone(), message };
+        let file = std::fs::File::open(path).map_err(|e| DatasetError::Io { path: path.clone(), source: e })?;
+        let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| err(e.to_string()))?;
+        let mask = ProjectionMask::columns(builder.parquet_schema(), [col::MESH, col::QUALITY, col::WEIGHT, col::SEALED_FRACTION]);
+        let reader = builder.with_projection(mask).build().map_err(|e| err(e.to_string()))?;
+        for batch in reader {
+            let batch = batch.map_err(|e| err(e.to_string()))?;
+            let get = |n: &str| batch.column_by_name(n).ok_or_else(|| err(format!("no column {n}")));
+            let mesh = get(col::MESH)?.as_string::<i32>().clone();
+            let q = get(col::QUALITY)?.as_primitive::<Float32Type>().clone();
+            let w = get(col::WEIGHT)?.as_primitive::<Float32Type>().clone();
+            let s = get(col::SEALED_FRACTION)?.as_primitive::<Float32Type>().clone();
+            for i in 0..batch.num_rows() {
+                per.entry(mesh.value(i).to_string()).or_default().push((q.value(i), w.value(i), s.value(i) > 0.0));
+            }
+        }
+    }
+    let all: Vec<_> = per.values().flatten().copied().collect();
+    let overall = summarize("all".into(), all);
+    Ok((per.into_iter().map(|(m, v)| summarize(m, v)).collect(), overall))
+}

@@ -1,0 +1,433 @@
+//! The Arrow schema of one suction-grasp example: the single source of truth for column
+//! names, types and units, shared by the shard writer, the trainer and the evaluator.
+//!
+//! [`GraspRow`] is the typed view of one row; [`rows_to_batch`] and [`batch_to_rows`]
+//! convert between rows and Arrow record batches, and [`schema`] is the schema they use.
+//! `schemas/README.md` documents every column for Python users; the same text travels in
+//! every shard's key-value metadata under [`META_SCHEMA_DOC`].
+
+#![deny(missing_docs)]
+
+use arrow_array::builder::{FixedSizeListBuilder, Float32Builder, Float64Builder};
+use arrow_array::cast::AsArray;
+use arrow_array::types::{Float32Type, Float64Type, UInt32Type, UInt64Type};
+use arrow_array::{
+    ArrayRef, FixedSizeListArray, Float32Array, RecordBatch, StringArray, UInt32Array, UInt64Array,
+};
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use std::sync::Arc;
+
+/// Version of this schema; bumped on any change to columns or their meaning.
+pub const SCHEMA_VERSION: &str = "1";
+
+/// Values in a patch: 3 channels × 11 rows × 11 columns.
+pub const PATCH_LEN: usize = 363;
+
+/// Key-value metadata key: the schema version.
+pub const META_SCHEMA_VERSION: &str = "suction.schema_version";
+/// Key-value metadata key: the column documentation (Markdown, `schemas/README.md`).
+pub const META_SCHEMA_DOC: &str = "suction.schema_doc";
+/// Key-value metadata key: the dataset config (TOML) that generated the file.
+pub const META_CONFIG: &str = "suction.config";
+/// Key-value metadata key: SHA-256 of that config text.
+pub const META_CONFIG_SHA256: &str = "suction.config_sha256";
+/// Key-value metadata key: the shard index and count, `"<index>/<count>"`.
+pub const META_SHARD: &str = "suction.shard";
+
+/// The column documentation, embedded in every shard.
+pub const SCHEMA_DOC: &str = include_str!("../README.md");
+
+/// Column names.
+pub mod col {
+    /// `u64`: global example index (0-based, unique in the dataset).
+    pub const EXAMPLE_ID: &str = "example_id";
+    /// `u32`: index of the shard holding the row.
+    pub const SHARD: &str = "shard";
+    /// `string`: mesh name.
+    pub const MESH: &str = "mesh";
+    /// `string`: hex SHA-256 of the mesh content.
+    pub const MESH_SHA256: &str = "mesh_sha256";
+    /// `u32`: index of the mesh in the dataset's sorted mesh list.
+    pub const MESH_INDEX: &str = "mesh_index";
+    /// `string`: `train` or `test`.
+    pub const SPLIT: &str = "split";
+    /// `4 × f64`: pose rotation quaternion `w, x, y, z`.
+    pub const POSE_QUAT: &str = "pose_quat";
+    /// `3 × f64`: pose translation (m).
+    pub const POSE_TRANSLATION: &str = "pose_translation";
+    /// `f64`: the scale applied to the mesh file's coordinates.
+    pub const MESH_SCALE: &str = "mesh_scale";
+    /// `3 × f64`: grasp centre in the posed frame (m).
+    pub const CENTER: &str = "center";
+    /// `f32`: cup radius (mm).
+    pub const RADIUS_MM: &str = "radius_mm";
+    /// `f32`: noise factor σ (fraction of the radius).
+    pub const NOISE_SIGMA: &str = "noise_sigma";
+    /// `u64`: seed of the patch noise.
+    pub const NOISE_SEED: &str = "noise_seed";
+    /// `f32`: sampling weight (1 / keep probability).
+    pub const WEIGHT: &str = "weight";
+    /// `363 × f32`: the noisy patch, `[channel][row][column]`, mm.
+    pub const PATCH: &str = "patch";
+    /// `f32`: the label (N, lower is better).
+    pub const QUALITY: &str = "quality";
+    /// `M × f32`: quality per octagon rotation (N).
+    pub const QUALITY_PER_ROTATION: &str = "quality_per_rotation";
+    /// `f32`: share of sealed rotations.
+    pub const SEALED_FRACTION: &str = "sealed_fraction";
+    /// `f32`: share of sealed and feasible rotations.
+    pub const FEASIBLE_FRACTION: &str = "feasible_fraction";
+    /// `u32`: candidates drawn before this example was kept.
+    pub const ATTEMPTS: &str = "attempts";
+}
+
+/// One example as stored.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraspRow {
+    /// See [`col::EXAMPLE_ID`].
+    pub example_id: u64,
+    /// See [`col::SHARD`].
+    pub shard: u32,
+    /// See [`col::MESH`].
+    pub mesh: String,
+    /// See [`col::MESH_SHA256`].
+    pub mesh_sha256: String,
+    /// See [`col::MESH_INDEX`].
+    pub mesh_index: u32,
+    /// See [`col::SPLIT`].
+    pub split: Split,
+    /// See [`col::POSE_QUAT`].
+    pub pose_quat: [f64; 4],
+    /// See [`col::POSE_TRANSLATION`].
+    pub pose_translation: [f64; 3],
+    /// See [`col::MESH_SCALE`].
+    pub mesh_scale: f64,
+    /// See [`col::CENTER`].
+    pub center: [f64; 3],
+    /// See [`col::RADIUS_MM`].
+    pub radius_mm: f32,
+    /// See [`col::NOISE_SIGMA`].
+    pub noise_sigma: f32,
+    /// See [`col::NOISE_SEED`].
+    pub noise_seed: u64,
+    /// See [`col::WEIGHT`].
+    pub weight: f32,
+    /// See [`col::PATCH`].
+    pub patch: Vec<f32>,
+    /// See [`col::QUALITY`].
+    pub quality: f32,
+    /// See [`col::QUALITY_PER_ROTATION`].
+    pub quality_per_rotation: Vec<f32>,
+    /// See [`col::SEALED_FRACTION`].
+    pub sealed_fraction: f32,
+    /// See [`col::FEASIBLE_FRACTION`].
+    pub feasible_fraction: f32,
+    /// See [`col::ATTEMPTS`].
+    pub attempts: u32,
+}
+
+/// The train/test assignment of a row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Split {
+    /// Training data.
+    Train,
+    /// Held-out data.
+    Test,
+}
+
+impl Split {
+    /// `"train"` or `"test"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Train => "train",
+            Self::Test => "test",
+        }
+    }
+}
+
+/// Why a batch does not match the schema.
+#[derive(Debug, thiserror::Error)]
+pub enum SchemaError {
+    /// A column is missing or has another type.
+    #[error("column {name:?}: expected {expected}, found {found}")]
+    Column {
+        /// Column name.
+        name: String,
+        /// Expected type.
+        expected: String,
+        /// What the batch has.
+        found: String,
+    },
+    /// A value is invalid (null, or a bad `split`).
+    #[error("column {name:?}, row {row}: {message}")]
+    Value {
+        /// Column name.
+        name: String,
+        /// Row in the batch.
+        row: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// Building the batch failed.
+    #[error("cannot build the record batch: {0}")]
+    Arrow(#[from] arrow_schema::ArrowError),
+}
+
+fn list(item: DataType, n: usize) -> DataType {
+    DataType::FixedSizeList(Arc::new(Field::new("item", item, false)), n as i32)
+}
+
+/// The schema, for `rotations` octagon rotations per example.
+pub fn schema(rotations: usize) -> SchemaRef {
+    use col::*;
+    Arc::new(Schema::new(vec![
+        Field::new(EXAMPLE_ID, DataType::UInt64, false),
+        Field::new(SHARD, DataType::UInt32, false),
+        Field::new(MESH, DataType::Utf8, false),
+        Field::new(MESH_SHA256, DataType::Utf8, false),
+        Field::new(MESH_INDEX, DataType::UInt32, false),
+        Field::new(SPLIT, DataType::Utf8, false),
+        Field::new(POSE_QUAT, list(DataType::Float64, 4), false),
+        Field::new(POSE_TRANSLATION, list(DataType::Float64, 3), false),
+        Field::new(MESH_SCALE, DataType::Float64, false),
+        Field::new(CENTER, list(DataType::Float64, 3), false),
+        Field::new(RADIUS_MM, DataType::Float32, false),
+        Field::new(NOISE_SIGMA, DataType::Float32, false),
+        Field::new(NOISE_SEED, DataType::UInt64, false),
+        Field::new(WEIGHT, DataType::Float32, false),
+        Field::new(PATCH, list(DataType::Float32, PATCH_LEN), false),
+        Field::new(QUALITY, DataType::Float32, false),
+        Field::new(QUALITY_PER_ROTATION, list(DataType::Float32, rotations), false),
+        Field::new(SEALED_FRACTION, DataType::Float32, false),
+        Field::new(FEASIBLE_FRACTION, DataType::Float32, false),
+        Field::new(ATTEMPTS, DataType::UInt32, false),
+    ]))
+}
+
+fn f64_list<const N: usize>(rows: &[GraspRow], get: impl Fn(&GraspRow) -> [f64; N]) -> ArrayRef {
+    let mut b = FixedSizeListBuilder::with_capacity(Float64Builder::with_capacity(rows.len() * N), N as i32, rows.len())
+        .with_field(Arc::new(Field::new("item", DataType::Float64, false)));
+    for r in rows {
+        b.values().append_slice(&get(r));
+        b.append(true);
+    }
+    Arc::new(b.finish())
+}
+
+fn f32_list(rows: &[GraspRow], n: usize, get: impl Fn(&GraspRow) -> &[f32]) -> ArrayRef {
+    let mut b = FixedSizeListBuilder::with_capacity(Float32Builder::with_capacity(rows.len() * n), n as i32, rows.len())
+        .with_field(Arc::new(Field::new("item", DataType::Float32, false)));
+    for r in rows {
+        b.values().append_slice(get(r));
+        b.append(true);
+    }
+    Arc::new(b.finish())
+}
+
+/// Builds a record batch from rows (all with `rotations` per-rotation qualities).
+pub fn rows_to_batch(rows: &[GraspRow], rotations: usize) -> Result<RecordBatch, SchemaError> {
+    for (i, r) in rows.iter().enumerate() {
+        if r.patch.len() != PATCH_LEN || r.quality_per_rotation.len() != rotations {
+            return Err(SchemaError::Value {
+                name: col::PATCH.into(),
+                row: i,
+                message: format!(
+                    "patch has {} values (want {PATCH_LEN}), quality_per_rotation {} (want {rotations})",
+                    r.patch.len(),
+                    r.quality_per_rotation.len()
+                ),
+            });
+        }
+    }
+    let u64s = |f: fn(&GraspRow) -> u64| Arc::new(UInt64Array::from_iter_values(rows.iter().map(f))) as ArrayRef;
+    let u32s = |f: fn(&GraspRow) -> u32| Arc::new(UInt32Array::from_iter_values(rows.iter().map(f))) as ArrayRef;
+    let f32s = |f: fn(&GraspRow) -> f32| Arc::new(Float32Array::from_iter_values(rows.iter().map(f))) as ArrayRef;
+    let strs = |f: fn(&GraspRow) -> &str| Arc::new(StringArray::from_iter_values(rows.iter().map(f))) as ArrayRef;
+    let columns: Vec<ArrayRef> = vec![
+        u64s(|r| r.example_id),
+        u32s(|r| r.shard),
+        strs(|r| &r.mesh),
+        strs(|r| &r.mesh_sha256),
+        u32s(|r| r.mesh_index),
+        strs(|r| r.split.as_str()),
+        f64_list(rows, |r| r.pose_quat),
+        f64_list(rows, |r| r.pose_translation),
+        Arc::new(arrow_array::Float64Array::from_iter_values(rows.iter().map(|r| r.mesh_scale))),
+        f64_list(rows, |r| r.center),
+        f32s(|r| r.radius_mm),
+        f32s(|r| r.noise_sigma),
+        u64s(|r| r.noise_seed),
+        f32s(|r| r.weight),
+        f32_list(rows, PATCH_LEN, |r| &r.patch),
+        f32s(|r| r.quality),
+        f32_list(rows, rotations, |r| &r.quality_per_rotation),
+        f32s(|r| r.sealed_fraction),
+        f32s(|r| r.feasible_fraction),
+        u32s(|r| r.attempts),
+    ];
+    Ok(RecordBatch::try_new(schema(rotations), columns)?)
+}
+
+fn column<'a>(batch: &'a RecordBatch, name: &str) -> Result<&'a ArrayRef, SchemaError> {
+    batch.column_by_name(name).ok_or_else(|| SchemaError::Column {
+        name: name.into(),
+        expected: "a column".into(),
+        found: "none".into(),
+    })
+}
+
+/// Checks that `batch` has this schema's columns (by name and type, any order; extra
+/// columns are allowed) and returns the number of rotations.
+pub fn check_schema(s: &Schema) -> Result<usize, SchemaError> {
+    let rotations = match s.field_with_name(col::QUALITY_PER_ROTATION).map(|f| f.data_type().clone()) {
+        Ok(DataType::FixedSizeList(_, n)) => n as usize,
+        other => {
+            return Err(SchemaError::Column {
+                name: col::QUALITY_PER_ROTATION.into(),
+                expected: "FixedSizeList<Float32>".into(),
+                found: format!("{other:?}"),
+            });
+        }
+    };
+    for f in schema(rotations).fields() {
+        match s.field_with_name(f.name()) {
+            Ok(g) if g.data_type() == f.data_type() => {}
+            Ok(g) => {
+                return Err(SchemaError::Column {
+                    name: f.name().clone(),
+                    expected: format!("{}", f.data_type()),
+                    found: format!("{}", g.data_type()),
+                });
+            }
+            Err(_) => {
+                return Err(SchemaError::Column {
+                    name: f.name().clone(),
+                    expected: format!("{}", f.data_type()),
+                    found: "no such column".into(),
+                });
+            }
+        }
+    }
+    Ok(rotations)
+}
+
+fn fixed<const N: usize, T: arrow_array::ArrowPrimitiveType>(a: &FixedSizeListArray, i: usize) -> [T::Native; N] {
+    let v = a.value(i);
+    let p = v.as_primitive::<T>();
+    std::array::from_fn(|k| p.value(k))
+}
+
+/// Reads rows back from a batch (the inverse of [`rows_to_batch`]).
+pub fn batch_to_rows(batch: &RecordBatch) -> Result<Vec<GraspRow>, SchemaError> {
+    let rotations = check_schema(&batch.schema())?;
+    use col::*;
+    let u64c = |n| column(batch, n).map(|c| c.as_primitive::<UInt64Type>().clone());
+    let u32c = |n| column(batch, n).map(|c| c.as_primitive::<UInt32Type>().clone());
+    let f32c = |n| column(batch, n).map(|c| c.as_primitive::<Float32Type>().clone());
+    let strc = |n| column(batch, n).map(|c| c.as_string::<i32>().clone());
+    let listc = |n| column(batch, n).map(|c| c.as_fixed_size_list().clone());
+    let (example_id, noise_seed) = (u64c(EXAMPLE_ID)?, u64c(NOISE_SEED)?);
+    let (shard, mesh_index, attempts) = (u32c(SHARD)?, u32c(MESH_INDEX)?, u32c(ATTEMPTS)?);
+    let (mesh, sha, split) = (strc(MESH)?, strc(MESH_SHA256)?, strc(SPLIT)?);
+    let (quat, trans, center, patch, qpr) =
+        (listc(POSE_QUAT)?, listc(POSE_TRANSLATION)?, listc(CENTER)?, listc(PATCH)?, listc(QUALITY_PER_ROTATION)?);
+    let scale = column(batch, MESH_SCALE)?.as_primitive::<Float64Type>().clone();
+    let (radius, sigma, weight, quality, sealed, feasible) = (
+        f32c(RADIUS_MM)?,
+        f32c(NOISE_SIGMA)?,
+        f32c(WEIGHT)?,
+        f32c(QUALITY)?,
+        f32c(SEALED_FRACTION)?,
+        f32c(FEASIBLE_FRACTION)?,
+    );
+    let mut out = Vec::with_capacity(batch.num_rows());
+    for i in 0..batch.num_rows() {
+        let split = match split.value(i) {
+            "train" => Split::Train,
+            "test" => Split::Test,
+            other => {
+                return Err(SchemaError::Value { name: SPLIT.into(), row: i, message: format!("{other:?} is not train or test") });
+            }
+        };
+        let floats = |a: &FixedSizeListArray| a.value(i).as_primitive::<Float32Type>().values().to_vec();
+        out.push(GraspRow {
+            example_id: example_id.value(i),
+            shard: shard.value(i),
+            mesh: mesh.value(i).to_string(),
+            mesh_sha256: sha.value(i).to_string(),
+            mesh_index: mesh_index.value(i),
+            split,
+            pose_quat: fixed::<4, Float64Type>(&quat, i),
+            pose_translation: fixed::<3, Float64Type>(&trans, i),
+            mesh_scale: scale.value(i),
+            center: fixed::<3, Float64Type>(&center, i),
+            radius_mm: radius.value(i),
+            noise_sigma: sigma.value(i),
+            noise_seed: noise_seed.value(i),
+            weight: weight.value(i),
+            patch: floats(&patch),
+            quality: quality.value(i),
+            quality_per_rotation: floats(&qpr),
+            sealed_fraction: sealed.value(i),
+            feasible_fraction: feasible.value(i),
+            attempts: attempts.value(i),
+        });
+        debug_assert_eq!(out[i].quality_per_rotation.len(), rotations);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(i: u64) -> GraspRow {
+        GraspRow {
+            example_id: i,
+            shard: 2,
+            mesh: format!("mesh_{i}"),
+            mesh_sha256: "ab".repeat(32),
+            mesh_index: i as u32 % 3,
+            split: if i % 2 == 0 { Split::Train } else { Split::Test },
+            pose_quat: [1.0, 0.0, 0.0, 0.0],
+            pose_translation: [0.1, -0.2, 0.3 + i as f64],
+            mesh_scale: 1.0,
+            center: [0.01, 0.02, 0.03],
+            radius_mm: 12.5,
+            noise_sigma: 0.03,
+            noise_seed: u64::MAX - i,
+            weight: 10.0,
+            patch: (0..PATCH_LEN).map(|k| k as f32 * 0.5 - i as f32).collect(),
+            quality: 3.25,
+            quality_per_rotation: vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 35.0],
+            sealed_fraction: 0.875,
+            feasible_fraction: 0.5,
+            attempts: 7,
+        }
+    }
+
+    #[test]
+    fn rows_round_trip_through_a_batch() {
+        let rows: Vec<_> = (0..5).map(row).collect();
+        let batch = rows_to_batch(&rows, 8).unwrap();
+        assert_eq!(batch.num_rows(), 5);
+        assert_eq!(batch_to_rows(&batch).unwrap(), rows);
+    }
+
+    #[test]
+    fn wrong_lengths_and_types_are_reported() {
+        let mut r = row(0);
+        r.patch.pop();
+        assert!(rows_to_batch(&[r], 8).unwrap_err().to_string().contains("362"));
+        let s = Schema::new(vec![Field::new(col::QUALITY_PER_ROTATION, list(DataType::Float32, 8), false)]);
+        let e = check_schema(&s).unwrap_err().to_string();
+        assert!(e.contains("example_id") && e.contains("no such column"), "{e}");
+    }
+
+    #[test]
+    fn the_doc_names_every_column() {
+        for f in schema(8).fields() {
+            assert!(SCHEMA_DOC.contains(&format!("`{}`", f.name())), "{} undocumented", f.name());
+        }
+    }
+}
