@@ -1,6 +1,7 @@
 //! `suction`: the command-line face of the toolkit. Argument parsing and error printing
 //! only; the work is done by the library crates.
 
+mod dataset;
 mod explain;
 mod meshes;
 
@@ -30,6 +31,28 @@ enum Command {
     /// List, check, export or download meshes.
     #[command(subcommand)]
     Meshes(meshes::Command),
+    /// Generate a dataset (or a shard range of it) into Parquet shards; resumes.
+    ///
+    /// Re-running skips shards that verify and regenerates missing or corrupt ones; a
+    /// different config in the same folder is refused. When every shard is done, writes
+    /// manifest.json and _SUCCESS.
+    ///
+    /// Examples:
+    ///   suction generate                                   # default preset into shards/default
+    ///   suction generate --preset tiny --out /tmp/tiny
+    ///   suction generate --out shards/default --task 3 --tasks 16   # one batch task's share
+    Generate(dataset::GenerateArgs),
+    /// Check every shard of a dataset folder and write manifest.json and _SUCCESS (after
+    /// separate batch jobs).
+    Finalize(dataset::OutArg),
+    /// Re-check a finished dataset: manifest, every shard's hash, footer and rows. Exits
+    /// non-zero naming each bad shard.
+    Verify(dataset::OutArg),
+    /// Sealed share, quality quantiles and histogram per mesh (sampling-weighted).
+    Stats(dataset::StatsArgs),
+    /// Write (and with --submit, submit) a Slurm job array that generates the dataset, and a
+    /// dependent job that finalizes and verifies it.
+    Slurm(dataset::SlurmArgs),
 }
 
 fn main() -> ExitCode {
@@ -37,6 +60,11 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Explain(a) => explain::run(a),
         Command::Meshes(c) => meshes::run(c),
+        Command::Generate(a) => dataset::generate(a),
+        Command::Finalize(a) => dataset::finalize(a),
+        Command::Verify(a) => dataset::verify(a),
+        Command::Stats(a) => dataset::stats(a),
+        Command::Slurm(a) => dataset::slurm_cmd(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

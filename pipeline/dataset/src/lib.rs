@@ -351,6 +351,13 @@ impl Dataset {
             return Ok(problems);
         }
         let shards: Vec<ShardSummary> = results.into_iter().map(|(_, r)| r.expect("checked")).collect();
+        // Every shard is complete: temporary files left by killed writers are garbage now.
+        for entry in std::fs::read_dir(&self.dir).map_err(io(&self.dir))?.flatten() {
+            let f = entry.file_name().to_string_lossy().into_owned();
+            if f.starts_with("part-") && f.contains(".tmp-") {
+                let _ = std::fs::remove_file(entry.path());
+            }
+        }
         let manifest = Manifest {
             schema_version: suction_schema::SCHEMA_VERSION.into(),
             name: self.config.name.clone(),

@@ -56,7 +56,8 @@ fn summarize(mesh: String, mut v: Vec<(f32, f32, bool)>) -> MeshStats {
             hist[b] += x.1 as f64 / total;
         }
     }
-    MeshStats { mesh, rows: v.len() as u64, sealed_share: sealed / total, quality_quantiles: quantiles, histogram: hist }
+    // `+ 0.0`: an empty float sum is -0.0.
+    MeshStats { mesh, rows: v.len() as u64, sealed_share: sealed / total + 0.0, quality_quantiles: quantiles, histogram: hist }
 }
 
 /// Reads `mesh`, `quality`, `weight` and `sealed_fraction` from every shard in `dir` and
