@@ -205,8 +205,12 @@ pub fn schema(rotations: usize) -> SchemaRef {
 }
 
 fn f64_list<const N: usize>(rows: &[GraspRow], get: impl Fn(&GraspRow) -> [f64; N]) -> ArrayRef {
-    let mut b = FixedSizeListBuilder::with_capacity(Float64Builder::with_capacity(rows.len() * N), N as i32, rows.len())
-        .with_field(Arc::new(Field::new("item", DataType::Float64, false)));
+    let mut b = FixedSizeListBuilder::with_capacity(
+        Float64Builder::with_capacity(rows.len() * N),
+        N as i32,
+        rows.len(),
+    )
+    .with_field(Arc::new(Field::new("item", DataType::Float64, false)));
     for r in rows {
         b.values().append_slice(&get(r));
         b.append(true);
@@ -215,8 +219,12 @@ fn f64_list<const N: usize>(rows: &[GraspRow], get: impl Fn(&GraspRow) -> [f64; 
 }
 
 fn f32_list(rows: &[GraspRow], n: usize, get: impl Fn(&GraspRow) -> &[f32]) -> ArrayRef {
-    let mut b = FixedSizeListBuilder::with_capacity(Float32Builder::with_capacity(rows.len() * n), n as i32, rows.len())
-        .with_field(Arc::new(Field::new("item", DataType::Float32, false)));
+    let mut b = FixedSizeListBuilder::with_capacity(
+        Float32Builder::with_capacity(rows.len() * n),
+        n as i32,
+        rows.len(),
+    )
+    .with_field(Arc::new(Field::new("item", DataType::Float32, false)));
     for r in rows {
         b.values().append_slice(get(r));
         b.append(true);
@@ -239,10 +247,18 @@ pub fn rows_to_batch(rows: &[GraspRow], rotations: usize) -> Result<RecordBatch,
             });
         }
     }
-    let u64s = |f: fn(&GraspRow) -> u64| Arc::new(UInt64Array::from_iter_values(rows.iter().map(f))) as ArrayRef;
-    let u32s = |f: fn(&GraspRow) -> u32| Arc::new(UInt32Array::from_iter_values(rows.iter().map(f))) as ArrayRef;
-    let f32s = |f: fn(&GraspRow) -> f32| Arc::new(Float32Array::from_iter_values(rows.iter().map(f))) as ArrayRef;
-    let strs = |f: fn(&GraspRow) -> &str| Arc::new(StringArray::from_iter_values(rows.iter().map(f))) as ArrayRef;
+    let u64s = |f: fn(&GraspRow) -> u64| {
+        Arc::new(UInt64Array::from_iter_values(rows.iter().map(f))) as ArrayRef
+    };
+    let u32s = |f: fn(&GraspRow) -> u32| {
+        Arc::new(UInt32Array::from_iter_values(rows.iter().map(f))) as ArrayRef
+    };
+    let f32s = |f: fn(&GraspRow) -> f32| {
+        Arc::new(Float32Array::from_iter_values(rows.iter().map(f))) as ArrayRef
+    };
+    let strs = |f: fn(&GraspRow) -> &str| {
+        Arc::new(StringArray::from_iter_values(rows.iter().map(f))) as ArrayRef
+    };
     let columns: Vec<ArrayRef> = vec![
         u64s(|r| r.example_id),
         u32s(|r| r.shard),
@@ -279,16 +295,17 @@ fn column<'a>(batch: &'a RecordBatch, name: &str) -> Result<&'a ArrayRef, Schema
 /// Checks that `batch` has this schema's columns (by name and type, any order; extra
 /// columns are allowed) and returns the number of rotations.
 pub fn check_schema(s: &Schema) -> Result<usize, SchemaError> {
-    let rotations = match s.field_with_name(col::QUALITY_PER_ROTATION).map(|f| f.data_type().clone()) {
-        Ok(DataType::FixedSizeList(_, n)) => n as usize,
-        other => {
-            return Err(SchemaError::Column {
-                name: col::QUALITY_PER_ROTATION.into(),
-                expected: "FixedSizeList<Float32>".into(),
-                found: format!("{other:?}"),
-            });
-        }
-    };
+    let rotations =
+        match s.field_with_name(col::QUALITY_PER_ROTATION).map(|f| f.data_type().clone()) {
+            Ok(DataType::FixedSizeList(_, n)) => n as usize,
+            other => {
+                return Err(SchemaError::Column {
+                    name: col::QUALITY_PER_ROTATION.into(),
+                    expected: "FixedSizeList<Float32>".into(),
+                    found: format!("{other:?}"),
+                });
+            }
+        };
     for f in schema(rotations).fields() {
         match s.field_with_name(f.name()) {
             Ok(g) if g.data_type() == f.data_type() => {}
@@ -311,7 +328,10 @@ pub fn check_schema(s: &Schema) -> Result<usize, SchemaError> {
     Ok(rotations)
 }
 
-fn fixed<const N: usize, T: arrow_array::ArrowPrimitiveType>(a: &FixedSizeListArray, i: usize) -> [T::Native; N] {
+fn fixed<const N: usize, T: arrow_array::ArrowPrimitiveType>(
+    a: &FixedSizeListArray,
+    i: usize,
+) -> [T::Native; N] {
     let v = a.value(i);
     let p = v.as_primitive::<T>();
     std::array::from_fn(|k| p.value(k))
@@ -329,8 +349,13 @@ pub fn batch_to_rows(batch: &RecordBatch) -> Result<Vec<GraspRow>, SchemaError> 
     let (example_id, noise_seed) = (u64c(EXAMPLE_ID)?, u64c(NOISE_SEED)?);
     let (shard, mesh_index, attempts) = (u32c(SHARD)?, u32c(MESH_INDEX)?, u32c(ATTEMPTS)?);
     let (mesh, sha, split) = (strc(MESH)?, strc(MESH_SHA256)?, strc(SPLIT)?);
-    let (quat, trans, center, patch, qpr) =
-        (listc(POSE_QUAT)?, listc(POSE_TRANSLATION)?, listc(CENTER)?, listc(PATCH)?, listc(QUALITY_PER_ROTATION)?);
+    let (quat, trans, center, patch, qpr) = (
+        listc(POSE_QUAT)?,
+        listc(POSE_TRANSLATION)?,
+        listc(CENTER)?,
+        listc(PATCH)?,
+        listc(QUALITY_PER_ROTATION)?,
+    );
     let scale = column(batch, MESH_SCALE)?.as_primitive::<Float64Type>().clone();
     let (radius, sigma, weight, quality, sealed, feasible) = (
         f32c(RADIUS_MM)?,
@@ -346,10 +371,15 @@ pub fn batch_to_rows(batch: &RecordBatch) -> Result<Vec<GraspRow>, SchemaError> 
             "train" => Split::Train,
             "test" => Split::Test,
             other => {
-                return Err(SchemaError::Value { name: SPLIT.into(), row: i, message: format!("{other:?} is not train or test") });
+                return Err(SchemaError::Value {
+                    name: SPLIT.into(),
+                    row: i,
+                    message: format!("{other:?} is not train or test"),
+                });
             }
         };
-        let floats = |a: &FixedSizeListArray| a.value(i).as_primitive::<Float32Type>().values().to_vec();
+        let floats =
+            |a: &FixedSizeListArray| a.value(i).as_primitive::<Float32Type>().values().to_vec();
         out.push(GraspRow {
             example_id: example_id.value(i),
             shard: shard.value(i),
@@ -388,7 +418,7 @@ mod tests {
             mesh: format!("mesh_{i}"),
             mesh_sha256: "ab".repeat(32),
             mesh_index: i as u32 % 3,
-            split: if i % 2 == 0 { Split::Train } else { Split::Test },
+            split: if i.is_multiple_of(2) { Split::Train } else { Split::Test },
             pose_quat: [1.0, 0.0, 0.0, 0.0],
             pose_translation: [0.1, -0.2, 0.3 + i as f64],
             mesh_scale: 1.0,
@@ -419,7 +449,11 @@ mod tests {
         let mut r = row(0);
         r.patch.pop();
         assert!(rows_to_batch(&[r], 8).unwrap_err().to_string().contains("362"));
-        let s = Schema::new(vec![Field::new(col::QUALITY_PER_ROTATION, list(DataType::Float32, 8), false)]);
+        let s = Schema::new(vec![Field::new(
+            col::QUALITY_PER_ROTATION,
+            list(DataType::Float32, 8),
+            false,
+        )]);
         let e = check_schema(&s).unwrap_err().to_string();
         assert!(e.contains("example_id") && e.contains("no such column"), "{e}");
     }

@@ -1,15 +1,15 @@
 //! `suction generate | finalize | verify | stats | slurm`: the dataset commands.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 use suction_dataset::slurm::{self, SlurmJob};
-use suction_dataset::stats::{dataset_stats, BINS, QUANTILES};
-use suction_dataset::{Dataset, DatasetConfig, Progress, ShardSummary, PRESETS};
+use suction_dataset::stats::{BINS, QUANTILES, dataset_stats};
+use suction_dataset::{Dataset, DatasetConfig, PRESETS, Progress, ShardSummary};
 
 /// Which dataset: a preset or a config file, with overrides.
 #[derive(clap::Args)]
@@ -37,14 +37,19 @@ impl Which {
     /// existing `<out>/config.toml` is used (resuming), else the `default` preset.
     fn resolve(&self) -> Result<(DatasetConfig, PathBuf)> {
         let from_file = |p: &Path| -> Result<DatasetConfig> {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
             DatasetConfig::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))
         };
         let mut cfg = if let Some(p) = &self.config {
             from_file(p)?
         } else if let Some(name) = &self.preset {
-            DatasetConfig::preset(name).with_context(|| format!("unknown preset {name:?}; presets are {}", PRESETS.join(", ")))?
-        } else if let Some(existing) = self.out.as_ref().map(|o| o.join("config.toml")).filter(|p| p.is_file()) {
+            DatasetConfig::preset(name).with_context(|| {
+                format!("unknown preset {name:?}; presets are {}", PRESETS.join(", "))
+            })?
+        } else if let Some(existing) =
+            self.out.as_ref().map(|o| o.join("config.toml")).filter(|p| p.is_file())
+        {
             from_file(&existing)?
         } else {
             DatasetConfig::preset("default").expect("default preset")
@@ -98,7 +103,13 @@ impl CliProgress {
             b.set_message(format!("0/{shards} shards"));
             b
         });
-        Self { bar, total, done: AtomicU64::new(0), start: Instant::now(), last_log: Mutex::new(Instant::now()) }
+        Self {
+            bar,
+            total,
+            done: AtomicU64::new(0),
+            start: Instant::now(),
+            last_log: Mutex::new(Instant::now()),
+        }
     }
     fn tick(&self, n: u64) {
         let done = self.done.fetch_add(n, Ordering::Relaxed) + n;
@@ -110,7 +121,10 @@ impl CliProgress {
                     *last = Instant::now();
                     let rate = done as f64 / self.start.elapsed().as_secs_f64().max(1e-9);
                     let eta = (self.total - done) as f64 / rate.max(1e-9);
-                    eprintln!("progress: {done}/{} examples, {rate:.0} examples/s, ETA {eta:.0} s", self.total);
+                    eprintln!(
+                        "progress: {done}/{} examples, {rate:.0} examples/s, ETA {eta:.0} s",
+                        self.total
+                    );
                 }
             }
         }
@@ -142,7 +156,10 @@ fn parse_range(s: &str) -> Result<std::ops::Range<u64>> {
 
 pub fn generate(a: GenerateArgs) -> Result<()> {
     if let Some(t) = a.threads {
-        rayon::ThreadPoolBuilder::new().num_threads(t).build_global().context("setting the thread count")?;
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build_global()
+            .context("setting the thread count")?;
     }
     let (cfg, out) = a.which.resolve()?;
     let base = std::env::current_dir()?;
@@ -158,7 +175,8 @@ pub fn generate(a: GenerateArgs) -> Result<()> {
         }
         _ => 0..count,
     };
-    let examples: u64 = range.clone().map(|k| ds.config.shard_rows(k).end - ds.config.shard_rows(k).start).sum();
+    let examples: u64 =
+        range.clone().map(|k| ds.config.shard_rows(k).end - ds.config.shard_rows(k).start).sum();
     eprintln!(
         "dataset {} in {}: shards {}..{} of {count} ({examples} examples), {} meshes, {} threads",
         ds.config.name,
@@ -186,7 +204,10 @@ pub fn generate(a: GenerateArgs) -> Result<()> {
     if range == (0..count) {
         finish(&ds)?;
     } else {
-        eprintln!("not finalizing: this run covered only part of the shards (run `suction finalize --out {}` when all are done)", out.display());
+        eprintln!(
+            "not finalizing: this run covered only part of the shards (run `suction finalize --out {}` when all are done)",
+            out.display()
+        );
     }
     Ok(())
 }
@@ -200,7 +221,11 @@ fn finish(ds: &Dataset) -> Result<()> {
     for (k, p) in &problems {
         eprintln!("shard {k}: {p}");
     }
-    bail!("{} of {} shards are missing or bad; run generate again to fill them in", problems.len(), ds.shard_count())
+    bail!(
+        "{} of {} shards are missing or bad; run generate again to fill them in",
+        problems.len(),
+        ds.shard_count()
+    )
 }
 
 #[derive(clap::Args)]
@@ -240,11 +265,17 @@ pub fn stats(a: StatsArgs) -> Result<()> {
     let (per, all) = dataset_stats(&a.out.out)?;
     let mut o = std::io::stdout().lock();
     if a.json {
-        serde_json::to_writer_pretty(&mut o, &serde_json::json!({ "meshes": per, "all": all, "quantiles": QUANTILES, "bins": BINS }))?;
+        serde_json::to_writer_pretty(
+            &mut o,
+            &serde_json::json!({ "meshes": per, "all": all, "quantiles": QUANTILES, "bins": BINS }),
+        )?;
         writeln!(o)?;
         return Ok(());
     }
-    writeln!(o, "weighted by the sampling weights; quality in N (lower is better), 35 = unsealed\n")?;
+    writeln!(
+        o,
+        "weighted by the sampling weights; quality in N (lower is better), 35 = unsealed\n"
+    )?;
     write!(o, "| mesh | rows | sealed share |")?;
     for q in QUANTILES {
         write!(o, " q{:.0} |", q * 100.0)?;
@@ -257,7 +288,12 @@ pub fn stats(a: StatsArgs) -> Result<()> {
         }
     }
     writeln!(o)?;
-    writeln!(o, "|---|---:|---:|{}{}", "---:|".repeat(QUANTILES.len()), "---:|".repeat(BINS.len() - 1))?;
+    writeln!(
+        o,
+        "|---|---:|---:|{}{}",
+        "---:|".repeat(QUANTILES.len()),
+        "---:|".repeat(BINS.len() - 1)
+    )?;
     for m in per.iter().chain(std::iter::once(&all)) {
         write!(o, "| {} | {} | {:.3} |", m.mesh, m.rows, m.sealed_share)?;
         for q in &m.quality_quantiles {
@@ -316,19 +352,27 @@ pub fn slurm_cmd(a: SlurmArgs) -> Result<()> {
     std::fs::write(&fin, slurm::finalize_script(&job, &suction, &out))?;
     eprintln!("wrote {} and {}", array.display(), fin.display());
     if !a.submit {
-        eprintln!("submit with: jid=$(sbatch --parsable {}) && sbatch --dependency=afterok:$jid {}", array.display(), fin.display());
+        eprintln!(
+            "submit with: jid=$(sbatch --parsable {}) && sbatch --dependency=afterok:$jid {}",
+            array.display(),
+            fin.display()
+        );
         return Ok(());
     }
     let sbatch = |args: &[&str]| -> Result<String> {
-        let o = std::process::Command::new("sbatch").args(args).output().context("running sbatch (is Slurm installed?)")?;
+        let o = std::process::Command::new("sbatch")
+            .args(args)
+            .output()
+            .context("running sbatch (is Slurm installed?)")?;
         if !o.status.success() {
             bail!("sbatch {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr).trim());
         }
         Ok(String::from_utf8_lossy(&o.stdout).trim().split(';').next().unwrap_or("").to_string())
     };
     let jid = sbatch(&["--parsable", &array.to_string_lossy()])?;
-    let fid = sbatch(&["--parsable", &format!("--dependency=afterok:{jid}"), &fin.to_string_lossy()])?;
-    println!("{jid} {fid}");
+    let fid =
+        sbatch(&["--parsable", &format!("--dependency=afterok:{jid}"), &fin.to_string_lossy()])?;
+    writeln!(std::io::stdout(), "{jid} {fid}")?;
     eprintln!("submitted array job {jid} ({} tasks) and finalize job {fid}", job.tasks);
     Ok(())
 }

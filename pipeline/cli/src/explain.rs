@@ -1,13 +1,13 @@
 //! `suction explain`: one grasp, every number behind its label.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use suction_grasp::MetricConfig;
 use suction_grasp::explain::explain;
 use suction_grasp::math::{Pose, Quat, Radius, Vec2, Vector};
 use suction_grasp::scene::MeshModel;
-use suction_grasp::MetricConfig;
-use suction_mesh::{load_mesh_file, procedural, LoadOptions};
+use suction_mesh::{LoadOptions, load_mesh_file, procedural};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -44,7 +44,8 @@ fn floats<const N: usize>(s: &str) -> Result<[f64; N], String> {
         .split(',')
         .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
         .collect::<Result<_, _>>()?;
-    v.try_into().map_err(|v: Vec<f64>| format!("expected {N} comma-separated numbers, got {}", v.len()))
+    v.try_into()
+        .map_err(|v: Vec<f64>| format!("expected {N} comma-separated numbers, got {}", v.len()))
 }
 
 fn metric_config(path: Option<&Path>) -> Result<MetricConfig> {
@@ -54,14 +55,19 @@ fn metric_config(path: Option<&Path>) -> Result<MetricConfig> {
         #[serde(default)]
         metric: MetricConfig,
     }
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     // Other tables (the dataset's) are allowed; only [metric] is read.
-    let value: toml::Table = text.parse().with_context(|| format!("{}: invalid TOML", path.display()))?;
+    let value: toml::Table =
+        text.parse().with_context(|| format!("{}: invalid TOML", path.display()))?;
     let metric = value.get("metric").cloned().unwrap_or(toml::Value::Table(Default::default()));
     let file: File = toml::Value::Table([("metric".to_string(), metric)].into_iter().collect())
         .try_into()
         .with_context(|| format!("{}: invalid [metric] table", path.display()))?;
-    file.metric.validate().map_err(anyhow::Error::msg).with_context(|| path.display().to_string())?;
+    file.metric
+        .validate()
+        .map_err(anyhow::Error::msg)
+        .with_context(|| path.display().to_string())?;
     Ok(file.metric)
 }
 

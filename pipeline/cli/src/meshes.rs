@@ -4,7 +4,7 @@ use anyhow::{Context, Result};
 use clap::Subcommand;
 use std::io::Write;
 use std::path::PathBuf;
-use suction_mesh::{procedural, ycb, LoadOptions, MeshLibrary, MeshSet};
+use suction_mesh::{LoadOptions, MeshLibrary, MeshSet, procedural, ycb};
 
 #[derive(Subcommand)]
 pub enum Command {
@@ -40,12 +40,24 @@ pub fn run(cmd: Command) -> Result<()> {
         Command::List { meshes, scale } => {
             let lib = MeshLibrary::load(&MeshSet::parse(&meshes), LoadOptions { scale }, &[])?;
             let mut out = std::io::stdout().lock();
-            writeln!(out, "{:<36} {:>9} {:>9}  {:<26} sha256", "mesh", "vertices", "triangles", "extent (mm)")?;
+            writeln!(
+                out,
+                "{:<36} {:>9} {:>9}  {:<26} sha256",
+                "mesh", "vertices", "triangles", "extent (mm)"
+            )?;
             for m in &lib.meshes {
                 let (lo, hi) = m.bounds();
                 let e = (hi - lo) * 1000.0;
                 let extent = format!("{:.1}x{:.1}x{:.1}", e.x, e.y, e.z);
-                writeln!(out, "{:<36} {:>9} {:>9}  {:<26} {}", m.name, m.vertices.len(), m.triangles.len(), extent, &m.sha256[..16])?;
+                writeln!(
+                    out,
+                    "{:<36} {:>9} {:>9}  {:<26} {}",
+                    m.name,
+                    m.vertices.len(),
+                    m.triangles.len(),
+                    extent,
+                    &m.sha256[..16]
+                )?;
                 for w in &m.warnings {
                     eprintln!("warning: {}: {w}", m.name);
                 }
@@ -57,14 +69,20 @@ pub fn run(cmd: Command) -> Result<()> {
             for m in procedural::builtin_set() {
                 let path = dir.join(format!("{}.obj", m.name));
                 let tmp = path.with_extension("obj.tmp");
-                std::fs::write(&tmp, m.to_obj()).with_context(|| format!("writing {}", tmp.display()))?;
-                std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
+                std::fs::write(&tmp, m.to_obj())
+                    .with_context(|| format!("writing {}", tmp.display()))?;
+                std::fs::rename(&tmp, &path)
+                    .with_context(|| format!("writing {}", path.display()))?;
                 eprintln!("wrote {}", path.display());
             }
             Ok(())
         }
         Command::FetchYcb { dest, base_url } => {
-            eprintln!("downloading {} YCB objects from {base_url} into {}", ycb::PAPER_OBJECTS.len(), dest.display());
+            eprintln!(
+                "downloading {} YCB objects from {base_url} into {}",
+                ycb::PAPER_OBJECTS.len(),
+                dest.display()
+            );
             ycb::download(&base_url, &ycb::PAPER_OBJECTS, &dest, |id, fetched| {
                 eprintln!("{} {id}", if fetched { "fetched" } else { "present" });
             })

@@ -115,7 +115,9 @@ impl DatasetConfig {
                 ..base
             }),
             "default" => Some(base),
-            "tiny" => Some(Self { examples: 3_000, rows_per_shard: 1_000, row_group_rows: 500, ..base }),
+            "tiny" => {
+                Some(Self { examples: 3_000, rows_per_shard: 1_000, row_group_rows: 500, ..base })
+            }
             _ => None,
         }
     }
@@ -141,13 +143,19 @@ impl DatasetConfig {
             return Err("rows_per_shard and row_group_rows must be >= 1".into());
         }
         if self.shard_count() > 99_999 {
-            return Err(format!("{} shards is too many (at most 99,999): raise rows_per_shard", self.shard_count()));
+            return Err(format!(
+                "{} shards is too many (at most 99,999): raise rows_per_shard",
+                self.shard_count()
+            ));
         }
         if !(self.meshes.scale.is_finite() && self.meshes.scale > 0.0) {
             return Err(format!("meshes.scale must be > 0, got {}", self.meshes.scale));
         }
         if !(0.0..1.0).contains(&self.split.test_fraction) {
-            return Err(format!("split.test_fraction must be in [0, 1), got {}", self.split.test_fraction));
+            return Err(format!(
+                "split.test_fraction must be in [0, 1), got {}",
+                self.split.test_fraction
+            ));
         }
         self.generator().validate()
     }
@@ -194,8 +202,14 @@ mod tests {
         let mut c = DatasetConfig::preset("tiny").unwrap();
         c.sampling.radius_mm = [30.0, 10.0];
         assert!(c.validate().unwrap_err().contains("sampling.radius_mm"));
-        let t = DatasetConfig::preset("tiny").unwrap().to_toml().replace("seed = 0", "seed = 0\nsed = 1");
-        assert!(DatasetConfig::from_toml(&t).unwrap_err().contains("sed"), "unknown keys are refused");
+        let t = DatasetConfig::preset("tiny")
+            .unwrap()
+            .to_toml()
+            .replace("seed = 0", "seed = 0\nsed = 1");
+        assert!(
+            DatasetConfig::from_toml(&t).unwrap_err().contains("sed"),
+            "unknown keys are refused"
+        );
     }
 
     #[test]

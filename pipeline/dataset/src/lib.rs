@@ -20,7 +20,7 @@ pub mod shard;
 pub mod slurm;
 pub mod stats;
 
-pub use config::{DatasetConfig, MeshesConfig, SplitBy, SplitConfig, PRESETS};
+pub use config::{DatasetConfig, MeshesConfig, PRESETS, SplitBy, SplitConfig};
 pub use shard::{ShardSummary, ShardWriterOptions};
 
 use parquet::file::metadata::KeyValue;
@@ -165,13 +165,25 @@ impl Dataset {
             MeshSet::Folder(p) if p.is_relative() => MeshSet::Folder(base.join(p)),
             s => s,
         };
-        let lib = MeshLibrary::load(&set, LoadOptions { scale: config.meshes.scale }, &config.meshes.exclude)?;
-        let test_meshes = choose_test_meshes(&config, &lib.meshes.iter().map(|m| m.name.clone()).collect::<Vec<_>>())?;
+        let lib = MeshLibrary::load(
+            &set,
+            LoadOptions { scale: config.meshes.scale },
+            &config.meshes.exclude,
+        )?;
+        let test_meshes = choose_test_meshes(
+            &config,
+            &lib.meshes.iter().map(|m| m.name.clone()).collect::<Vec<_>>(),
+        )?;
         let meshes: Vec<MeshRecord> = lib
             .meshes
             .iter()
             .zip(&test_meshes)
-            .map(|(m, &test)| MeshRecord { name: m.name.clone(), sha256: m.sha256.clone(), triangles: m.triangles.len(), test })
+            .map(|(m, &test)| MeshRecord {
+                name: m.name.clone(),
+                sha256: m.sha256.clone(),
+                triangles: m.triangles.len(),
+                test,
+            })
             .collect();
         let models = lib.meshes.into_iter().map(MeshModel::new).collect::<Result<Vec<_>, _>>()?;
         let generator = Generator::new(models, config.generator())?;
@@ -205,7 +217,15 @@ impl Dataset {
             Err(e) => return Err(DatasetError::Io { path: meshes_path, source: e }),
         }
         let split_streams = Streams::new(config.seed);
-        Ok(Self { dir: dir.into(), config, config_text, generator, meshes, test_meshes, split_streams })
+        Ok(Self {
+            dir: dir.into(),
+            config,
+            config_text,
+            generator,
+            meshes,
+            test_meshes,
+            split_streams,
+        })
     }
 
     /// Reads the config of an existing dataset folder and opens it.
@@ -266,7 +286,11 @@ impl Dataset {
 
     /// Generates the rows of shard `k` (in parallel over pose groups; the result does not
     /// depend on the thread count).
-    pub fn shard_rows(&self, k: u64, progress: &dyn Progress) -> Result<Vec<GraspRow>, DatasetError> {
+    pub fn shard_rows(
+        &self,
+        k: u64,
+        progress: &dyn Progress,
+    ) -> Result<Vec<GraspRow>, DatasetError> {
         let range = self.config.shard_rows(k);
         let per_pose = self.config.sampling.examples_per_pose as u64;
         // Chunks aligned to pose groups, so each group's scene is built once.
@@ -293,19 +317,29 @@ impl Dataset {
             KeyValue::new(META_SCHEMA_VERSION.into(), SCHEMA_VERSION.to_string()),
             KeyValue::new(META_SCHEMA_DOC.into(), SCHEMA_DOC.to_string()),
             KeyValue::new(META_CONFIG.into(), self.config_text.clone()),
-            KeyValue::new(META_CONFIG_SHA256.into(), suction_mesh::sha256_hex(self.config_text.as_bytes())),
+            KeyValue::new(
+                META_CONFIG_SHA256.into(),
+                suction_mesh::sha256_hex(self.config_text.as_bytes()),
+            ),
             KeyValue::new(META_SHARD.into(), format!("{k}/{}", self.shard_count())),
         ]
     }
 
     /// Generates every shard in `shards` that is not already present and verified;
     /// shards run in parallel. Returns the summaries of the range, in order.
-    pub fn generate(&self, shards: std::ops::Range<u64>, progress: &dyn Progress) -> Result<Vec<ShardSummary>, DatasetError> {
+    pub fn generate(
+        &self,
+        shards: std::ops::Range<u64>,
+        progress: &dyn Progress,
+    ) -> Result<Vec<ShardSummary>, DatasetError> {
         let count = self.shard_count();
         if shards.start > shards.end || shards.end > count {
             return Err(DatasetError::ShardRange { start: shards.start, end: shards.end, count });
         }
-        let opts = ShardWriterOptions { row_group_rows: self.config.row_group_rows as usize, ..Default::default() };
+        let opts = ShardWriterOptions {
+            row_group_rows: self.config.row_group_rows as usize,
+            ..Default::default()
+        };
         shards
             .into_par_iter()
             .map(|k| {
@@ -315,10 +349,21 @@ impl Dataset {
                 }
                 self.remove_partial(k)?;
                 let rows = self.shard_rows(k, progress)?;
-                let batch = suction_schema::rows_to_batch(&rows, self.config.metric.rotations as usize).map_err(|e| {
-                    DatasetError::Parquet { path: self.dir.join(shard::shard_file_name(k, count)), message: e.to_string() }
-                })?;
-                let s = shard::write_shard(&self.dir, k, count, &batch, &rows, self.metadata(k), &opts)?;
+                let batch =
+                    suction_schema::rows_to_batch(&rows, self.config.metric.rotations as usize)
+                        .map_err(|e| DatasetError::Parquet {
+                            path: self.dir.join(shard::shard_file_name(k, count)),
+                            message: e.to_string(),
+                        })?;
+                let s = shard::write_shard(
+                    &self.dir,
+                    k,
+                    count,
+                    &batch,
+                    &rows,
+                    self.metadata(k),
+                    &opts,
+                )?;
                 progress.written(&s);
                 Ok(s)
             })
@@ -344,13 +389,17 @@ impl Dataset {
     /// `_SUCCESS`. Returns the problems found (empty on success).
     pub fn finalize(&self) -> Result<Vec<(u64, String)>, DatasetError> {
         let count = self.shard_count();
-        let results: Vec<_> = (0..count).into_par_iter().map(|k| (k, shard::check_shard(&self.dir, k, count))).collect();
+        let results: Vec<_> = (0..count)
+            .into_par_iter()
+            .map(|k| (k, shard::check_shard(&self.dir, k, count)))
+            .collect();
         let problems: Vec<(u64, String)> =
             results.iter().filter_map(|(k, r)| r.as_ref().err().map(|e| (*k, e.clone()))).collect();
         if !problems.is_empty() {
             return Ok(problems);
         }
-        let shards: Vec<ShardSummary> = results.into_iter().map(|(_, r)| r.expect("checked")).collect();
+        let shards: Vec<ShardSummary> =
+            results.into_iter().map(|(_, r)| r.expect("checked")).collect();
         // Every shard is complete: temporary files left by killed writers are garbage now.
         for entry in std::fs::read_dir(&self.dir).map_err(io(&self.dir))?.flatten() {
             let f = entry.file_name().to_string_lossy().into_owned();
@@ -367,7 +416,10 @@ impl Dataset {
             meshes: self.meshes.clone(),
             shards,
         };
-        shard::write_atomic(&self.dir.join("manifest.json"), serde_json::to_string_pretty(&manifest).expect("serializable").as_bytes())?;
+        shard::write_atomic(
+            &self.dir.join("manifest.json"),
+            serde_json::to_string_pretty(&manifest).expect("serializable").as_bytes(),
+        )?;
         shard::write_atomic(&self.dir.join("_SUCCESS"), b"")?;
         Ok(Vec::new())
     }
@@ -396,7 +448,8 @@ pub fn verify(dir: &Path) -> Result<Vec<String>, DatasetError> {
     let cfg_path = dir.join("config.toml");
     match std::fs::read(&cfg_path) {
         Ok(c) if suction_mesh::sha256_hex(&c) == manifest.config_sha256 => {}
-        Ok(_) => problems.push(format!("{}: does not match the manifest's config hash", cfg_path.display())),
+        Ok(_) => problems
+            .push(format!("{}: does not match the manifest's config hash", cfg_path.display())),
         Err(e) => problems.push(format!("{}: {e}", cfg_path.display())),
     }
     if !dir.join("_SUCCESS").exists() {
@@ -416,12 +469,19 @@ pub fn verify(dir: &Path) -> Result<Vec<String>, DatasetError> {
                     p.push(format!("{name}: missing"));
                     return p;
                 }
-                Ok(m) if m.len() != s.bytes => p.push(format!("{name}: {} bytes, manifest says {} (truncated or altered)", m.len(), s.bytes)),
+                Ok(m) if m.len() != s.bytes => p.push(format!(
+                    "{name}: {} bytes, manifest says {} (truncated or altered)",
+                    m.len(),
+                    s.bytes
+                )),
                 Ok(_) => {}
             }
             match shard::file_sha256(&path) {
                 Ok(h) if h == s.sha256 => {}
-                Ok(h) => p.push(format!("{name}: SHA-256 {h} does not match the manifest's {}", s.sha256)),
+                Ok(h) => p.push(format!(
+                    "{name}: SHA-256 {h} does not match the manifest's {}",
+                    s.sha256
+                )),
                 Err(e) => p.push(format!("{name}: {e}")),
             }
             match shard::read_footer(&path) {
@@ -430,8 +490,11 @@ pub fn verify(dir: &Path) -> Result<Vec<String>, DatasetError> {
                     if rows != s.rows {
                         p.push(format!("{name}: {rows} rows, manifest says {}", s.rows));
                     }
-                    let get = |k: &str| kv.iter().find(|x| x.key == k).and_then(|x| x.value.clone());
-                    if get(suction_schema::META_CONFIG_SHA256).as_deref() != Some(manifest.config_sha256.as_str()) {
+                    let get =
+                        |k: &str| kv.iter().find(|x| x.key == k).and_then(|x| x.value.clone());
+                    if get(suction_schema::META_CONFIG_SHA256).as_deref()
+                        != Some(manifest.config_sha256.as_str())
+                    {
                         p.push(format!("{name}: written with another config"));
                     }
                     if get(suction_schema::META_SHARD) != Some(format!("{}/{count}", s.index)) {
@@ -443,9 +506,15 @@ pub fn verify(dir: &Path) -> Result<Vec<String>, DatasetError> {
                 match shard::read_rows(&path) {
                     Err(e) => p.push(e.to_string()),
                     Ok(rows) => {
-                        let ids_ok = rows.iter().enumerate().all(|(i, r)| r.example_id == s.first_example + i as u64 && r.shard as u64 == s.index);
+                        let ids_ok = rows.iter().enumerate().all(|(i, r)| {
+                            r.example_id == s.first_example + i as u64 && r.shard as u64 == s.index
+                        });
                         if !ids_ok {
-                            p.push(format!("{name}: example ids are not {}..{}", s.first_example, s.first_example + s.rows));
+                            p.push(format!(
+                                "{name}: example ids are not {}..{}",
+                                s.first_example,
+                                s.first_example + s.rows
+                            ));
                         }
                     }
                 }
@@ -461,7 +530,11 @@ pub fn verify(dir: &Path) -> Result<Vec<String>, DatasetError> {
         problems.append(&mut shard_problems[k]);
     }
     if expected_first != manifest.examples {
-        problems.push(format!("{}: shards hold {expected_first} rows, manifest says {}", mpath.display(), manifest.examples));
+        problems.push(format!(
+            "{}: shards hold {expected_first} rows, manifest says {}",
+            mpath.display(),
+            manifest.examples
+        ));
     }
     Ok(problems)
 }
@@ -473,7 +546,9 @@ fn choose_test_meshes(config: &DatasetConfig, names: &[String]) -> Result<Vec<bo
     let listed: BTreeSet<&str> = config.split.test_meshes.iter().map(String::as_str).collect();
     if !listed.is_empty() {
         if let Some(missing) = listed.iter().find(|n| !names.iter().any(|m| m == *n)) {
-            return Err(DatasetError::Config(format!("split.test_meshes names {missing:?}, which is not in the mesh set")));
+            return Err(DatasetError::Config(format!(
+                "split.test_meshes names {missing:?}, which is not in the mesh set"
+            )));
         }
         return Ok(names.iter().map(|n| listed.contains(n.as_str())).collect());
     }
@@ -489,7 +564,8 @@ fn choose_test_meshes(config: &DatasetConfig, names: &[String]) -> Result<Vec<bo
         })
         .collect();
     keyed.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let k = ((names.len() as f64 * config.split.test_fraction).round() as usize).clamp(1, names.len().saturating_sub(1).max(1));
+    let k = ((names.len() as f64 * config.split.test_fraction).round() as usize)
+        .clamp(1, names.len().saturating_sub(1).max(1));
     let mut test = vec![false; names.len()];
     for &(_, i) in keyed.iter().take(k) {
         test[i] = true;
@@ -510,7 +586,9 @@ fn mesh_difference(old: &[MeshRecord], new: &[MeshRecord]) -> String {
     for n in new {
         match old.iter().find(|o| o.name == n.name) {
             None => return format!("mesh {} is new", n.name),
-            Some(o) if o.sha256 != n.sha256 => return format!("mesh {} changed (sha256 {} -> {})", n.name, o.sha256, n.sha256),
+            Some(o) if o.sha256 != n.sha256 => {
+                return format!("mesh {} changed (sha256 {} -> {})", n.name, o.sha256, n.sha256);
+            }
             _ => {}
         }
     }

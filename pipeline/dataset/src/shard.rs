@@ -9,15 +9,15 @@ use crate::DatasetError;
 use arrow_array::RecordBatch;
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, Encoding, ZstdLevel};
+use parquet::file::metadata::KeyValue;
 use parquet::file::properties::{EnabledStatistics, WriterProperties};
 use parquet::file::reader::{FileReader, SerializedFileReader};
-use parquet::file::metadata::KeyValue;
 use parquet::schema::types::ColumnPath;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use suction_schema::{col, GraspRow};
+use suction_schema::{GraspRow, col};
 
 /// The file name of shard `index` of `count`.
 pub fn shard_file_name(index: u64, count: u64) -> String {
@@ -122,15 +122,27 @@ fn properties(opts: &ShardWriterOptions, metadata: Vec<KeyValue>) -> WriterPrope
         .set_key_value_metadata(Some(metadata));
     for name in [col::PATCH, col::QUALITY_PER_ROTATION] {
         let path = ColumnPath::new(vec![name.into(), "list".into(), "item".into()]);
-        b = b.set_column_dictionary_enabled(path.clone(), false).set_column_encoding(path, Encoding::BYTE_STREAM_SPLIT);
+        b = b
+            .set_column_dictionary_enabled(path.clone(), false)
+            .set_column_encoding(path, Encoding::BYTE_STREAM_SPLIT);
     }
     for name in [col::POSE_QUAT, col::POSE_TRANSLATION, col::CENTER] {
         let path = ColumnPath::new(vec![name.into(), "list".into(), "item".into()]);
-        b = b.set_column_dictionary_enabled(path.clone(), false).set_column_encoding(path, Encoding::BYTE_STREAM_SPLIT);
+        b = b
+            .set_column_dictionary_enabled(path.clone(), false)
+            .set_column_encoding(path, Encoding::BYTE_STREAM_SPLIT);
     }
-    for name in [col::QUALITY, col::RADIUS_MM, col::NOISE_SIGMA, col::SEALED_FRACTION, col::FEASIBLE_FRACTION] {
+    for name in [
+        col::QUALITY,
+        col::RADIUS_MM,
+        col::NOISE_SIGMA,
+        col::SEALED_FRACTION,
+        col::FEASIBLE_FRACTION,
+    ] {
         let path = ColumnPath::new(vec![name.into()]);
-        b = b.set_column_dictionary_enabled(path.clone(), false).set_column_encoding(path, Encoding::BYTE_STREAM_SPLIT);
+        b = b
+            .set_column_dictionary_enabled(path.clone(), false)
+            .set_column_encoding(path, Encoding::BYTE_STREAM_SPLIT);
     }
     b.build()
 }
@@ -172,8 +184,11 @@ pub fn write_shard(
         let file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
         let mut w = ArrowWriter::try_new(file, batch.schema(), Some(properties(opts, metadata)))
             .map_err(|e| DatasetError::Parquet { path: tmp.clone(), message: e.to_string() })?;
-        w.write(batch).map_err(|e| DatasetError::Parquet { path: tmp.clone(), message: e.to_string() })?;
-        let file = w.into_inner().map_err(|e| DatasetError::Parquet { path: tmp.clone(), message: e.to_string() })?;
+        w.write(batch)
+            .map_err(|e| DatasetError::Parquet { path: tmp.clone(), message: e.to_string() })?;
+        let file = w
+            .into_inner()
+            .map_err(|e| DatasetError::Parquet { path: tmp.clone(), message: e.to_string() })?;
         file.sync_all().map_err(io(&tmp))?;
     }
     let bytes = std::fs::metadata(&tmp).map_err(io(&tmp))?.len();
@@ -188,7 +203,10 @@ pub fn write_shard(
         sha256,
         stats: LabelStats::of(rows),
     };
-    write_atomic(&summary_path(&path), serde_json::to_string_pretty(&summary).expect("serializable").as_bytes())?;
+    write_atomic(
+        &summary_path(&path),
+        serde_json::to_string_pretty(&summary).expect("serializable").as_bytes(),
+    )?;
     Ok(summary)
 }
 
@@ -210,8 +228,10 @@ pub fn check_shard(dir: &Path, index: u64, count: u64) -> Result<ShardSummary, S
     if !path.exists() {
         return Err("missing".into());
     }
-    let text = std::fs::read_to_string(summary_path(&path)).map_err(|_| "no summary (incomplete write)".to_string())?;
-    let summary: ShardSummary = serde_json::from_str(&text).map_err(|e| format!("unreadable summary: {e}"))?;
+    let text = std::fs::read_to_string(summary_path(&path))
+        .map_err(|_| "no summary (incomplete write)".to_string())?;
+    let summary: ShardSummary =
+        serde_json::from_str(&text).map_err(|e| format!("unreadable summary: {e}"))?;
     let bytes = std::fs::metadata(&path).map_err(|e| e.to_string())?.len();
     if bytes != summary.bytes {
         return Err(format!("{bytes} bytes, expected {} (truncated or altered)", summary.bytes));
@@ -226,7 +246,8 @@ pub fn check_shard(dir: &Path, index: u64, count: u64) -> Result<ShardSummary, S
 /// Reads the key-value metadata and row count of a Parquet file.
 pub fn read_footer(path: &Path) -> Result<(u64, Vec<KeyValue>), String> {
     let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
-    let reader = SerializedFileReader::new(file).map_err(|e| format!("not a readable Parquet file: {e}"))?;
+    let reader =
+        SerializedFileReader::new(file).map_err(|e| format!("not a readable Parquet file: {e}"))?;
     let meta = reader.metadata().file_metadata();
     Ok((meta.num_rows() as u64, meta.key_value_metadata().cloned().unwrap_or_default()))
 }
@@ -234,7 +255,8 @@ pub fn read_footer(path: &Path) -> Result<(u64, Vec<KeyValue>), String> {
 /// Reads every row of a shard.
 pub fn read_rows(path: &Path) -> Result<Vec<GraspRow>, DatasetError> {
     let err = |message: String| DatasetError::Parquet { path: path.to_path_buf(), message };
-    let file = std::fs::File::open(path).map_err(|e| DatasetError::Io { path: path.into(), source: e })?;
+    let file =
+        std::fs::File::open(path).map_err(|e| DatasetError::Io { path: path.into(), source: e })?;
     let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
         .map_err(|e| err(e.to_string()))?
         .build()

@@ -92,12 +92,22 @@ mod tests {
 
     #[test]
     fn scripts_use_the_array_index_and_quote_paths() {
-        let job = SlurmJob { name: "d".into(), tasks: 4, parallel: 2, cpus_per_task: 2, time: "01:00:00".into(), extra: vec!["--partition=debug".into()] };
+        let job = SlurmJob {
+            name: "d".into(),
+            tasks: 4,
+            parallel: 2,
+            cpus_per_task: 2,
+            time: "01:00:00".into(),
+            extra: vec!["--partition=debug".into()],
+        };
         let s = array_script(&job, Path::new("/opt/suction"), Path::new("/data/it's"));
         assert!(s.contains("#SBATCH --array=0-3%2"));
         assert!(s.contains("--task \"$SLURM_ARRAY_TASK_ID\""));
         assert!(s.contains("'/data/it'\\''s'"));
         assert!(s.contains("#SBATCH --partition=debug"));
-        assert!(finalize_script(&job, Path::new("/opt/suction"), Path::new("/d")).contains("finalize --out '/d'"));
+        assert!(
+            finalize_script(&job, Path::new("/opt/suction"), Path::new("/d"))
+                .contains("finalize --out '/d'")
+        );
     }
 }

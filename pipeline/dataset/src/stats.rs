@@ -4,8 +4,8 @@
 use crate::DatasetError;
 use arrow_array::cast::AsArray;
 use arrow_array::types::Float32Type;
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ProjectionMask;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -57,7 +57,13 @@ fn summarize(mesh: String, mut v: Vec<(f32, f32, bool)>) -> MeshStats {
         }
     }
     // `+ 0.0`: an empty float sum is -0.0.
-    MeshStats { mesh, rows: v.len() as u64, sealed_share: sealed / total + 0.0, quality_quantiles: quantiles, histogram: hist }
+    MeshStats {
+        mesh,
+        rows: v.len() as u64,
+        sealed_share: sealed / total + 0.0,
+        quality_quantiles: quantiles,
+        histogram: hist,
+    }
 }
 
 /// Reads `mesh`, `quality`, `weight` and `sealed_fraction` from every shard in `dir` and
@@ -72,19 +78,29 @@ pub fn dataset_stats(dir: &Path) -> Result<(Vec<MeshStats>, MeshStats), DatasetE
     let mut per: BTreeMap<String, Vec<(f32, f32, bool)>> = BTreeMap::new();
     for path in &files {
         let err = |message: String| DatasetError::Parquet { path: path.clone(), message };
-        let file = std::fs::File::open(path).map_err(|e| DatasetError::Io { path: path.clone(), source: e })?;
-        let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| err(e.to_string()))?;
-        let mask = ProjectionMask::columns(builder.parquet_schema(), [col::MESH, col::QUALITY, col::WEIGHT, col::SEALED_FRACTION]);
+        let file = std::fs::File::open(path)
+            .map_err(|e| DatasetError::Io { path: path.clone(), source: e })?;
+        let builder =
+            ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| err(e.to_string()))?;
+        let mask = ProjectionMask::columns(
+            builder.parquet_schema(),
+            [col::MESH, col::QUALITY, col::WEIGHT, col::SEALED_FRACTION],
+        );
         let reader = builder.with_projection(mask).build().map_err(|e| err(e.to_string()))?;
         for batch in reader {
             let batch = batch.map_err(|e| err(e.to_string()))?;
-            let get = |n: &str| batch.column_by_name(n).ok_or_else(|| err(format!("no column {n}")));
+            let get =
+                |n: &str| batch.column_by_name(n).ok_or_else(|| err(format!("no column {n}")));
             let mesh = get(col::MESH)?.as_string::<i32>().clone();
             let q = get(col::QUALITY)?.as_primitive::<Float32Type>().clone();
             let w = get(col::WEIGHT)?.as_primitive::<Float32Type>().clone();
             let s = get(col::SEALED_FRACTION)?.as_primitive::<Float32Type>().clone();
             for i in 0..batch.num_rows() {
-                per.entry(mesh.value(i).to_string()).or_default().push((q.value(i), w.value(i), s.value(i) > 0.0));
+                per.entry(mesh.value(i).to_string()).or_default().push((
+                    q.value(i),
+                    w.value(i),
+                    s.value(i) > 0.0,
+                ));
             }
         }
     }

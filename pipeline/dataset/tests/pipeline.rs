@@ -2,7 +2,7 @@
 //! corrupt shards, refusal of a mixed folder, verification, and pyarrow reading the shards.
 
 use std::path::{Path, PathBuf};
-use suction_dataset::{shard, verify, Dataset, DatasetConfig, DatasetError, Manifest, Quiet};
+use suction_dataset::{Dataset, DatasetConfig, DatasetError, Manifest, Quiet, shard, verify};
 
 fn tiny(examples: u64) -> DatasetConfig {
     DatasetConfig { examples, ..DatasetConfig::preset("tiny").unwrap() }
@@ -76,7 +76,10 @@ fn verify_names_truncated_altered_and_missing_shards() {
     let text = problems.join("\n");
     assert!(text.contains(&format!("{}: {} bytes", p0.display(), bytes.len() - 100)), "{text}");
     assert!(text.contains(&format!("{}: SHA-256", p1.display())), "{text}");
-    assert!(text.contains(&format!("{}: missing", shard_path(d.path(), &m, 2).display())), "{text}");
+    assert!(
+        text.contains(&format!("{}: missing", shard_path(d.path(), &m, 2).display())),
+        "{text}"
+    );
 }
 
 #[test]
@@ -113,7 +116,10 @@ fn python() -> Option<PathBuf> {
         .map(PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv/bin/python"));
     let ok = p.exists()
-        && std::process::Command::new(&p).args(["-c", "import pyarrow"]).status().is_ok_and(|s| s.success());
+        && std::process::Command::new(&p)
+            .args(["-c", "import pyarrow"])
+            .status()
+            .is_ok_and(|s| s.success());
     if ok {
         return Some(p);
     }
@@ -140,7 +146,10 @@ fn pyarrow_reads_the_shards_as_the_rust_side_wrote_them() {
     assert_eq!(v["row_1007"]["split"], r.split.as_str());
     assert_eq!(v["row_1007"]["noise_seed"], r.noise_seed);
     assert_eq!(v["row_1007"]["quality"].as_f64().unwrap(), r.quality as f64);
-    assert_eq!(v["row_1007"]["patch_sum"].as_f64().unwrap() as f32, r.patch.iter().map(|&x| x as f64).sum::<f64>() as f32);
+    assert_eq!(
+        v["row_1007"]["patch_sum"].as_f64().unwrap() as f32,
+        r.patch.iter().map(|&x| x as f64).sum::<f64>() as f32
+    );
     assert_eq!(v["row_1007"]["pose_quat"][0].as_f64().unwrap(), r.pose_quat[0]);
     assert_eq!(v["patch_shape"], serde_json::json!([1500, 3, 11, 11]));
 }

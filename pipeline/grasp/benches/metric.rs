@@ -11,7 +11,7 @@ use rayon::prelude::*;
 use std::time::{Duration, Instant};
 use suction_grasp::scene::MeshModel;
 use suction_grasp::{Generator, GeneratorConfig};
-use suction_mesh::{procedural, LoadOptions, Mesh, MeshLibrary, MeshSet};
+use suction_mesh::{LoadOptions, Mesh, MeshLibrary, MeshSet, procedural};
 
 struct Row {
     name: String,
@@ -31,11 +31,16 @@ struct Row {
 fn bench_mesh(mesh: Mesh, n: u64) -> Row {
     let name = mesh.name.clone();
     let tris = mesh.triangles.len();
-    let g = Generator::new(vec![MeshModel::new(mesh).unwrap()], GeneratorConfig { seed: 1, ..Default::default() }).unwrap();
+    let g = Generator::new(
+        vec![MeshModel::new(mesh).unwrap()],
+        GeneratorConfig { seed: 1, ..Default::default() },
+    )
+    .unwrap();
     let per_pose = g.config().sampling.examples_per_pose as u64;
 
     // Profiled single-threaded pass.
-    let (mut seal, mut qp, mut render, mut noise, mut scene_t) = (Duration::ZERO, Duration::ZERO, Duration::ZERO, Duration::ZERO, Duration::ZERO);
+    let (mut seal, mut qp, mut render, mut noise, mut scene_t) =
+        (Duration::ZERO, Duration::ZERO, Duration::ZERO, Duration::ZERO, Duration::ZERO);
     let (mut probes, mut patch_probes, mut candidates, mut qps) = (0u64, 0u64, 0u64, 0u64);
     for group in 0..n.div_ceil(per_pose) {
         let t = Instant::now();
@@ -104,17 +109,39 @@ fn main() {
     for name in ["box_120x80x30", "bumpy_sphere_r50", "dented_box_120x90x50"] {
         meshes.push(procedural::builtin(name).unwrap());
     }
-    println!("suction-grasp metric benchmark: {n} kept examples per mesh, {} threads for 'all cores'", rayon::current_num_threads());
-    println!("times are per kept example (µs), columns do not overlap: ray casting = all probes (candidate centres,");
-    println!("seal tests and the 11x11x3x3 patch rays) at the per-probe cost of the patch render; seal test = the checks");
-    println!("without their probes; patch = the noise; scene = the per-pose grid build, shared by the pose's examples.\n");
-    println!("| mesh | triangles | candidates | probes | ray casting | seal test | QP (solves) | patch | scene | ex/s 1 core | ex/s all cores |");
+    println!(
+        "suction-grasp metric benchmark: {n} kept examples per mesh, {} threads for 'all cores'",
+        rayon::current_num_threads()
+    );
+    println!(
+        "times are per kept example (µs), columns do not overlap: ray casting = all probes (candidate centres,"
+    );
+    println!(
+        "seal tests and the 11x11x3x3 patch rays) at the per-probe cost of the patch render; seal test = the checks"
+    );
+    println!(
+        "without their probes; patch = the noise; scene = the per-pose grid build, shared by the pose's examples.\n"
+    );
+    println!(
+        "| mesh | triangles | candidates | probes | ray casting | seal test | QP (solves) | patch | scene | ex/s 1 core | ex/s all cores |"
+    );
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for m in meshes {
         let r = bench_mesh(m, n);
         println!(
             "| {} | {} | {:.2} | {:.0} | {:.1} | {:.1} | {:.1} ({:.1}) | {:.1} | {:.1} | {:.0} | {:.0} |",
-            r.name, r.tris, r.candidates, r.probes, r.ray_us, r.seal_us, r.qp_us, r.qps, r.patch_us, r.scene_us, r.one_core, r.all_cores
+            r.name,
+            r.tris,
+            r.candidates,
+            r.probes,
+            r.ray_us,
+            r.seal_us,
+            r.qp_us,
+            r.qps,
+            r.patch_us,
+            r.scene_us,
+            r.one_core,
+            r.all_cores
         );
     }
 }

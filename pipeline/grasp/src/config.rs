@@ -55,7 +55,11 @@ impl MetricConfig {
     /// Checks ranges; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
         let pos = |v: f64, name: &str| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("metric.{name} must be > 0, got {v}")) }
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("metric.{name} must be > 0, got {v}"))
+            }
         };
         pos(self.cone_ratio, "cone_ratio")?;
         pos(self.strain_limit, "strain_limit")?;
@@ -80,7 +84,7 @@ pub enum QpSolverKind {
     /// The dedicated active-set solver (fast; checked against Clarabel in tests, and falls
     /// back to Clarabel if it ever fails to certify optimality).
     ActiveSet,
-    /// Clarabel's interior-point solver (reference; about 50× slower).
+    /// Clarabel's interior-point solver (reference; about 40× slower).
     Clarabel,
 }
 
@@ -148,17 +152,29 @@ impl SamplingConfig {
     pub fn validate(&self) -> Result<(), String> {
         let [r0, r1] = self.radius_mm;
         if !(r0.is_finite() && r1.is_finite() && 0.0 < r0 && r0 <= r1) {
-            return Err(format!("sampling.radius_mm must be [lo, hi] with 0 < lo <= hi, got {:?}", self.radius_mm));
+            return Err(format!(
+                "sampling.radius_mm must be [lo, hi] with 0 < lo <= hi, got {:?}",
+                self.radius_mm
+            ));
         }
         let [s0, s1] = self.noise_sigma;
         if !(s0.is_finite() && s1.is_finite() && 0.0 <= s0 && s0 <= s1) {
-            return Err(format!("sampling.noise_sigma must be [lo, hi] with 0 <= lo <= hi, got {:?}", self.noise_sigma));
+            return Err(format!(
+                "sampling.noise_sigma must be [lo, hi] with 0 <= lo <= hi, got {:?}",
+                self.noise_sigma
+            ));
         }
         if !(self.unsealed_keep > 0.0 && self.unsealed_keep <= 1.0) {
-            return Err(format!("sampling.unsealed_keep must be in (0, 1], got {}", self.unsealed_keep));
+            return Err(format!(
+                "sampling.unsealed_keep must be in (0, 1], got {}",
+                self.unsealed_keep
+            ));
         }
         if !(0.0..=180.0).contains(&self.tilt_max_deg) {
-            return Err(format!("sampling.tilt_max_deg must be in [0, 180], got {}", self.tilt_max_deg));
+            return Err(format!(
+                "sampling.tilt_max_deg must be in [0, 180], got {}",
+                self.tilt_max_deg
+            ));
         }
         if self.examples_per_pose == 0 {
             return Err("sampling.examples_per_pose must be >= 1".into());

@@ -5,11 +5,11 @@
 //! QP is solved by both solvers so that their agreement is visible.
 
 use crate::config::MetricConfig;
-use crate::grasp::{evaluate, GraspEvaluation};
+use crate::grasp::{GraspEvaluation, evaluate};
 use crate::math::{Pose, Radius, Vec2};
 use crate::qp::solve_clarabel;
 use crate::scene::{MeshModel, RaycastBackend, Scene};
-use crate::wrench::{WrenchProblem, LIMIT_NAMES};
+use crate::wrench::{LIMIT_NAMES, WrenchProblem};
 use serde::Serialize;
 use std::fmt::Write;
 
@@ -32,7 +32,9 @@ pub struct Explanation {
 
 /// Why a grasp cannot be explained.
 #[derive(Debug, thiserror::Error)]
-#[error("the vertical line through ({x:.4}, {y:.4}) m misses the posed mesh (its top view spans x {x0:.4}..{x1:.4}, y {y0:.4}..{y1:.4})")]
+#[error(
+    "the vertical line through ({x:.4}, {y:.4}) m misses the posed mesh (its top view spans x {x0:.4}..{x1:.4}, y {y0:.4}..{y1:.4})"
+)]
 pub struct CenterMisses {
     /// Requested x.
     pub x: f64,
@@ -58,12 +60,22 @@ pub fn explain(
 ) -> Result<Explanation, CenterMisses> {
     let scene = Scene::new(model, pose, RaycastBackend::Parry);
     let [x0, y0, x1, y1] = scene.top_bounds;
-    let evaluation =
-        evaluate(&scene, xy, radius, cfg).ok_or(CenterMisses { x: xy.x, y: xy.y, x0, x1, y0, y1 })?;
+    let evaluation = evaluate(&scene, xy, radius, cfg).ok_or(CenterMisses {
+        x: xy.x,
+        y: xy.y,
+        x0,
+        x1,
+        y0,
+        y1,
+    })?;
     let clarabel_quality = evaluation
         .rotations
         .iter()
-        .map(|r| r.ring.as_ref().map(|ring| solve_clarabel(&WrenchProblem::new(ring, radius.m(), cfg)).quality))
+        .map(|r| {
+            r.ring
+                .as_ref()
+                .map(|ring| solve_clarabel(&WrenchProblem::new(ring, radius.m(), cfg)).quality)
+        })
         .collect();
     Ok(Explanation {
         mesh: model.mesh.name.clone(),
@@ -82,15 +94,24 @@ impl Explanation {
         let mut s = String::new();
         let c = e.center.0;
         let _ = writeln!(s, "mesh      {} (sha256 {})", self.mesh, self.mesh_sha256);
-        let _ = writeln!(s, "pose      quat (w x y z) {:?}, translation {:?} m", self.pose.quat_wxyz, self.pose.translation);
-        let _ = writeln!(s, "centre    ({:.5}, {:.5}, {:.5}) m, radius {:.2} mm", c[0], c[1], c[2], self.radius_mm);
+        let _ = writeln!(
+            s,
+            "pose      quat (w x y z) {:?}, translation {:?} m",
+            self.pose.quat_wxyz, self.pose.translation
+        );
+        let _ = writeln!(
+            s,
+            "centre    ({:.5}, {:.5}, {:.5}) m, radius {:.2} mm",
+            c[0], c[1], c[2], self.radius_mm
+        );
         let _ = writeln!(
             s,
             "quality   {:.6} N  (lower is better; sealed {:.3}, feasible {:.3})",
             e.quality, e.sealed_fraction, e.feasible_fraction
         );
         for (r, cq) in e.rotations.iter().zip(&self.clarabel_quality) {
-            let _ = write!(s, "\nrotation  phi = {:.4} rad ({:.2} deg): ", r.phi, r.phi.to_degrees());
+            let _ =
+                write!(s, "\nrotation  phi = {:.4} rad ({:.2} deg): ", r.phi, r.phi.to_degrees());
             match (&r.failure, &r.qp) {
                 (Some(f), _) => {
                     let _ = writeln!(s, "NOT SEALED, {f}; q = F_N = {:.4} N", r.quality);
@@ -109,7 +130,12 @@ impl Explanation {
                     let _ = writeln!(
                         s,
                         "  wrench   f = ({:.4}, {:.4}, {:.4}) N, T/r = ({:.4}, {:.4}, {:.4}) N",
-                        qp.wrench[0], qp.wrench[1], qp.wrench[2], qp.wrench[3], qp.wrench[4], qp.wrench[5]
+                        qp.wrench[0],
+                        qp.wrench[1],
+                        qp.wrench[2],
+                        qp.wrench[3],
+                        qp.wrench[4],
+                        qp.wrench[5]
                     );
                     let viol: Vec<String> = qp
                         .slacks
@@ -118,7 +144,11 @@ impl Explanation {
                         .filter(|(v, _)| **v > 0.0)
                         .map(|(v, n)| format!("{n} {v:.4} N"))
                         .collect();
-                    let _ = writeln!(s, "  slacks   {}", if viol.is_empty() { "none".to_string() } else { viol.join(", ") });
+                    let _ = writeln!(
+                        s,
+                        "  slacks   {}",
+                        if viol.is_empty() { "none".to_string() } else { viol.join(", ") }
+                    );
                 }
                 (None, None) => {}
             }

@@ -3,9 +3,9 @@
 
 use crate::config::MetricConfig;
 use crate::math::{GraspCenter, Radius, Vec2, Vector};
-use crate::qp::{solve, QpSolution};
+use crate::qp::{QpSolution, solve};
 use crate::raycast::HeightField;
-use crate::seal::{test_seal, Interior, Ring, SealFailure};
+use crate::seal::{Interior, Ring, SealFailure, test_seal};
 use crate::wrench::WrenchProblem;
 use serde::Serialize;
 use std::f64::consts::FRAC_PI_4;
@@ -74,10 +74,17 @@ pub fn rotations(cfg: &MetricConfig) -> impl Iterator<Item = f64> {
 }
 
 /// Runs the seal test for every rotation.
-pub fn scan_seals(field: &dyn HeightField, center: GraspCenter, radius: Radius, cfg: &MetricConfig) -> SealScan {
+pub fn scan_seals(
+    field: &dyn HeightField,
+    center: GraspCenter,
+    radius: Radius,
+    cfg: &MetricConfig,
+) -> SealScan {
     let mut interior = Interior::default();
     let c = center.xy();
-    let seals = rotations(cfg).map(|phi| test_seal(field, c, radius.m(), phi, cfg, &mut interior)).collect();
+    let seals = rotations(cfg)
+        .map(|phi| test_seal(field, c, radius.m(), phi, cfg, &mut interior))
+        .collect();
     SealScan { center, radius, seals }
 }
 
@@ -94,19 +101,45 @@ pub fn finish(scan: SealScan, cfg: &MetricConfig) -> GraspEvaluation {
                 // W is at most F_N away on the force rows); clamp rounding only.
                 let quality = qp.quality.min(f_n);
                 let feasible = qp.feasible(cfg.feasible_tol_n);
-                RotationOutcome { phi, ring: Some(ring), failure: None, qp: Some(qp), quality, feasible }
+                RotationOutcome {
+                    phi,
+                    ring: Some(ring),
+                    failure: None,
+                    qp: Some(qp),
+                    quality,
+                    feasible,
+                }
             }
-            Err(f) => RotationOutcome { phi, ring: None, failure: Some(f), qp: None, quality: f_n, feasible: false },
+            Err(f) => RotationOutcome {
+                phi,
+                ring: None,
+                failure: Some(f),
+                qp: None,
+                quality: f_n,
+                feasible: false,
+            },
         });
     }
     let quality = rotations.iter().map(|r| r.quality).sum::<f64>() / m;
     let sealed_fraction = rotations.iter().filter(|r| r.ring.is_some()).count() as f64 / m;
     let feasible_fraction = rotations.iter().filter(|r| r.feasible).count() as f64 / m;
-    GraspEvaluation { center: scan.center, radius: scan.radius, rotations, quality, sealed_fraction, feasible_fraction }
+    GraspEvaluation {
+        center: scan.center,
+        radius: scan.radius,
+        rotations,
+        quality,
+        sealed_fraction,
+        feasible_fraction,
+    }
 }
 
 /// Evaluates the grasp at `xy` with radius `radius`; `None` where the centre line misses.
-pub fn evaluate(field: &dyn HeightField, xy: Vec2, radius: Radius, cfg: &MetricConfig) -> Option<GraspEvaluation> {
+pub fn evaluate(
+    field: &dyn HeightField,
+    xy: Vec2,
+    radius: Radius,
+    cfg: &MetricConfig,
+) -> Option<GraspEvaluation> {
     let center = center_at(field, xy)?;
     Some(finish(scan_seals(field, center, radius, cfg), cfg))
 }

@@ -29,7 +29,7 @@ pub mod seal;
 pub mod wrench;
 
 pub use config::{MetricConfig, PatchConfig, PoseMode, QpSolverKind, SamplingConfig};
-pub use grasp::{evaluate, GraspEvaluation};
+pub use grasp::{GraspEvaluation, evaluate};
 pub use math::{GraspCenter, Pose, Radius};
 pub use sample::{Generator, GeneratorConfig, GraspExample, SampleError};
 pub use scene::{MeshModel, RaycastBackend, Scene};

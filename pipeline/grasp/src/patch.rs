@@ -33,7 +33,13 @@ pub fn index(channel: usize, row: usize, col: usize) -> usize {
 }
 
 /// Renders the noise-free patch at centre `c` (xy) with centre height `c_z`, radius `r`.
-pub fn render_clean(field: &dyn HeightField, c: Vec2, c_z: f64, r: f64, supersample: u32) -> [f64; PATCH_LEN] {
+pub fn render_clean(
+    field: &dyn HeightField,
+    c: Vec2,
+    c_z: f64,
+    r: f64,
+    supersample: u32,
+) -> [f64; PATCH_LEN] {
     let s = supersample.max(1) as usize;
     let cell = r / HALF as f64;
     let offsets: Vec<f64> = (0..s).map(|k| ((k as f64 + 0.5) / s as f64 - 0.5) * cell).collect();

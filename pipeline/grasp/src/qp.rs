@@ -6,22 +6,21 @@
 //!
 //! Two solvers:
 //! - [`solve_active_set`]: a semismooth Newton method. At the current `W` it takes the rows
-//!   with positive slack as active, minimises that quadratic model (plus a tiny proximal term,
-//!   as `GᵀG` is singular) on the simplex with a primal active-set method, and moves along the
-//!   step with an exact line search on the true piecewise quadratic. It stops when the step
-//!   vanishes and then certifies the KKT conditions; if they fail it returns `None`.
+//!   with positive slack as active, minimises that quadratic model (a least-squares problem,
+//!   rank-deficient since `G` has rank 6 at most) on the simplex with a primal active-set
+//!   method, and moves along the step with an exact line search on the true piecewise
+//!   quadratic. It returns only once the Frank–Wolfe gap certifies the optimum; else `None`.
 //! - [`solve_clarabel`]: the same QP in `(W, s)` given to Clarabel's interior-point solver.
 //!
 //! [`solve`] uses the configured one, and falls back to Clarabel when the active-set method
 //! cannot certify its answer. Tests compare the two on random problems.
 
 use crate::config::QpSolverKind;
-use crate::wrench::{WrenchProblem, LIMITS};
-use nalgebra::{SMatrix, SVector};
+use crate::wrench::{LIMITS, WrenchProblem};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use serde::Serialize;
 
 type V8 = SVector<f64, 8>;
-type M8 = SMatrix<f64, 8, 8>;
 
 /// The optimum of one rotation's QP.
 #[derive(Debug, Clone, Serialize)]
@@ -75,41 +74,38 @@ pub fn solve(p: &WrenchProblem, kind: QpSolverKind) -> QpSolution {
 ///
 /// Optimality is certified by the Frank–Wolfe gap `gᵀW − min_i g_i` (`g = ∇f(W)`), which
 /// bounds `f(W) − f*` from above for a convex `f` on the simplex: the solver stops when the
-/// gap is below `max(1e-6 · sqrt(f), 1e-12)` N², so `q_φ = sqrt(f)` is within
-/// `gap / (2 sqrt f)` <= 5e-7 N (1e-6 N near `f = 0`) of the optimum.
+/// gap is below `1e-10 · f + 1e-15 · F_N²` (N²), so `q_φ = sqrt(f)` is within
+/// `gap / (2 sqrt f)` of the optimum: below 1e-9 N once `q_φ > 1e-3` N, and never more
+/// than 1.1e-6 N (as `q_φ → 0`).
 pub fn solve_active_set(p: &WrenchProblem) -> Option<QpSolution> {
     let k = p.c * p.g; // 11 × 8
-    let gtg = p.g.transpose() * p.g;
-    let gta = p.g.transpose() * p.target;
+    // The gap's rounding noise is about 1e-13 N² (gradients of ~F_N² terms that cancel).
+    let floor = 1e-15 * p.target.norm_squared().max(1.0);
     let mut w = V8::repeat(1.0 / 8.0);
-    for _ in 0..60 {
+    for _ in 0..50 {
         let e = p.g * w - p.target;
         let r = k * w - p.d;
         let s = r.map(|x| x.max(0.0));
         let f = e.norm_squared() + s.norm_squared();
         let grad = (p.g.transpose() * e + k.transpose() * s) * 2.0;
         let gap = grad.dot(&w) - grad.min();
-        if gap <= (1e-6 * f.sqrt()).max(1e-12) {
+        if gap <= 1e-10 * f + floor {
             return Some(QpSolution::from_weights(p, w, QpSolverKind::ActiveSet));
         }
-        let mut h = gtg;
-        let mut b = gta;
-        for i in 0..LIMITS {
-            if r[i] > 0.0 {
-                let ki = k.row(i).transpose();
-                h += ki * ki.transpose();
-                b += ki * p.d[i];
-            }
+        // The quadratic model with the rows of positive slack active: ||M W − b||².
+        let active: Vec<usize> = (0..LIMITS).filter(|&i| r[i] > 0.0).collect();
+        let mut m = DMatrix::<f64>::zeros(6 + active.len(), 8);
+        let mut b = DVector::<f64>::zeros(6 + active.len());
+        m.view_mut((0, 0), (6, 8)).copy_from(&p.g);
+        b.rows_mut(0, 6).copy_from(&p.target);
+        for (row, &i) in active.iter().enumerate() {
+            m.row_mut(6 + row).copy_from(&k.row(i));
+            b[6 + row] = p.d[i];
         }
-        // Proximal term: makes the model strictly convex (GᵀG has rank 6 at most) without
-        // moving the fixed point.
-        let lambda = 1e-7 * (h.trace() / 8.0).max(1e-12);
-        let q = (h + M8::identity() * lambda) * 2.0;
-        let c = (b + w * lambda) * -2.0;
-        let x = simplex_qp(&q, &c, w)?;
+        let x = simplex_lsq(&m, &b, w)?;
         let dir = x - w;
         let t = line_search(p, &k, &w, &dir);
-        if t * dir.amax() < 1e-16 {
+        if t * dir.amax() < 1e-17 {
             break; // stalled short of the certificate: let the caller fall back
         }
         w += dir * t;
@@ -120,9 +116,10 @@ pub fn solve_active_set(p: &WrenchProblem) -> Option<QpSolution> {
     None
 }
 
-/// Minimises `½ xᵀ Q x + cᵀ x` on the simplex from the feasible point `x0` (primal active set;
-/// `Q` positive definite).
-fn simplex_qp(q: &M8, c: &V8, x0: V8) -> Option<V8> {
+/// Minimises `||M x − b||²` on the simplex from the feasible point `x0`, by a primal
+/// active-set method whose steps are minimum-norm least-squares solutions (SVD), so a
+/// rank-deficient `M` (`G` has rank 6 at most, for 8 weights) needs no regularisation.
+fn simplex_lsq(m: &DMatrix<f64>, b: &DVector<f64>, x0: V8) -> Option<V8> {
     let mut x = x0;
     let mut fixed = [false; 8];
     for i in 0..8 {
@@ -131,27 +128,32 @@ fn simplex_qp(q: &M8, c: &V8, x0: V8) -> Option<V8> {
             fixed[i] = true;
         }
     }
-    let scale = 1.0 + q.amax();
     for _ in 0..100 {
-        let grad = q * x + c;
-        // Equality-constrained step on the free set: Q_FF p + ν 1 = −grad_F, Σ p = 0.
-        let mut qf = *q;
-        let mut rhs = -grad;
-        let mut e = V8::repeat(1.0);
-        for i in 0..8 {
-            if fixed[i] {
-                qf.row_mut(i).fill(0.0);
-                qf.column_mut(i).fill(0.0);
-                qf[(i, i)] = 1.0;
-                rhs[i] = 0.0;
-                e[i] = 0.0;
+        let free: Vec<usize> = (0..8).filter(|&i| !fixed[i]).collect();
+        let xv = DVector::from_column_slice(x.as_slice());
+        let mut step = V8::zeros();
+        if free.len() > 1 {
+            // x_F moves in {Σ p = 0}: p_F = Z y with Z an orthonormal basis of that plane
+            // (the last columns of the Householder reflector taking 1/√n to e_1).
+            let n = free.len();
+            let mut v = DVector::<f64>::repeat(n, 1.0 / (n as f64).sqrt());
+            v[0] -= 1.0;
+            let vv = v.norm_squared();
+            let z = DMatrix::<f64>::from_fn(n, n - 1, |i, j| {
+                let col = j + 1;
+                (if i == col { 1.0 } else { 0.0 }) - 2.0 * v[i] * v[col] / vv
+            });
+            let mf = DMatrix::<f64>::from_fn(m.nrows(), n, |r, c| m[(r, free[c])]);
+            let a = &mf * &z;
+            let resid = b - m * &xv;
+            let svd = a.svd(true, true);
+            let tol = 1e-13 * svd.singular_values.max().max(1e-300);
+            let y = svd.solve(&resid, tol).ok()?;
+            let pf = z * y;
+            for (c, &i) in free.iter().enumerate() {
+                step[i] = pf[c];
             }
         }
-        let chol = qf.cholesky()?;
-        let y1 = chol.solve(&rhs);
-        let y2 = chol.solve(&e);
-        let nu = e.dot(&y1) / e.dot(&y2);
-        let step = y1 - y2 * nu;
         let mut alpha = 1.0;
         let mut blocking = None;
         for i in 0..8 {
@@ -171,13 +173,15 @@ fn simplex_qp(q: &M8, c: &V8, x0: V8) -> Option<V8> {
         }
         // At the minimum over the working set: a bound held at zero whose multiplier
         // μ_i = grad_i − grad_F is negative is released (the most negative first).
-        let grad = q * x + c;
+        let xv = DVector::from_column_slice(x.as_slice());
+        let grad = m.transpose() * (m * &xv - b) * 2.0;
         let free: Vec<usize> = (0..8).filter(|&i| !fixed[i]).collect();
         let g_free = free.iter().map(|&i| grad[i]).sum::<f64>() / free.len() as f64;
+        let tol = 1e-12 * (1.0 + grad.amax());
         let worst = (0..8)
             .filter(|&i| fixed[i])
             .map(|i| (i, grad[i] - g_free))
-            .filter(|&(_, mu)| mu < -1e-12 * scale)
+            .filter(|&(_, mu)| mu < -tol)
             .min_by(|a, b| a.1.total_cmp(&b.1));
         match worst {
             Some((i, _)) => fixed[i] = false,
@@ -219,59 +223,64 @@ fn line_search(p: &WrenchProblem, k: &SMatrix<f64, LIMITS, 8>, w: &V8, dir: &V8)
     1.0
 }
 
-/// The reference: the QP in `(W, s)` solved by Clarabel.
+/// The reference: the QP solved by Clarabel's interior-point method.
+///
+/// Variables `x = (W, s, e)` with the residual `e = G W − A` as its own variable, so the
+/// objective `||e||² + ||s||²` is the optimum itself (expanding `||G W − A||²` would add the
+/// constant `F_N²` and cost the solver's relative tolerance most of its digits near 0).
 pub fn solve_clarabel(p: &WrenchProblem) -> QpSolution {
     use clarabel::algebra::CscMatrix;
     use clarabel::solver::{
         DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, ZeroConeT,
     };
-    const NV: usize = 8 + LIMITS;
+    const NW: usize = 8;
+    const NS: usize = LIMITS;
+    const NV: usize = NW + NS + 6;
     let k = p.c * p.g;
-    let gtg = p.g.transpose() * p.g;
-    let gta = p.g.transpose() * p.target;
-    // Objective ½ xᵀ P x + qᵀ x with x = (W, s): P = 2·diag(GᵀG, I), q = (−2 GᵀA, 0).
+    // ½ xᵀ P x with P = 2·diag(0, I, I).
     let mut pm = vec![vec![0.0; NV]; NV];
-    for i in 0..8 {
-        for j in i..8 {
-            pm[i][j] = 2.0 * gtg[(i, j)];
-        }
-    }
-    for (i, row) in pm.iter_mut().enumerate().skip(8) {
+    for (i, row) in pm.iter_mut().enumerate().skip(NW) {
         row[i] = 2.0;
     }
-    let mut q = vec![0.0; NV];
-    for i in 0..8 {
-        q[i] = -2.0 * gta[i];
-    }
-    // Rows: Σ W = 1 (zero cone); −W <= 0, −s <= 0, K W − s <= d (non-negative cone).
-    let mut a = vec![vec![0.0; NV]; 1 + NV + LIMITS];
-    let mut b = vec![0.0; 1 + NV + LIMITS];
-    a[0][..8].fill(1.0);
+    let q = vec![0.0; NV];
+    // Zero cone: Σ W = 1 and G W − e = A. Non-negative cone: −W <= 0, −s <= 0, K W − s <= d.
+    let rows = 1 + 6 + NW + NS + NS;
+    let mut a = vec![vec![0.0; NV]; rows];
+    let mut b = vec![0.0; rows];
+    a[0][..NW].fill(1.0);
     b[0] = 1.0;
-    for i in 0..NV {
-        a[1 + i][i] = -1.0;
-    }
-    for r in 0..LIMITS {
-        for j in 0..8 {
-            a[1 + NV + r][j] = k[(r, j)];
+    for r in 0..6 {
+        for j in 0..NW {
+            a[1 + r][j] = p.g[(r, j)];
         }
-        a[1 + NV + r][8 + r] = -1.0;
-        b[1 + NV + r] = p.d[r];
+        a[1 + r][NW + NS + r] = -1.0;
+        b[1 + r] = p.target[r];
+    }
+    for i in 0..NW + NS {
+        a[7 + i][i] = -1.0;
+    }
+    for r in 0..NS {
+        for j in 0..NW {
+            a[7 + NW + NS + r][j] = k[(r, j)];
+        }
+        a[7 + NW + NS + r][NW + r] = -1.0;
+        b[7 + NW + NS + r] = p.d[r];
     }
     let pm = CscMatrix::from(&pm);
     let am = CscMatrix::from(&a);
-    let cones = [ZeroConeT(1), NonnegativeConeT(NV + LIMITS)];
+    let cones = [ZeroConeT(7), NonnegativeConeT(NW + 2 * NS)];
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
-        .tol_gap_abs(1e-10)
-        .tol_gap_rel(1e-10)
-        .tol_feas(1e-10)
+        .tol_gap_abs(1e-12)
+        .tol_gap_rel(1e-12)
+        .tol_feas(1e-12)
+        .max_iter(400)
         .build()
         .expect("valid Clarabel settings");
     let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings)
         .expect("the wrench QP is well formed");
     solver.solve();
-    let mut w = V8::from_iterator(solver.solution.x[..8].iter().copied());
+    let mut w = V8::from_iterator(solver.solution.x[..NW].iter().copied());
     w.iter_mut().for_each(|v| *v = v.max(0.0));
     let sum = w.sum();
     w /= sum;

@@ -8,9 +8,9 @@
 
 use crate::config::{MetricConfig, PatchConfig, SamplingConfig};
 use crate::grasp::{center_at, finish, scan_seals};
-use crate::raycast::{HeightField, SurfaceHit};
 use crate::math::{GraspCenter, Pose, Radius, Vec2};
-use crate::patch::{add_noise, render_clean, Patch};
+use crate::patch::{Patch, add_noise, render_clean};
+use crate::raycast::{HeightField, SurfaceHit};
 use crate::rng::{Domain, Streams};
 use crate::scene::{MeshModel, RaycastBackend, Scene};
 use rand::{Rng, RngExt};
@@ -38,7 +38,10 @@ impl GeneratorConfig {
         self.metric.validate()?;
         self.sampling.validate()?;
         if !(1..=16).contains(&self.patch.supersample) {
-            return Err(format!("patch.supersample must be in 1..=16, got {}", self.patch.supersample));
+            return Err(format!(
+                "patch.supersample must be in 1..=16, got {}",
+                self.patch.supersample
+            ));
         }
         Ok(())
     }
@@ -159,7 +162,12 @@ impl Generator {
     }
 
     /// Draws example `index`, which must belong to the group `scene` was built for.
-    pub fn example(&self, mesh_index: usize, scene: &Scene<'_>, index: u64) -> Result<GraspExample, SampleError> {
+    pub fn example(
+        &self,
+        mesh_index: usize,
+        scene: &Scene<'_>,
+        index: u64,
+    ) -> Result<GraspExample, SampleError> {
         self.draw(mesh_index, scene, index, None)
     }
 
@@ -180,7 +188,7 @@ impl Generator {
         mesh_index: usize,
         scene: &Scene<'_>,
         index: u64,
-        mut profile: Option<&mut Profile>,
+        profile: Option<&mut Profile>,
     ) -> Result<GraspExample, SampleError> {
         let s = &self.cfg.sampling;
         let metric = &self.cfg.metric;
@@ -222,11 +230,12 @@ impl Generator {
         let (center, radius) = (scan.center, scan.radius);
         let eval = finish(scan, metric);
         let t_patch = clock(profile.is_some());
-        let clean = render_clean(field, center.xy(), center.0[2], radius.m(), self.cfg.patch.supersample);
+        let clean =
+            render_clean(field, center.xy(), center.0[2], radius.m(), self.cfg.patch.supersample);
         let t_noise = clock(profile.is_some());
         let patch = add_noise(&clean, noise_sigma, radius.mm(), noise_seed);
         if let (Some(p), Some(t0), Some(t1), Some(t2), Some(t3)) =
-            (profile.as_deref_mut(), t_seal, t_qp, t_patch, t_noise)
+            (profile, t_seal, t_qp, t_patch, t_noise)
         {
             p.seal = t1 - t0;
             p.qp = t2 - t1;
@@ -263,7 +272,8 @@ impl Generator {
         let mut i = range.start;
         while i < range.end {
             let group = self.group_of(i);
-            let group_end = ((group + 1) * self.cfg.sampling.examples_per_pose as u64).min(range.end);
+            let group_end =
+                ((group + 1) * self.cfg.sampling.examples_per_pose as u64).min(range.end);
             let (mesh, scene) = self.scene(group);
             for k in i..group_end {
                 out.push(self.example(mesh, &scene, k)?);

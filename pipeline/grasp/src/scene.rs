@@ -103,7 +103,8 @@ impl MeshModel {
     /// the origin.
     pub fn rest_on_table(&self, rotation: Quat) -> Pose {
         let rotation = rotation.normalize();
-        let min_z = self.hull_vertices.iter().map(|v| (rotation * *v).z).fold(f64::INFINITY, f64::min);
+        let min_z =
+            self.hull_vertices.iter().map(|v| (rotation * *v).z).fold(f64::INFINITY, f64::min);
         let com = rotation * self.center_of_mass;
         Pose::new(rotation, Vector::new(-com.x, -com.y, -min_z))
     }
@@ -113,7 +114,12 @@ impl MeshModel {
 pub fn uniform_rotation(rng: &mut impl Rng) -> Quat {
     let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
     let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
-    Quat::from_xyzw(a * (TAU * u2).sin(), a * (TAU * u2).cos(), b * (TAU * u3).sin(), b * (TAU * u3).cos())
+    Quat::from_xyzw(
+        a * (TAU * u2).sin(),
+        a * (TAU * u2).cos(),
+        b * (TAU * u3).sin(),
+        b * (TAU * u3).cos(),
+    )
 }
 
 /// Groups coplanar hull triangles into facets and keeps those the mesh can rest on: the
@@ -134,7 +140,10 @@ fn resting_facets(v: &[Vector], tris: &[[u32; 3]], com: Vector) -> Vec<RestingFa
         }
         let n = n.normalize();
         let d = n.dot(a);
-        match groups.iter_mut().find(|g| g.normal.dot(n) > 1.0 - 1e-9 && (g.offset - d).abs() < 1e-9 * scale) {
+        match groups
+            .iter_mut()
+            .find(|g| g.normal.dot(n) > 1.0 - 1e-9 && (g.offset - d).abs() < 1e-9 * scale)
+        {
             Some(g) => g.tris.push([a, b, c]),
             None => groups.push(Group { normal: n, offset: d, tris: vec![[a, b, c]] }),
         }
@@ -147,12 +156,15 @@ fn resting_facets(v: &[Vector], tris: &[[u32; 3]], com: Vector) -> Vec<RestingFa
             let s1 = (b - a).cross(p - a).dot(g.normal);
             let s2 = (c - b).cross(p - b).dot(g.normal);
             let s3 = (a - c).cross(p - c).dot(g.normal);
-            s1 >= tol * (b - a).length() && s2 >= tol * (c - b).length() && s3 >= tol * (a - c).length()
+            s1 >= tol * (b - a).length()
+                && s2 >= tol * (c - b).length()
+                && s3 >= tol * (a - c).length()
         });
         if !inside {
             continue;
         }
-        let solid_angle: f64 = g.tris.iter().map(|&[a, b, c]| triangle_solid_angle(a - com, b - com, c - com)).sum();
+        let solid_angle: f64 =
+            g.tris.iter().map(|&[a, b, c]| triangle_solid_angle(a - com, b - com, c - com)).sum();
         if solid_angle > 0.0 {
             out.push(RestingFacet { normal: g.normal, solid_angle });
         }
@@ -207,8 +219,12 @@ impl<'a> Scene<'a> {
             hi = hi.max(p);
         }
         let field = match backend {
-            RaycastBackend::Grid => Field::Grid(VerticalGrid::new(&model.mesh.vertices, &model.mesh.triangles, &pose)),
-            RaycastBackend::Parry => Field::Parry(ParryHeightField::new(&model.trimesh, &pose, hi.z)),
+            RaycastBackend::Grid => {
+                Field::Grid(VerticalGrid::new(&model.mesh.vertices, &model.mesh.triangles, &pose))
+            }
+            RaycastBackend::Parry => {
+                Field::Parry(ParryHeightField::new(&model.trimesh, &pose, hi.z))
+            }
         };
         Self { model, pose, top_bounds: [lo.x, lo.y, hi.x, hi.y], top_z: hi.z, field }
     }
@@ -237,7 +253,8 @@ mod tests {
         let total: f64 = m.facets.iter().map(|f| f.solid_angle).sum();
         assert!((total - 4.0 * std::f64::consts::PI).abs() < 1e-9, "{total}");
         // The large faces (120 × 80) dominate.
-        let big = m.facets.iter().filter(|f| f.normal.z.abs() > 0.99).map(|f| f.solid_angle).sum::<f64>();
+        let big =
+            m.facets.iter().filter(|f| f.normal.z.abs() > 0.99).map(|f| f.solid_angle).sum::<f64>();
         assert!(big / total > 0.5);
     }
 
@@ -255,7 +272,8 @@ mod tests {
             let cfg = SamplingConfig { pose_mode: mode, ..Default::default() };
             for _ in 0..50 {
                 let pose = m.sample_pose(&cfg, &mut rng);
-                let min_z = m.mesh.vertices.iter().map(|v| pose.apply(*v).z).fold(f64::INFINITY, f64::min);
+                let min_z =
+                    m.mesh.vertices.iter().map(|v| pose.apply(*v).z).fold(f64::INFINITY, f64::min);
                 assert!(min_z.abs() < 1e-12, "{min_z}");
             }
         }

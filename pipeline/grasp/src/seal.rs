@@ -8,7 +8,7 @@
 
 use crate::config::MetricConfig;
 use crate::math::{Vec2, Vector};
-use crate::patch::{grid_offset, GRID, HALF};
+use crate::patch::{GRID, HALF, grid_offset};
 use crate::raycast::HeightField;
 use serde::Serialize;
 use std::f64::consts::{FRAC_PI_4, FRAC_PI_8, SQRT_2};
@@ -112,12 +112,22 @@ impl std::fmt::Display for SealFailure {
         match self {
             Self::VertexMiss { vertex } => write!(f, "check 1: vertex {vertex} misses the mesh"),
             Self::Perimeter { vertex, strain } => {
-                write!(f, "check 2: perimeter spring {vertex}-{} strain {strain:+.4}", (vertex + 1) % 8)
+                write!(
+                    f,
+                    "check 2: perimeter spring {vertex}-{} strain {strain:+.4}",
+                    (vertex + 1) % 8
+                )
             }
             Self::Flexion { vertex, strain } => {
-                write!(f, "check 3: flexion spring {vertex}-{} strain {strain:+.4}", (vertex + 2) % 8)
+                write!(
+                    f,
+                    "check 3: flexion spring {vertex}-{} strain {strain:+.4}",
+                    (vertex + 2) % 8
+                )
             }
-            Self::Cone { vertex, strain } => write!(f, "check 4: cone spring {vertex}-apex strain {strain:+.4}"),
+            Self::Cone { vertex, strain } => {
+                write!(f, "check 4: cone spring {vertex}-apex strain {strain:+.4}")
+            }
             Self::EdgeMidpointMiss { vertex } => {
                 write!(f, "check 5: midpoint of edge {vertex}-{} misses the mesh", (vertex + 1) % 8)
             }
@@ -128,7 +138,9 @@ impl std::fmt::Display for SealFailure {
                 gap_m * 1e3,
                 limit_m * 1e3
             ),
-            Self::InteriorMiss { row, col } => write!(f, "check 6: interior point ({row}, {col}) misses (a hole)"),
+            Self::InteriorMiss { row, col } => {
+                write!(f, "check 6: interior point ({row}, {col}) misses (a hole)")
+            }
             Self::InteriorAboveApex { row, col, height, apex } => write!(
                 f,
                 "check 6: interior point ({row}, {col}) at {:.2} mm is above the apex at {:.2} mm",
@@ -148,7 +160,12 @@ pub struct Interior {
 
 impl Interior {
     /// The interior points `(row, col, h)`, probing them on first use.
-    pub fn get(&mut self, field: &dyn HeightField, c: Vec2, r: f64) -> &[(usize, usize, Option<f64>)] {
+    pub fn get(
+        &mut self,
+        field: &dyn HeightField,
+        c: Vec2,
+        r: f64,
+    ) -> &[(usize, usize, Option<f64>)] {
         self.points.get_or_insert_with(|| {
             let mut out = Vec::with_capacity(81);
             for row in 0..GRID {

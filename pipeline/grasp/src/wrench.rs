@@ -15,8 +15,17 @@ pub const LIMITS: usize = 11;
 
 /// Names of the limit rows, in order (for reports).
 pub const LIMIT_NAMES: [&str; LIMITS] = [
-    "friction +x", "friction -x", "friction +y", "friction -y", "vacuum z",
-    "elastic +Tx", "elastic -Tx", "elastic +Ty", "elastic -Ty", "torsion +Tz", "torsion -Tz",
+    "friction +x",
+    "friction -x",
+    "friction +y",
+    "friction -y",
+    "vacuum z",
+    "elastic +Tx",
+    "elastic -Tx",
+    "elastic +Ty",
+    "elastic -Ty",
+    "torsion +Tz",
+    "torsion -Tz",
 ];
 
 /// One sealed rotation's QP data.

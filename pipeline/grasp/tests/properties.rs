@@ -3,13 +3,13 @@
 mod common;
 
 use proptest::prelude::*;
+use std::sync::OnceLock;
 use suction_grasp::grasp::{center_at, evaluate};
 use suction_grasp::math::{Pose, Quat, Radius, Vec2, Vector};
-use suction_grasp::patch::{index, render_clean, GRID};
+use suction_grasp::patch::{GRID, index, render_clean};
 use suction_grasp::raycast::HeightField;
 use suction_grasp::scene::{MeshModel, RaycastBackend, Scene};
 use suction_grasp::{MetricConfig, SamplingConfig};
-use std::sync::OnceLock;
 
 const SHAPES: [&str; 6] = [
     "box_120x80x30",

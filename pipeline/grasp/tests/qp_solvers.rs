@@ -2,11 +2,11 @@
 //! curved and limit-violating rings, feasible and not.
 
 use proptest::prelude::*;
+use suction_grasp::MetricConfig;
 use suction_grasp::math::Vector;
 use suction_grasp::qp::{solve_active_set, solve_clarabel};
 use suction_grasp::seal::Ring;
 use suction_grasp::wrench::WrenchProblem;
-use suction_grasp::MetricConfig;
 
 fn ring(r: f64, tilt: [f64; 2], heights: [f64; 8], normals: [[f64; 2]; 8]) -> Ring {
     let mut contacts = [[0.0; 3]; 8];
@@ -15,7 +15,9 @@ fn ring(r: f64, tilt: [f64; 2], heights: [f64; 8], normals: [[f64; 2]; 8]) -> Ri
         let th = j as f64 * std::f64::consts::FRAC_PI_4;
         let (x, y) = (r * th.cos(), r * th.sin());
         contacts[j] = [x, y, tilt[0] * x + tilt[1] * y + heights[j]];
-        ns[j] = Vector::new(-tilt[0] + normals[j][0], -tilt[1] + normals[j][1], 1.0).normalize().to_array();
+        ns[j] = Vector::new(-tilt[0] + normals[j][0], -tilt[1] + normals[j][1], 1.0)
+            .normalize()
+            .to_array();
     }
     let z = contacts.iter().map(|p| p[2]).sum::<f64>() / 8.0;
     Ring { phi: 0.0, contacts, normals: ns, center: [0.0, 0.0, z], apex: [0.0, 0.0, z + r] }
@@ -38,8 +40,36 @@ proptest! {
         let reference = solve_clarabel(&p);
         prop_assert!((fast.quality - reference.quality).abs() < 1e-6 * (1.0 + reference.quality),
             "active set {} vs clarabel {}", fast.quality, reference.quality);
+        // Both evaluate the true objective at their weights, so the lower one is closer to
+        // the optimum: the certified solver is never the worse of the two.
+        prop_assert!(fast.quality <= reference.quality + 1e-9 * (1.0 + reference.quality));
         prop_assert!((fast.weights.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         prop_assert!(fast.weights.iter().all(|&w| w >= 0.0));
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+
+    /// Near-flat rings (qualities of 1e-4 to 1e-1 N), where an interior-point solver's
+    /// tolerance is coarse relative to the optimum: the active set is never worse.
+    #[test]
+    fn active_set_is_never_worse_than_clarabel_near_zero(
+        r_mm in 10.0..30.0f64,
+        tilt in prop::array::uniform2(-0.006..0.006f64),
+        heights in prop::array::uniform8(-0.00004..0.00004f64),
+        normals in prop::array::uniform8(prop::array::uniform2(-0.008..0.008f64)),
+    ) {
+        let r = r_mm / 1000.0;
+        let cfg = MetricConfig::default();
+        let p = WrenchProblem::new(&ring(r, tilt, heights, normals), r, &cfg);
+        let fast = solve_active_set(&p).expect("active set certifies");
+        let reference = solve_clarabel(&p);
+        prop_assert!(fast.quality <= reference.quality + 1e-9, "{} vs {}", fast.quality, reference.quality);
+        // And no worse than uniform weights, a feasible point.
+        let e = p.g * nalgebra::SVector::<f64, 8>::repeat(0.125) - p.target;
+        let s = (p.c * (e + p.target) - p.d).map(|x| x.max(0.0));
+        prop_assert!(fast.quality <= (e.norm_squared() + s.norm_squared()).sqrt() + 1e-12);
     }
 }
 

@@ -3,11 +3,11 @@
 
 mod common;
 
+use suction_grasp::MetricConfig;
 use suction_grasp::grasp::evaluate;
 use suction_grasp::math::{Pose, Radius, Vec2};
 use suction_grasp::scene::{RaycastBackend, Scene};
 use suction_grasp::seal::SealFailure;
-use suction_grasp::MetricConfig;
 
 const BACKENDS: [RaycastBackend; 2] = [RaycastBackend::Grid, RaycastBackend::Parry];
 const F_N: f64 = 35.0;
@@ -19,7 +19,8 @@ fn flat_horizontal_plane_is_zero_for_any_radius() {
     for backend in BACKENDS {
         let scene = Scene::new(&m, m.rest_on_table(Default::default()), backend);
         for r_mm in [10.0, 17.5, 20.0, 30.0] {
-            let e = evaluate(&scene, Vec2::new(0.003, -0.002), Radius::from_mm(r_mm), &cfg).unwrap();
+            let e =
+                evaluate(&scene, Vec2::new(0.003, -0.002), Radius::from_mm(r_mm), &cfg).unwrap();
             assert!(e.quality.abs() < 1e-3, "{backend:?} r={r_mm}: {}", e.quality);
             assert_eq!(e.sealed_fraction, 1.0);
             assert_eq!(e.feasible_fraction, 1.0);
@@ -39,7 +40,11 @@ fn tilted_plane_matches_2_fn_sin_half_alpha() {
             let scene = Scene::new(&m, pose, backend);
             for r_mm in [10.0, 20.0, 30.0] {
                 let e = evaluate(&scene, Vec2::new(x, y), Radius::from_mm(r_mm), &cfg).unwrap();
-                assert!((e.quality - exact).abs() < 1e-3, "{deg}° {backend:?} r={r_mm}: {} vs {exact}", e.quality);
+                assert!(
+                    (e.quality - exact).abs() < 1e-3,
+                    "{deg}° {backend:?} r={r_mm}: {} vs {exact}",
+                    e.quality
+                );
                 assert_eq!(e.sealed_fraction, 1.0);
             }
         }

@@ -8,7 +8,7 @@ use suction_grasp::grasp::evaluate;
 use suction_grasp::patch::{add_noise, render_clean};
 use suction_grasp::scene::{MeshModel, RaycastBackend, Scene};
 use suction_grasp::{Generator, GeneratorConfig, GraspExample};
-use suction_mesh::{procedural, LoadOptions, MeshLibrary, MeshSet};
+use suction_mesh::{LoadOptions, MeshLibrary, MeshSet, procedural};
 
 fn generator(names: &[&str], seed: u64) -> Generator {
     let models = names.iter().map(|n| common::builtin(n)).collect();
@@ -49,7 +49,12 @@ fn every_example_can_be_recomputed_from_its_fields() {
             let scene = Scene::new(model, e.pose, backend);
             let ev = evaluate(&scene, e.center.xy(), e.radius, &cfg.metric).unwrap();
             assert!((ev.center.0[2] - e.center.0[2]).abs() < 1e-12);
-            assert!((ev.quality - e.quality).abs() < 1e-6, "{backend:?}: {} vs {}", ev.quality, e.quality);
+            assert!(
+                (ev.quality - e.quality).abs() < 1e-6,
+                "{backend:?}: {} vs {}",
+                ev.quality,
+                e.quality
+            );
             let clean = render_clean(&scene, e.center.xy(), e.center.0[2], e.radius.m(), 3);
             let patch = add_noise(&clean, e.noise_sigma, e.radius.mm(), e.noise_seed);
             let worst = patch.iter().zip(&e.patch).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
@@ -97,7 +102,13 @@ fn ycb_meshes_give_the_same_labels_with_both_backends() {
         let model = &grid.models()[e.mesh_index as usize];
         let scene = Scene::new(model, e.pose, RaycastBackend::Parry);
         let ev = evaluate(&scene, e.center.xy(), e.radius, &cfg.metric).unwrap();
-        assert!((ev.quality - e.quality).abs() < 1e-6, "{}: {} vs {}", e.mesh, ev.quality, e.quality);
+        assert!(
+            (ev.quality - e.quality).abs() < 1e-6,
+            "{}: {} vs {}",
+            e.mesh,
+            ev.quality,
+            e.quality
+        );
     }
     assert!(examples.iter().any(|e| e.sealed_fraction > 0.0));
 }
@@ -106,7 +117,11 @@ fn ycb_meshes_give_the_same_labels_with_both_backends() {
 fn a_mesh_smaller_than_the_cup_is_reported_not_looped_on() {
     let tiny = procedural::sphere(0.002, 16, 8).into_mesh("bead");
     let cfg = GeneratorConfig {
-        sampling: suction_grasp::SamplingConfig { max_attempts: 500, unsealed_keep: 1e-9, ..Default::default() },
+        sampling: suction_grasp::SamplingConfig {
+            max_attempts: 500,
+            unsealed_keep: 1e-9,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let g = Generator::new(vec![MeshModel::new(tiny).unwrap()], cfg).unwrap();

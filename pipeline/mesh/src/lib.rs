@@ -19,7 +19,7 @@ pub mod validate;
 pub mod ycb;
 
 pub use library::{MeshLibrary, MeshSet};
-pub use load::{load_mesh_file, LoadOptions};
+pub use load::{LoadOptions, load_mesh_file};
 pub use validate::{MeshError, MeshWarning};
 
 use parry3d_f64::math::Vector;

@@ -5,9 +5,9 @@
 //! (`<id>/google_16k/textured.obj`, named `<id>`). The order is fixed (sorted by name), so the
 //! same folder gives the same mesh indices on every machine.
 
-use crate::load::{load_mesh_file, LoadOptions};
+use crate::load::{LoadOptions, load_mesh_file};
 use crate::validate::MeshError;
-use crate::{procedural, Mesh};
+use crate::{Mesh, procedural};
 use std::path::{Path, PathBuf};
 
 /// Where a library's meshes come from.
@@ -50,7 +50,8 @@ impl MeshLibrary {
             MeshSet::Builtin => procedural::builtin_set(),
             MeshSet::Folder(dir) => {
                 let entries = scan_folder(dir)?;
-                let kept: Vec<_> = entries.into_iter().filter(|e| !excluded(&e.name, exclude)).collect();
+                let kept: Vec<_> =
+                    entries.into_iter().filter(|e| !excluded(&e.name, exclude)).collect();
                 let mut out = Vec::with_capacity(kept.len());
                 for e in kept {
                     out.push(load_mesh_file(&e.path, &e.name, opts)?);
@@ -77,7 +78,9 @@ impl MeshLibrary {
 }
 
 fn excluded(name: &str, exclude: &[String]) -> bool {
-    exclude.iter().any(|x| name == x || name.strip_prefix(x.as_str()).is_some_and(|r| r.starts_with('_')))
+    exclude
+        .iter()
+        .any(|x| name == x || name.strip_prefix(x.as_str()).is_some_and(|r| r.starts_with('_')))
 }
 
 /// Lists the mesh files of a folder with their dataset names, sorted by name.
@@ -157,8 +160,9 @@ mod tests {
         let names: Vec<_> = scan_folder(p).unwrap().into_iter().map(|e| e.name).collect();
         assert_eq!(names, ["003_cracker_box", "a", "sub/b"]);
 
-        let lib = MeshLibrary::load(&MeshSet::Folder(p.into()), LoadOptions::default(), &["003".into()])
-            .unwrap();
+        let lib =
+            MeshLibrary::load(&MeshSet::Folder(p.into()), LoadOptions::default(), &["003".into()])
+                .unwrap();
         assert_eq!(lib.meshes.iter().map(|m| m.name.as_str()).collect::<Vec<_>>(), ["a", "sub/b"]);
     }
 

@@ -4,8 +4,8 @@
 //! Polygons with more than three corners are fan-triangulated by the parsers (OBJ) or here
 //! (PLY). All objects or groups in a file become one mesh.
 
-use crate::validate::{validate, weld_exact, MeshError};
-use crate::{sha256_hex, Mesh, Point};
+use crate::validate::{MeshError, validate, weld_exact};
+use crate::{Mesh, Point, sha256_hex};
 use std::path::Path;
 
 /// How to read a file.
@@ -49,8 +49,10 @@ fn parse_obj(path: &Path, bytes: &[u8]) -> Result<Raw, MeshError> {
     };
     let mut reader = std::io::BufReader::new(bytes);
     // Materials are irrelevant to geometry: never open .mtl files.
-    let (models, _) = tobj::load_obj_buf(&mut reader, &opts, |_| Ok(Default::default()))
-        .map_err(|e| MeshError::Parse { path: path.into(), format: "OBJ", message: e.to_string() })?;
+    let (models, _) =
+        tobj::load_obj_buf(&mut reader, &opts, |_| Ok(Default::default())).map_err(|e| {
+            MeshError::Parse { path: path.into(), format: "OBJ", message: e.to_string() }
+        })?;
     let mut vertices = Vec::new();
     let mut triangles = Vec::new();
     for m in &models {
@@ -65,8 +67,11 @@ fn parse_obj(path: &Path, bytes: &[u8]) -> Result<Raw, MeshError> {
 
 fn parse_stl(path: &Path, bytes: &[u8]) -> Result<Raw, MeshError> {
     let mut cursor = std::io::Cursor::new(bytes);
-    let mesh = stl_io::read_stl(&mut cursor)
-        .map_err(|e| MeshError::Parse { path: path.into(), format: "STL", message: e.to_string() })?;
+    let mesh = stl_io::read_stl(&mut cursor).map_err(|e| MeshError::Parse {
+        path: path.into(),
+        format: "STL",
+        message: e.to_string(),
+    })?;
     let vertices =
         mesh.vertices.iter().map(|v| Point::new(v[0] as f64, v[1] as f64, v[2] as f64)).collect();
     let triangles = mesh.faces.iter().map(|f| f.vertices.map(|i| i as u64)).collect();

@@ -9,7 +9,7 @@
 //! the SHA-256 of its OBJ text ([`Mesh::to_obj`]); `suction meshes export` writes those files.
 
 use crate::validate::validate;
-use crate::{sha256_hex, Mesh, Point};
+use crate::{Mesh, Point, sha256_hex};
 use std::collections::HashMap;
 use std::f64::consts::{PI, TAU};
 
@@ -85,7 +85,8 @@ fn cube_lattice(n: u32, map: impl Fn(Point) -> Point) -> Shape {
     let mut index: HashMap<[u32; 3], u32> = HashMap::new();
     let mut s = Shape::default();
     // (fixed axis, fixed value, u axis, v axis) with u × v pointing outward.
-    let faces = [(0, n, 1, 2), (0, 0, 2, 1), (1, n, 2, 0), (1, 0, 0, 2), (2, n, 0, 1), (2, 0, 1, 0)];
+    let faces =
+        [(0, n, 1, 2), (0, 0, 2, 1), (1, n, 2, 0), (1, 0, 0, 2), (2, n, 0, 1), (2, 0, 1, 0)];
     for (axis, value, ua, va) in faces {
         let mut id = |a: u32, b: u32| -> u32 {
             let mut key = [0u32; 3];
@@ -216,7 +217,9 @@ pub fn bumps(amp: f64, lambda: f64) -> impl Fn(Point) -> f64 {
 
 /// Inward Gaussian dents of `depth` (m) and width `w` (m) centred on `centres`.
 pub fn dents(centres: Vec<Point>, depth: f64, w: f64) -> impl Fn(Point) -> f64 {
-    move |p: Point| -centres.iter().map(|c| depth * (-(p - *c).length_squared() / (w * w)).exp()).sum::<f64>()
+    move |p: Point| {
+        -centres.iter().map(|c| depth * (-(p - *c).length_squared() / (w * w)).exp()).sum::<f64>()
+    }
 }
 
 /// Names of the built-in shapes, in their fixed order.
@@ -256,9 +259,7 @@ const BUILTINS: &[(&str, Builder)] = &[
     ("rounded_box_100x70x50_r12", || rounded_box(v(0.05, 0.035, 0.025), 0.012, 32)),
     ("bumpy_sphere_r50", || sphere(0.05, 96, 48).displaced(bumps(0.002, 0.03))),
     ("bumpy_box_100x80x40", || cuboid(v(0.05, 0.04, 0.02), 40).displaced(bumps(0.0015, 0.025))),
-    ("bumpy_cylinder_r30_h120", || {
-        cylinder(0.03, 0.12, 96, 40, 8).displaced(bumps(0.0015, 0.02))
-    }),
+    ("bumpy_cylinder_r30_h120", || cylinder(0.03, 0.12, 96, 40, 8).displaced(bumps(0.0015, 0.02))),
     ("dented_box_120x90x50", || {
         let d = vec![v(0.02, 0.01, 0.025), v(-0.03, -0.02, 0.025), v(0.0, 0.045, 0.0)];
         cuboid(v(0.06, 0.045, 0.025), 40).displaced(dents(d, 0.004, 0.012))

@@ -17,12 +17,36 @@ pub const YCB_BASE_URL: &str = "http://ycb-benchmarks.s3-website-us-east-1.amazo
 /// the staged YCB set except 012 strawberry, 022 windex bottle, 056 tennis ball and 061 foam
 /// brick, which are poor suction targets or broken scans).
 pub const PAPER_OBJECTS: [&str; 30] = [
-    "002_master_chef_can", "003_cracker_box", "004_sugar_box", "005_tomato_soup_can",
-    "006_mustard_bottle", "007_tuna_fish_can", "008_pudding_box", "009_gelatin_box",
-    "010_potted_meat_can", "011_banana", "013_apple", "014_lemon", "015_peach", "016_pear",
-    "017_orange", "018_plum", "019_pitcher_base", "021_bleach_cleanser", "024_bowl", "025_mug",
-    "029_plate", "035_power_drill", "036_wood_block", "053_mini_soccer_ball", "054_softball",
-    "055_baseball", "057_racquetball", "062_dice", "065-a_cups", "077_rubiks_cube",
+    "002_master_chef_can",
+    "003_cracker_box",
+    "004_sugar_box",
+    "005_tomato_soup_can",
+    "006_mustard_bottle",
+    "007_tuna_fish_can",
+    "008_pudding_box",
+    "009_gelatin_box",
+    "010_potted_meat_can",
+    "011_banana",
+    "013_apple",
+    "014_lemon",
+    "015_peach",
+    "016_pear",
+    "017_orange",
+    "018_plum",
+    "019_pitcher_base",
+    "021_bleach_cleanser",
+    "024_bowl",
+    "025_mug",
+    "029_plate",
+    "035_power_drill",
+    "036_wood_block",
+    "053_mini_soccer_ball",
+    "054_softball",
+    "055_baseball",
+    "057_racquetball",
+    "062_dice",
+    "065-a_cups",
+    "077_rubiks_cube",
 ];
 
 /// The objects left out of the paper-like list (and why), for configs that exclude them.
@@ -111,7 +135,7 @@ pub fn unpack_archive(tgz: &[u8], id: &str, dest: &Path) -> Result<(), MeshError
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{procedural, MeshLibrary, MeshSet};
+    use crate::{MeshLibrary, MeshSet, procedural};
 
     fn tiny_archive(id: &str, with_mesh: bool, extra: Option<&str>) -> Vec<u8> {
         let obj = procedural::builtin("box_60x60x60").unwrap().to_obj();
@@ -141,8 +165,8 @@ mod tests {
             .unwrap();
         assert!(mesh_path(d.path(), "036_wood_block").is_file());
         assert!(!d.path().join(".partial-036_wood_block").exists());
-        let lib = MeshLibrary::load(&MeshSet::Folder(d.path().into()), Default::default(), &[])
-            .unwrap();
+        let lib =
+            MeshLibrary::load(&MeshSet::Folder(d.path().into()), Default::default(), &[]).unwrap();
         assert_eq!(lib.meshes[0].name, "036_wood_block");
     }
 

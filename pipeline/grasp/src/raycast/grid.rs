@@ -5,7 +5,7 @@
 //! sorted by their highest point, so a query stops as soon as no remaining triangle can lie
 //! above the best hit.
 
-use super::{upward, HeightField, SurfaceHit};
+use super::{HeightField, SurfaceHit, upward};
 use crate::math::{Pose, Vector};
 
 /// Slack on barycentric coordinates, so that a ray through a shared edge or vertex hits one
@@ -88,12 +88,17 @@ impl VerticalGrid {
         let iy = |y: f64| (((y - lo.y) * inv_cell).max(0.0) as usize).min(ny - 1);
         let ranges: Vec<[u16; 4]> = boxes
             .iter()
-            .map(|b| [ix(b[0] - 1e-9), ix(b[2] + 1e-9), iy(b[1] - 1e-9), iy(b[3] + 1e-9)].map(|v| v as u16))
+            .map(|b| {
+                [ix(b[0] - 1e-9), ix(b[2] + 1e-9), iy(b[1] - 1e-9), iy(b[3] + 1e-9)]
+                    .map(|v| v as u16)
+            })
             .collect();
         // Insert highest triangles first, so every cell's list is sorted by height (ties by
         // index: the order is fully determined).
         let mut order: Vec<u32> = (0..tris.len() as u32).collect();
-        order.sort_unstable_by(|&a, &b| tris[b as usize].zmax.total_cmp(&tris[a as usize].zmax).then(a.cmp(&b)));
+        order.sort_unstable_by(|&a, &b| {
+            tris[b as usize].zmax.total_cmp(&tris[a as usize].zmax).then(a.cmp(&b))
+        });
         let mut counts = vec![0u32; nx * ny + 1];
         for r in &ranges {
             for y in r[2] as usize..=r[3] as usize {
@@ -138,10 +143,10 @@ impl HeightField for VerticalGrid {
         let mut best: Option<(f64, u32)> = None;
         for &ti in list {
             let t = &self.tris[ti as usize];
-            if let Some((bz, _)) = best {
-                if t.zmax <= bz {
-                    break;
-                }
+            if let Some((bz, _)) = best
+                && t.zmax <= bz
+            {
+                break;
             }
             let (px, py) = (x - t.ax, y - t.ay);
             let u = t.i00 * px + t.i01 * py;

@@ -1,6 +1,6 @@
 //! The reference height field: parry3d ray casts against the mesh BVH.
 
-use super::{upward, HeightField, SurfaceHit};
+use super::{HeightField, SurfaceHit, upward};
 use crate::math::{Pose, Vector};
 use parry3d_f64::query::{Ray, RayCast};
 use parry3d_f64::shape::TriMesh;

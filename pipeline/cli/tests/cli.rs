@@ -1,0 +1,160 @@
+//! The `suction` binary end to end: resume after `kill -9`, `verify` exit codes, refusal of a
+//! mixed folder, and the error messages users see.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn suction() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_suction"))
+}
+
+fn run(args: &[&str]) -> (bool, String) {
+    let o = suction().args(args).output().unwrap();
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stderr).into_owned() + &String::from_utf8_lossy(&o.stdout),
+    )
+}
+
+fn shard_bytes(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".parquet"))
+        .map(|e| (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).unwrap()))
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn resume_after_kill_9_gives_byte_identical_shards() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let args = |d: &Path| {
+        vec![
+            "generate".to_string(),
+            "--preset".into(),
+            "tiny".into(),
+            "--examples".into(),
+            "12000".into(),
+            "--out".into(),
+            d.display().to_string(),
+        ]
+    };
+    // Kill the first run once some, but not all, shards are written.
+    let mut child = suction()
+        .args(args(a.path()))
+        .env("RAYON_NUM_THREADS", "2")
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    loop {
+        let done = std::fs::read_dir(a.path())
+            .map(|d| {
+                d.filter_map(|e| e.ok())
+                    .filter(|e| e.file_name().to_string_lossy().ends_with(".parquet.json"))
+                    .count()
+            })
+            .unwrap_or(0);
+        if done >= 2 || t0.elapsed() > Duration::from_secs(120) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    assert!(!a.path().join("_SUCCESS").exists(), "the run finished before it could be killed");
+    let (ok, log) = run(&args(a.path()).iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(ok, "{log}");
+    assert!(a.path().join("_SUCCESS").exists());
+    // A clean run with one thread.
+    let mut clean = args(b.path());
+    clean.extend(["--threads".into(), "1".into()]);
+    let (ok, log) = run(&clean.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(ok, "{log}");
+    let (sa, sb) = (shard_bytes(a.path()), shard_bytes(b.path()));
+    assert_eq!(sa.len(), 12);
+    assert!(sa == sb, "shards differ after kill and resume");
+    assert_eq!(
+        std::fs::read(a.path().join("manifest.json")).unwrap(),
+        std::fs::read(b.path().join("manifest.json")).unwrap()
+    );
+    // A second run does nothing and says so.
+    let (ok, log) = run(&args(a.path()).iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(ok && log.contains("skipped"), "{log}");
+}
+
+#[test]
+fn verify_exits_non_zero_naming_the_bad_shard() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().display().to_string();
+    let (ok, log) = run(&["generate", "--preset", "tiny", "--examples", "2000", "--out", &out]);
+    assert!(ok, "{log}");
+    let (ok, log) = run(&["verify", "--out", &out]);
+    assert!(ok, "{log}");
+    let shard = d.path().join("part-00001-of-00002.parquet");
+    let bytes = std::fs::read(&shard).unwrap();
+    std::fs::write(&shard, &bytes[..bytes.len() / 2]).unwrap();
+    let (ok, log) = run(&["verify", "--out", &out]);
+    assert!(!ok);
+    assert!(
+        log.contains("part-00001-of-00002.parquet")
+            && !log.contains("part-00000-of-00002.parquet:"),
+        "{log}"
+    );
+}
+
+#[test]
+fn a_second_config_in_the_same_folder_is_refused_with_a_hint() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().display().to_string();
+    assert!(run(&["generate", "--preset", "tiny", "--examples", "500", "--out", &out]).0);
+    let (ok, log) = run(&["generate", "--preset", "tiny", "--examples", "900", "--out", &out]);
+    assert!(!ok);
+    assert!(
+        log.contains("different config") && log.contains("examples = 900") && log.contains("hint:"),
+        "{log}"
+    );
+}
+
+#[test]
+fn bad_input_gets_a_clear_error() {
+    let d = tempfile::tempdir().unwrap();
+    std::fs::write(d.path().join("flat.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let meshes = d.path().display().to_string();
+    let out = d.path().join("out").display().to_string();
+    let (ok, log) = run(&["generate", "--preset", "tiny", "--meshes", &meshes, "--out", &out]);
+    assert!(!ok);
+    assert!(log.contains("flat.obj") && log.contains("degenerate"), "{log}");
+    let (ok, log) = run(&["generate", "--preset", "huge"]);
+    assert!(!ok && log.contains("unknown preset \"huge\""), "{log}");
+    let (ok, log) =
+        run(&["explain", "--mesh", "sphere_r40", "--center", "0.5,0", "--radius-mm", "20"]);
+    assert!(!ok && log.contains("misses the posed mesh"), "{log}");
+}
+
+#[test]
+fn explain_prints_text_and_json() {
+    let (ok, log) =
+        run(&["explain", "--mesh", "box_120x80x30", "--center", "0,0", "--radius-mm", "20"]);
+    assert!(ok, "{log}");
+    assert!(log.contains("quality   0.0000") && log.contains("weights"), "{log}");
+    let o = suction()
+        .args([
+            "explain",
+            "--mesh",
+            "box_120x80x30",
+            "--center",
+            "0.05,0",
+            "--radius-mm",
+            "20",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["evaluation"]["quality"], 35.0);
+    assert_eq!(v["evaluation"]["rotations"][0]["failure"]["check"], "vertex_miss");
+}
