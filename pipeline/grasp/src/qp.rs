@@ -250,8 +250,8 @@ pub fn solve_clarabel(p: &WrenchProblem) -> QpSolution {
     a[0][..NW].fill(1.0);
     b[0] = 1.0;
     for r in 0..6 {
-        for j in 0..NW {
-            a[1 + r][j] = p.g[(r, j)];
+        for (j, v) in a[1 + r][..NW].iter_mut().enumerate() {
+            *v = p.g[(r, j)];
         }
         a[1 + r][NW + NS + r] = -1.0;
         b[1 + r] = p.target[r];
@@ -260,8 +260,8 @@ pub fn solve_clarabel(p: &WrenchProblem) -> QpSolution {
         a[7 + i][i] = -1.0;
     }
     for r in 0..NS {
-        for j in 0..NW {
-            a[7 + NW + NS + r][j] = k[(r, j)];
+        for (j, v) in a[7 + NW + NS + r][..NW].iter_mut().enumerate() {
+            *v = k[(r, j)];
         }
         a[7 + NW + NS + r][NW + r] = -1.0;
         b[7 + NW + NS + r] = p.d[r];
