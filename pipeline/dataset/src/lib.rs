@@ -190,32 +190,16 @@ impl Dataset {
         let config_text = config.to_toml();
 
         std::fs::create_dir_all(dir).map_err(io(dir))?;
-        let cfg_path = dir.join("config.toml");
-        match std::fs::read_to_string(&cfg_path) {
-            Ok(existing) if existing != config_text => {
-                let detail = first_difference(&existing, &config_text);
-                return Err(DatasetError::Mismatch { dir: dir.into(), what: "config", detail });
-            }
-            Ok(_) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                shard::write_atomic(&cfg_path, config_text.as_bytes())?;
-            }
-            Err(e) => return Err(DatasetError::Io { path: cfg_path, source: e }),
-        }
-        let meshes_path = dir.join("meshes.json");
+        claim(dir, "config.toml", &config_text, "config", |old| {
+            first_difference(old, &config_text)
+        })?;
         let meshes_json = serde_json::to_string_pretty(&meshes).expect("serializable");
-        match std::fs::read_to_string(&meshes_path) {
-            Ok(existing) if existing != meshes_json => {
-                let old: Vec<MeshRecord> = serde_json::from_str(&existing).unwrap_or_default();
-                let detail = mesh_difference(&old, &meshes);
-                return Err(DatasetError::Mismatch { dir: dir.into(), what: "mesh set", detail });
-            }
-            Ok(_) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                shard::write_atomic(&meshes_path, meshes_json.as_bytes())?;
-            }
-            Err(e) => return Err(DatasetError::Io { path: meshes_path, source: e }),
-        }
+        claim(dir, "meshes.json", &meshes_json, "mesh set", |old| {
+            mesh_difference(
+                &serde_json::from_str::<Vec<MeshRecord>>(old).unwrap_or_default(),
+                &meshes,
+            )
+        })?;
         let split_streams = Streams::new(config.seed);
         Ok(Self {
             dir: dir.into(),
@@ -537,6 +521,28 @@ pub fn verify(dir: &Path) -> Result<Vec<String>, DatasetError> {
         ));
     }
     Ok(problems)
+}
+
+/// Writes `dir/name` with `text` unless it exists; refuses a folder whose file differs
+/// (`detail` describes the first difference).
+fn claim(
+    dir: &Path,
+    name: &str,
+    text: &str,
+    what: &'static str,
+    detail: impl FnOnce(&str) -> String,
+) -> Result<(), DatasetError> {
+    let path = dir.join(name);
+    match std::fs::read_to_string(&path) {
+        Ok(existing) if existing != text => {
+            Err(DatasetError::Mismatch { dir: dir.into(), what, detail: detail(&existing) })
+        }
+        Ok(_) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            shard::write_atomic(&path, text.as_bytes())
+        }
+        Err(e) => Err(DatasetError::Io { path, source: e }),
+    }
 }
 
 fn choose_test_meshes(config: &DatasetConfig, names: &[String]) -> Result<Vec<bool>, DatasetError> {

@@ -88,9 +88,8 @@ fn excluded(name: &str, exclude: &[String]) -> bool {
 /// Inside a `google_16k` folder only `textured.obj` is taken (a YCB archive also holds the
 /// same geometry as `.ply`/`.stl`), named after the object folder above it.
 pub fn scan_folder(dir: &Path) -> Result<Vec<MeshEntry>, MeshError> {
-    let io = |e: std::io::Error| MeshError::Io { path: dir.into(), source: e };
     if !dir.is_dir() {
-        return Err(io(std::io::Error::new(std::io::ErrorKind::NotFound, "not a folder")));
+        return Err(MeshError::MissingFolder { path: dir.into() });
     }
     let mut out = Vec::new();
     for entry in walkdir::WalkDir::new(dir).follow_links(true).sort_by_file_name() {
@@ -167,8 +166,13 @@ mod tests {
     }
 
     #[test]
-    fn duplicate_names_and_empty_folders_are_refused() {
+    fn duplicate_names_and_empty_or_missing_folders_are_refused() {
         let d = tempfile::tempdir().unwrap();
+        let e = scan_folder(&d.path().join("nope")).unwrap_err();
+        assert!(
+            matches!(e, MeshError::MissingFolder { .. }) && e.to_string().contains("make meshes"),
+            "{e}"
+        );
         assert!(matches!(scan_folder(d.path()), Err(MeshError::EmptyLibrary { .. })));
         let m = procedural::builtin("box_60x60x60").unwrap().to_obj();
         std::fs::write(d.path().join("a.obj"), &m).unwrap();

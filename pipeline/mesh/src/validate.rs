@@ -106,6 +106,17 @@ pub enum MeshError {
         /// The largest bounding-box extent, in the file's units times the scale.
         extent: f64,
     },
+    /// A mesh library folder does not exist.
+    #[error(
+        "mesh folder {} does not exist\n\
+         hint: `make meshes` downloads the YCB objects into meshes/ycb; `builtin` selects the \
+         procedural set that needs no download",
+        path.display()
+    )]
+    MissingFolder {
+        /// The folder.
+        path: PathBuf,
+    },
     /// A mesh library folder holds no mesh files.
     #[error("{}: no .obj, .stl or .ply files found", path.display())]
     EmptyLibrary {
