@@ -5,11 +5,15 @@
 #   make verify OUT=shards/default
 #   make stats  OUT=shards/default
 #   make meshes             download the paper-like YCB list into meshes/ycb, export the built-ins to meshes/procedural
-#   make test               formatting, lints and every test (sets up .venv with pyarrow first)
-#   make bench              metric and end-to-end dataset benchmarks
+#   make train              train the default preset on shards/default into runs/default
+#   make train PRESET=tiny DATA=shards/tiny OUT=runs/tiny
+#   make test               formatting, lints and every test (sets up .venv with torch and pyarrow first)
+#   make bench              metric, end-to-end dataset and model benchmarks
 #
 # Variables are optional: PRESET (paper | default | tiny), MESHES (builtin or a folder),
-# OUT (output folder, default shards/<preset>), ROWS (number of examples), THREADS.
+# OUT (output folder: shards/<preset> for datasets, runs/<preset> for training), ROWS
+# (number of examples), DATA (the dataset a model trains on, default shards/<preset>),
+# THREADS. LIBTORCH=/path/to/libtorch uses your own libtorch instead of the venv's torch.
 
 SHELL    := /bin/bash
 CARGO    ?= cargo
@@ -18,12 +22,23 @@ VENV     := .venv
 PY       := $(VENV)/bin/python
 SUCTION  := target/release/suction
 PRESET   ?= default
-OUT      ?= shards/$(PRESET)
+DATA     ?= shards/$(PRESET)
+DATA_OUT := $(or $(OUT),shards/$(PRESET))
+RUN_OUT  := $(or $(OUT),runs/$(PRESET))
+# Expanded by the shell when a recipe runs (after `venv` has made it).
+TORCH_LIB := $$(echo $(abspath $(VENV))/lib/python3*/site-packages/torch/lib)
 
-GEN_ARGS := --preset $(PRESET) --out $(OUT) \
+# libtorch for the `train` crate (tch): the venv's torch, or LIBTORCH if you set it.
+ifdef LIBTORCH
+  TORCH_ENV := LD_LIBRARY_PATH=$(LIBTORCH)/lib:$$LD_LIBRARY_PATH
+else
+  TORCH_ENV = LIBTORCH_USE_PYTORCH=1 PATH=$(abspath $(VENV)/bin):$$PATH LD_LIBRARY_PATH=$(TORCH_LIB):$$LD_LIBRARY_PATH
+endif
+
+GEN_ARGS := --preset $(PRESET) --out $(DATA_OUT) \
             $(if $(MESHES),--meshes $(MESHES)) $(if $(ROWS),--examples $(ROWS)) $(if $(THREADS),--threads $(THREADS))
 
-.PHONY: build dataset verify stats meshes venv test lint bench bench-metric bench-dataset clean
+.PHONY: build dataset verify stats meshes venv train test lint bench bench-metric bench-dataset bench-train clean
 
 build:
 	$(CARGO) build --release -p suction-cli
@@ -32,37 +47,48 @@ dataset: build
 	$(SUCTION) generate $(GEN_ARGS)
 
 verify: build
-	$(SUCTION) verify --out $(OUT)
+	$(SUCTION) verify --out $(DATA_OUT)
 
 stats: build
-	$(SUCTION) stats --out $(OUT)
+	$(SUCTION) stats --out $(DATA_OUT)
 
 meshes: build
 	$(SUCTION) meshes fetch-ycb --dest meshes/ycb
 	$(SUCTION) meshes export meshes/procedural
 
-# The project's Python: pyarrow (integration tests read the shards with it), numpy, pandas.
-$(PY):
-	$(PYTHON) -m venv $(VENV)
+# The project's Python: torch (libtorch for tch), pyarrow (integration tests read the shards
+# with it), numpy, pandas. About 5 GB, 1.5 minutes.
+$(VENV)/.installed: requirements.txt
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.txt
+	touch $@
 
-venv: $(PY)
+venv: $(VENV)/.installed
 
-lint:
+train: venv
+	$(TORCH_ENV) $(CARGO) build --release -p suction-train
+	$(TORCH_ENV) target/release/suction-train train --preset $(PRESET) --data $(DATA) --out $(RUN_OUT) \
+	  $(if $(RESUME),--resume) $(if $(DEVICE),--device $(DEVICE))
+
+lint: venv
 	$(CARGO) fmt --all --check
-	$(CARGO) clippy --workspace --all-targets -- -D warnings
+	$(TORCH_ENV) $(CARGO) clippy --workspace --all-targets -- -D warnings
 
 test: venv lint
-	SUCTION_PYTHON=$(abspath $(PY)) $(CARGO) nextest run --workspace --no-fail-fast
+	$(TORCH_ENV) SUCTION_PYTHON=$(abspath $(PY)) $(CARGO) nextest run --workspace --no-fail-fast
 
-bench: bench-metric bench-dataset
+bench: bench-metric bench-dataset bench-train
 
 bench-metric:
 	$(CARGO) bench -p suction-grasp --bench metric
 
 bench-dataset:
 	$(CARGO) bench -p suction-dataset --bench dataset
+
+bench-train: venv
+	$(TORCH_ENV) $(CARGO) build --release -p suction-train
+	$(TORCH_ENV) target/release/suction-train bench
 
 clean:
 	$(CARGO) clean

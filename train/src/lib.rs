@@ -1,0 +1,55 @@
+//! The grasp-quality CNN, trained with `tch` (libtorch) from the Parquet shards.
+//!
+//! The stage after the dataset (rows → shards → **training** → reports):
+//! - [`config`]: training configs and presets (`paper`, `default`, `tiny`).
+//! - [`model`]: the ResNet-style regressor, configurable in width, kernel and depth.
+//! - [`data`]: the shards as a shuffled, streamed training split and an in-memory test split.
+//! - [`adam`]: Adam with checkpointable state.
+//! - [`metrics`]: MSE, absolute and relative error, Spearman, top-10-of-2,000 precision.
+//! - [`run`]: the training job, checkpoints, resume and the model card.
+//! - [`infer`]: a saved model scoring patches.
+
+#![deny(missing_docs)]
+
+pub mod adam;
+pub mod config;
+pub mod data;
+pub mod infer;
+pub mod metrics;
+pub mod model;
+pub mod run;
+
+pub use config::{ModelConfig, TrainConfig};
+pub use infer::Scorer;
+pub use run::{EpochLog, ModelCard, TrainOptions, train};
+
+use std::path::{Path, PathBuf};
+
+/// What went wrong in training or inference.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// A file could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Bad or missing data.
+    #[error("{0}")]
+    Data(String),
+    /// Bad config.
+    #[error("{0}")]
+    Config(String),
+    /// libtorch failed.
+    #[error("libtorch: {0}")]
+    Torch(#[from] tch::TchError),
+}
+
+impl TrainError {
+    fn io(path: &Path, source: std::io::Error) -> Self {
+        Self::Io { path: path.into(), source }
+    }
+}

@@ -1,0 +1,92 @@
+//! The grasp-quality CNN: a light ResNet-style regressor (Section 3.3 of the paper).
+//!
+//! Layers, for width factor `c`, kernel `k` and `u` ResNet units (depth `3 + 2u`):
+//!
+//! 1. a 2D convolution `3 → 16c` (k × k, same padding) re-maps the x, y, z channels;
+//! 2. ResNet unit 1: two convolutions `16c → 16c → 32c`, with a 1 × 1 projection shortcut
+//!    because the width changes; units 2..u: two convolutions `32c → 32c → 32c`, identity
+//!    shortcuts;
+//! 3. two 1D convolutions over the 121 grid positions taken as a sequence (kernel 3, stride
+//!    2: 121 → 61 → 31 positions, `32c → 32c → 16c` channels) reduce the dimensions;
+//! 4. the mean over positions and a linear layer give the scalar.
+//!
+//! For u = 2 the widths are `c × [16, 16, 32, 32, 32, 32, 16]`, the paper's list; the paper
+//! leaves the 1D reduction and the head open, and these are our choices. ReLU everywhere,
+//! no batch normalisation (the model is shallow, and inference then has no train/eval state).
+
+use crate::config::ModelConfig;
+use tch::Tensor;
+use tch::nn::{self, Module};
+
+#[derive(Debug)]
+struct Unit {
+    a: nn::Conv2D,
+    b: nn::Conv2D,
+    shortcut: Option<nn::Conv2D>,
+}
+
+/// The network.
+#[derive(Debug)]
+pub struct GraspNet {
+    input: nn::Conv2D,
+    units: Vec<Unit>,
+    reduce: [nn::Conv1D; 2],
+    head: nn::Linear,
+}
+
+impl GraspNet {
+    /// Creates the layers under `root`.
+    pub fn new(root: &nn::Path, cfg: &ModelConfig) -> Self {
+        let c = cfg.width;
+        let same = nn::ConvConfig { padding: cfg.kernel / 2, ..Default::default() };
+        let conv = |name: String, i: i64, o: i64| nn::conv2d(root / name, i, o, cfg.kernel, same);
+        let input = conv("input".into(), 3, 16 * c);
+        let mut units = Vec::new();
+        for u in 0..cfg.units {
+            let (i, mid, o) =
+                if u == 0 { (16 * c, 16 * c, 32 * c) } else { (32 * c, 32 * c, 32 * c) };
+            let shortcut = (i != o)
+                .then(|| nn::conv2d(root / format!("unit{u}_proj"), i, o, 1, Default::default()));
+            units.push(Unit {
+                a: conv(format!("unit{u}_a"), i, mid),
+                b: conv(format!("unit{u}_b"), mid, o),
+                shortcut,
+            });
+        }
+        let red = nn::ConvConfig { stride: 2, padding: 1, ..Default::default() };
+        let reduce = [
+            nn::conv1d(root / "reduce0", 32 * c, 32 * c, 3, red),
+            nn::conv1d(root / "reduce1", 32 * c, 16 * c, 3, red),
+        ];
+        let head = nn::linear(root / "head", 16 * c, 1, Default::default());
+        Self { input, units, reduce, head }
+    }
+}
+
+impl Module for GraspNet {
+    /// `x`: `[batch, 3, 11, 11]` normalised patches; returns `[batch]`.
+    fn forward(&self, x: &Tensor) -> Tensor {
+        let mut h = self.input.forward(x).relu();
+        for u in &self.units {
+            let y = u.b.forward(&u.a.forward(&h).relu());
+            let skip = match &u.shortcut {
+                Some(p) => p.forward(&h),
+                None => h.shallow_clone(),
+            };
+            h = (y + skip).relu();
+        }
+        let (b, ch) = (h.size()[0], h.size()[1]);
+        let mut s = h.reshape([b, ch, -1]);
+        for r in &self.reduce {
+            s = r.forward(&s).relu();
+        }
+        self.head
+            .forward(&s.mean_dim(Some([2i64].as_slice()), false, tch::Kind::Float))
+            .squeeze_dim(1)
+    }
+}
+
+/// Number of trainable parameters.
+pub fn parameter_count(vs: &nn::VarStore) -> i64 {
+    vs.trainable_variables().iter().map(|t| t.numel() as i64).sum()
+}

@@ -1,0 +1,148 @@
+//! The model's shapes and sizes, one optimisation step, training on a tiny dataset, and
+//! resume after a stop.
+
+use std::path::Path;
+use std::sync::OnceLock;
+use suction_train::model::{GraspNet, parameter_count};
+use suction_train::{ModelConfig, TrainConfig, TrainOptions, train};
+use tch::nn::{Module, VarStore};
+use tch::{Device, Kind, Tensor};
+
+/// Parameters of the architecture, counted by hand from the layer list in `model.rs`.
+fn expected_parameters(c: i64, k: i64, u: i64) -> i64 {
+    let conv = |i: i64, o: i64, k: i64| i * o * k * k + o;
+    let mut n = conv(3, 16 * c, k)
+        + conv(16 * c, 16 * c, k)
+        + conv(16 * c, 32 * c, k)
+        + conv(16 * c, 32 * c, 1);
+    n += (u - 1) * 2 * conv(32 * c, 32 * c, k);
+    n += (32 * c * 32 * c * 3 + 32 * c) + (32 * c * 16 * c * 3 + 16 * c) + (16 * c + 1);
+    n
+}
+
+#[test]
+fn output_shape_and_parameter_counts() {
+    for (c, k, u) in [(1, 3, 2), (2, 5, 2), (4, 3, 2), (1, 7, 3), (2, 3, 5)] {
+        let vs = VarStore::new(Device::Cpu);
+        let net = GraspNet::new(&vs.root(), &ModelConfig { width: c, kernel: k, units: u });
+        let y = net.forward(&Tensor::randn([5, 3, 11, 11], (Kind::Float, Device::Cpu)));
+        assert_eq!(y.size(), [5], "c={c} k={k} u={u}");
+        assert_eq!(parameter_count(&vs), expected_parameters(c, k, u), "c={c} k={k} u={u}");
+    }
+    assert_eq!(expected_parameters(1, 3, 2), 31_121);
+}
+
+#[test]
+fn one_step_lowers_the_loss_on_a_fixed_batch() {
+    tch::manual_seed(1);
+    let vs = VarStore::new(Device::Cpu);
+    let net = GraspNet::new(&vs.root(), &ModelConfig { width: 1, kernel: 3, units: 2 });
+    let x = Tensor::randn([32, 3, 11, 11], (Kind::Float, Device::Cpu));
+    let y = Tensor::randn([32], (Kind::Float, Device::Cpu));
+    let mut params = vs.trainable_variables();
+    let mut adam = suction_train::adam::Adam::new(&params, [0.9, 0.999]);
+    let loss = |net: &GraspNet| net.forward(&x).mse_loss(&y, tch::Reduction::Mean);
+    let before = loss(&net);
+    before.backward();
+    adam.step(&mut params, 1e-3);
+    let after = tch::no_grad(|| loss(&net).double_value(&[]));
+    assert!(after < before.double_value(&[]), "{after} >= {}", before.double_value(&[]));
+}
+
+fn dataset() -> &'static Path {
+    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let d = tempfile::tempdir().unwrap();
+        let cfg = suction_dataset::DatasetConfig {
+            examples: 4_000,
+            ..suction_dataset::DatasetConfig::preset("tiny").unwrap()
+        };
+        let ds = suction_dataset::Dataset::create(d.path(), cfg, Path::new(".")).unwrap();
+        ds.generate(0..ds.shard_count(), &suction_dataset::Quiet).unwrap();
+        assert!(ds.finalize().unwrap().is_empty());
+        d
+    })
+    .path()
+}
+
+fn tiny() -> TrainConfig {
+    TrainConfig { threads: 1, ..TrainConfig::preset("tiny").unwrap() }
+}
+
+#[test]
+fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
+    let out = tempfile::tempdir().unwrap();
+    let card =
+        train(&tiny(), dataset(), out.path(), TrainOptions::default(), |_| {}).unwrap().unwrap();
+    let m = &card.metrics;
+    assert!(
+        m.mse < 0.8 * m.mse_of_mean,
+        "test MSE {} vs predicting the mean {}",
+        m.mse,
+        m.mse_of_mean
+    );
+    assert!(m.spearman > 0.2, "spearman {}", m.spearman);
+    for f in [
+        "model.safetensors",
+        "model.json",
+        "metrics.jsonl",
+        "metrics.csv",
+        "config.toml",
+        "checkpoint/state.json",
+    ] {
+        assert!(out.path().join(f).exists(), "{f}");
+    }
+    let lines = std::fs::read_to_string(out.path().join("metrics.jsonl")).unwrap();
+    assert_eq!(lines.lines().count(), tiny().epochs as usize);
+    // The saved model scores the same as the trained one.
+    let scorer = suction_train::Scorer::load(out.path(), Device::Cpu).unwrap();
+    let eval = suction_train::data::read_split(
+        &suction_train::data::ShardSet::open(dataset()).unwrap().files,
+        "test",
+        0,
+    )
+    .unwrap();
+    let pred = scorer.score(&eval.patches);
+    let again = suction_train::metrics::evaluate(&pred, &eval.quality, 1.0);
+    assert!((again.mse - m.mse).abs() < 1e-6 * m.mse.max(1.0));
+}
+
+#[test]
+fn resume_after_a_stop_gives_the_same_weights() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let cfg = TrainConfig { epochs: 3, ..tiny() };
+    train(&cfg, dataset(), a.path(), TrainOptions::default(), |_| {}).unwrap().unwrap();
+    let stopped = train(
+        &cfg,
+        dataset(),
+        b.path(),
+        TrainOptions { resume: false, stop_after_epoch: Some(1) },
+        |_| {},
+    )
+    .unwrap();
+    assert!(stopped.is_none());
+    let e = train(&cfg, dataset(), b.path(), TrainOptions::default(), |_| {}).unwrap_err();
+    assert!(e.to_string().contains("--resume"), "{e}");
+    train(&cfg, dataset(), b.path(), TrainOptions { resume: true, stop_after_epoch: None }, |_| {})
+        .unwrap()
+        .unwrap();
+    let wa = Tensor::read_safetensors(a.path().join("model.safetensors")).unwrap();
+    let wb = Tensor::read_safetensors(b.path().join("model.safetensors")).unwrap();
+    assert_eq!(wa.len(), wb.len());
+    for (name, t) in &wa {
+        let u = &wb.iter().find(|(n, _)| n == name).unwrap().1;
+        assert!(t.equal(u), "{name} differs after resume");
+    }
+    let log_a = std::fs::read_to_string(a.path().join("metrics.csv")).unwrap();
+    let log_b = std::fs::read_to_string(b.path().join("metrics.csv")).unwrap();
+    let strip = |s: &str| {
+        s.lines()
+            .map(|l| {
+                let mut f: Vec<_> = l.split(',').collect();
+                f.remove(4);
+                f.join(",")
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(strip(&log_a), strip(&log_b), "metrics (throughput aside) match");
+}
