@@ -136,7 +136,11 @@ fn run(cli: Cli) -> Result<()> {
                 out.display(),
                 suction_train::run::device(cfg.device)?
             );
-            let opts = suction_train::TrainOptions { resume, stop_after_epoch: stop_after };
+            let opts = suction_train::TrainOptions {
+                resume,
+                stop_after_epoch: stop_after,
+                progress: true,
+            };
             let card = train(&cfg, &data, &out, opts, |e| {
                 eprintln!(
                     "epoch {:>3}: lr {:.2e}, train loss {:.4}, {:.0} ex/s | test mse {:.3} (mean predictor {:.3}), abs {:.3} N, rel {:.3}, spearman {:.3}, top10 {:.2}",

@@ -121,6 +121,8 @@ pub struct TrainOptions {
     /// Stop (checkpointed, without the final model) after this epoch: a time-boxed run that a
     /// later `resume` continues, exactly as if it had never stopped.
     pub stop_after_epoch: Option<u32>,
+    /// Show a progress bar per epoch on standard error when it is a terminal.
+    pub progress: bool,
 }
 
 /// Trains `cfg` on the dataset in `data` into the run folder `out`. `log` receives one line
@@ -228,6 +230,7 @@ pub fn train(
         );
         let (mut loss_sum, mut batches, mut examples) = (0.0, 0u64, 0u64);
         let mut params: Vec<Tensor> = named_parameters(&vs).into_iter().map(|(_, t)| t).collect();
+        let bar = progress_bar(opts.progress, cfg.examples_per_epoch, epoch, cfg.epochs);
         for batch in rx {
             let batch = batch?;
             let b = batch.y.len() as i64;
@@ -242,7 +245,9 @@ pub fn train(
             loss_sum += loss.double_value(&[]);
             batches += 1;
             examples += b as u64;
+            bar.set_position(examples);
         }
+        bar.finish_and_clear();
         let secs = t0.elapsed().as_secs_f64();
         let pred = predict(&net, &norm, &eval.patches, device);
         let metrics = evaluate(&pred, &eval.quality, cfg.relative_error_floor);
@@ -307,6 +312,25 @@ pub fn train(
         &serde_json::to_vec_pretty(&card).expect("serializable"),
     )?;
     Ok(Some(card))
+}
+
+fn progress_bar(on: bool, len: u64, epoch: u32, epochs: u32) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if !on || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = if len > 0 {
+        indicatif::ProgressBar::new(len)
+    } else {
+        indicatif::ProgressBar::no_length()
+    };
+    let style = indicatif::ProgressStyle::with_template(
+        "epoch {msg} [{elapsed_precise}] {bar:40} {pos} examples ({per_sec}, ETA {eta})",
+    )
+    .expect("valid template");
+    bar.set_style(style);
+    bar.set_message(format!("{epoch}/{epochs}"));
+    bar
 }
 
 fn append_logs(out: &Path, e: &EpochLog) -> Result<(), TrainError> {

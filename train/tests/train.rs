@@ -116,14 +116,14 @@ fn resume_after_a_stop_gives_the_same_weights() {
         &cfg,
         dataset(),
         b.path(),
-        TrainOptions { resume: false, stop_after_epoch: Some(1) },
+        TrainOptions { stop_after_epoch: Some(1), ..Default::default() },
         |_| {},
     )
     .unwrap();
     assert!(stopped.is_none());
     let e = train(&cfg, dataset(), b.path(), TrainOptions::default(), |_| {}).unwrap_err();
     assert!(e.to_string().contains("--resume"), "{e}");
-    train(&cfg, dataset(), b.path(), TrainOptions { resume: true, stop_after_epoch: None }, |_| {})
+    train(&cfg, dataset(), b.path(), TrainOptions { resume: true, ..Default::default() }, |_| {})
         .unwrap()
         .unwrap();
     let wa = Tensor::read_safetensors(a.path().join("model.safetensors")).unwrap();
