@@ -280,6 +280,9 @@ pub fn stats(a: StatsArgs) -> Result<()> {
     for q in QUANTILES {
         write!(o, " q{:.0} |", q * 100.0)?;
     }
+    for q in QUANTILES {
+        write!(o, " sealed q{:.0} |", q * 100.0)?;
+    }
     for b in 0..BINS.len() - 1 {
         if b == BINS.len() - 2 {
             write!(o, " =35 |")?;
@@ -291,12 +294,12 @@ pub fn stats(a: StatsArgs) -> Result<()> {
     writeln!(
         o,
         "|---|---:|---:|{}{}",
-        "---:|".repeat(QUANTILES.len()),
+        "---:|".repeat(2 * QUANTILES.len()),
         "---:|".repeat(BINS.len() - 1)
     )?;
     for m in per.iter().chain(std::iter::once(&all)) {
         write!(o, "| {} | {} | {:.3} |", m.mesh, m.rows, m.sealed_share)?;
-        for q in &m.quality_quantiles {
+        for q in m.quality_quantiles.iter().chain(&m.sealed_quality_quantiles) {
             write!(o, " {q:.2} |")?;
         }
         for h in &m.histogram {

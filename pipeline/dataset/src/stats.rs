@@ -27,28 +27,36 @@ pub struct MeshStats {
     pub sealed_share: f64,
     /// Weighted quality quantiles at [`QUANTILES`] (N).
     pub quality_quantiles: Vec<f64>,
+    /// The same over the grasps that seal in at least one rotation (N).
+    pub sealed_quality_quantiles: Vec<f64>,
     /// Weighted share of grasps per [`BINS`] interval (the last bin is "unsealed": 35 N).
     pub histogram: Vec<f64>,
+}
+
+/// Weighted quantiles of `(value, weight)` pairs sorted by value (NaN when empty).
+fn quantiles<'a>(v: impl Iterator<Item = &'a (f32, f32, bool)> + Clone) -> Vec<f64> {
+    let total: f64 = v.clone().map(|x| x.1 as f64).sum();
+    QUANTILES
+        .iter()
+        .map(|q| {
+            let mut acc = 0.0;
+            for x in v.clone() {
+                acc += x.1 as f64;
+                if acc >= q * total {
+                    return x.0 as f64;
+                }
+            }
+            f64::NAN
+        })
+        .collect()
 }
 
 fn summarize(mesh: String, mut v: Vec<(f32, f32, bool)>) -> MeshStats {
     v.sort_by(|a, b| a.0.total_cmp(&b.0));
     let total: f64 = v.iter().map(|x| x.1 as f64).sum();
     let sealed: f64 = v.iter().filter(|x| x.2).map(|x| x.1 as f64).sum();
-    let mut quantiles = Vec::new();
-    for q in QUANTILES {
-        let target = q * total;
-        let mut acc = 0.0;
-        let mut value = f64::NAN;
-        for x in &v {
-            acc += x.1 as f64;
-            if acc >= target {
-                value = x.0 as f64;
-                break;
-            }
-        }
-        quantiles.push(value);
-    }
+    let quantiles_all = quantiles(v.iter());
+    let sealed_quantiles = quantiles(v.iter().filter(|x| x.2));
     let mut hist = vec![0.0; BINS.len() - 1];
     for x in &v {
         let q = x.0 as f64;
@@ -61,7 +69,8 @@ fn summarize(mesh: String, mut v: Vec<(f32, f32, bool)>) -> MeshStats {
         mesh,
         rows: v.len() as u64,
         sealed_share: sealed / total + 0.0,
-        quality_quantiles: quantiles,
+        quality_quantiles: quantiles_all,
+        sealed_quality_quantiles: sealed_quantiles,
         histogram: hist,
     }
 }
