@@ -7,12 +7,14 @@
 #   make meshes             download the paper-like YCB list into meshes/ycb, export the built-ins to meshes/procedural
 #   make train              train the default preset on shards/default into runs/default
 #   make train PRESET=tiny DATA=shards/tiny OUT=runs/tiny
+#   make sweep              architecture sweep + noise study on shards/default, report in reports/default (about 1 h)
+#   make sweep PRESET=tiny DATA=shards/tiny OUT=/tmp/sweep
 #   make test               formatting, lints and every test (sets up .venv with torch and pyarrow first)
 #   make bench              metric, end-to-end dataset and model benchmarks
 #
 # Variables are optional: PRESET (paper | default | tiny), MESHES (builtin or a folder),
 # OUT (output folder: shards/<preset> for datasets, runs/<preset> for training), ROWS
-# (number of examples), DATA (the dataset a model trains on, default shards/<preset>),
+# (number of examples), DATA (the dataset a model trains or a sweep runs on, default shards/<preset>),
 # THREADS. LIBTORCH=/path/to/libtorch uses your own libtorch instead of the venv's torch.
 
 SHELL    := /bin/bash
@@ -25,6 +27,8 @@ PRESET   ?= default
 DATA     ?= shards/$(PRESET)
 DATA_OUT := $(or $(OUT),shards/$(PRESET))
 RUN_OUT  := $(or $(OUT),runs/$(PRESET))
+SWEEP_OUT  := $(or $(OUT),reports/$(PRESET))
+
 # Expanded by the shell when a recipe runs (after `venv` has made it).
 TORCH_LIB := $$(echo $(abspath $(VENV))/lib/python3*/site-packages/torch/lib)
 
@@ -38,7 +42,7 @@ endif
 GEN_ARGS := --preset $(PRESET) --out $(DATA_OUT) \
             $(if $(MESHES),--meshes $(MESHES)) $(if $(ROWS),--examples $(ROWS)) $(if $(THREADS),--threads $(THREADS))
 
-.PHONY: build dataset verify stats meshes venv train test lint bench bench-metric bench-dataset bench-train clean
+.PHONY: build dataset verify stats meshes venv train sweep test lint bench bench-metric bench-dataset bench-train clean
 
 build:
 	$(CARGO) build --release -p suction-cli
@@ -70,6 +74,11 @@ train: venv
 	$(TORCH_ENV) $(CARGO) build --release -p suction-train
 	$(TORCH_ENV) target/release/suction-train train --preset $(PRESET) --data $(DATA) --out $(RUN_OUT) \
 	  $(if $(RESUME),--resume) $(if $(DEVICE),--device $(DEVICE))
+
+# Every member is trained, evaluated and skipped when done: run it again to resume.
+sweep: venv
+	$(TORCH_ENV) $(CARGO) build --release -p suction-eval
+	$(TORCH_ENV) target/release/suction-eval sweep --preset $(PRESET) --data $(DATA) --out $(SWEEP_OUT)
 
 lint: venv
 	$(CARGO) fmt --all --check

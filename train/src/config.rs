@@ -67,6 +67,17 @@ pub struct TrainConfig {
     pub device: DeviceChoice,
     /// CPU threads for libtorch (`0`: libtorch's default).
     pub threads: i32,
+    /// Empty (the default): regression on the quality. Otherwise a classifier into
+    /// `len + 1` ordered levels: level `ℓ(q)` = how many thresholds `q` reaches (`q >= t`), so
+    /// `[3, 10]` gives level 0 for `q < 3 N`, 1 for `3 <= q < 10`, 2 for `q >= 10` (lower is
+    /// better, as for the quality). Trained with cross-entropy; it predicts the arg-max level.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub class_thresholds: Vec<f32>,
+}
+
+/// The level of quality `q` for ascending `thresholds` (see [`TrainConfig::class_thresholds`]).
+pub fn level(q: f32, thresholds: &[f32]) -> usize {
+    thresholds.iter().filter(|&&t| q >= t).count()
 }
 
 /// Names of the presets.
@@ -92,6 +103,7 @@ impl TrainConfig {
             relative_error_floor: 1.0,
             device: DeviceChoice::Auto,
             threads: 0,
+            class_thresholds: Vec::new(),
         };
         match name {
             "paper" => Some(base),
@@ -135,7 +147,16 @@ impl TrainConfig {
         if !(self.lr > 0.0 && self.lr_gamma > 0.0) {
             return Err("lr and lr_gamma must be > 0".into());
         }
+        let t = &self.class_thresholds;
+        if t.iter().any(|v| !v.is_finite()) || t.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(format!("class_thresholds must be finite and increasing, got {t:?}"));
+        }
         Ok(())
+    }
+
+    /// Outputs of the network: 1 for regression, one logit per level for a classifier.
+    pub fn outputs(&self) -> i64 {
+        if self.class_thresholds.is_empty() { 1 } else { self.class_thresholds.len() as i64 + 1 }
     }
 
     /// The learning rate during epoch `epoch` (1-based).

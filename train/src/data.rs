@@ -203,10 +203,13 @@ pub struct Batch {
     pub y: Vec<f32>,
 }
 
-/// Starts the background reader of one epoch's training batches.
+/// Starts the background reader of one epoch's training batches. Targets are the normalised
+/// quality, or the level index (as `f32`) when `class_thresholds` is not empty.
+#[allow(clippy::too_many_arguments)]
 pub fn train_batches(
     files: Vec<PathBuf>,
     norm: Normalization,
+    class_thresholds: Vec<f32>,
     seed: u64,
     epoch: u32,
     batch_size: usize,
@@ -229,7 +232,11 @@ pub fn train_batches(
             let mut p = row.0;
             norm.patches(&mut p);
             out.x.extend_from_slice(&p);
-            out.y.push(norm.target(row.1));
+            out.y.push(if class_thresholds.is_empty() {
+                norm.target(row.1)
+            } else {
+                crate::config::level(row.1, &class_thresholds) as f32
+            });
             emitted += 1;
             if out.y.len() == batch_size {
                 let full = std::mem::replace(

@@ -26,14 +26,19 @@ impl Scorer {
         let card: ModelCard = serde_json::from_slice(&text)
             .map_err(|e| TrainError::Data(format!("{}: {e}", card_path.display())))?;
         let mut vs = VarStore::new(device);
-        let net = GraspNet::new(&vs.root(), &card.model);
+        let net = GraspNet::with_outputs(&vs.root(), &card.model, card.config.outputs());
         vs.load(run.join("model.safetensors")).map_err(TrainError::Torch)?;
         Ok(Self { _vs: vs, net, norm: card.normalization, device, card })
     }
 
     /// Scores flattened raw patches (`n × 363`, mm, the schema's layout): predicted quality
-    /// in N, lower is better.
+    /// in N, lower is better; for a classifier, the predicted level (0 best).
     pub fn score(&self, patches: &[f32]) -> Vec<f32> {
         predict(&self.net, &self.norm, patches, self.device)
+    }
+
+    /// Whether the model is a classifier into quality levels.
+    pub fn is_classifier(&self) -> bool {
+        self.net.outputs() > 1
     }
 }

@@ -19,6 +19,9 @@ pub struct Metrics {
     pub top10_precision: f64,
     /// MSE of always predicting the mean of the truth (the baseline to beat).
     pub mse_of_mean: f64,
+    /// For a classifier (predictions and truth are levels): the share predicted exactly.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accuracy: Option<f64>,
 }
 
 fn ranks(v: &[f32]) -> Vec<f64> {
@@ -102,6 +105,17 @@ pub fn evaluate(pred: &[f32], truth: &[f32], floor: f32) -> Metrics {
         spearman: spearman(pred, truth),
         top10_precision: top_k_precision(pred, truth, 10, 2000),
         mse_of_mean,
+        accuracy: None,
+    }
+}
+
+/// Metrics of a classifier: predicted and true levels (as `f32`); [`evaluate`]'s fields are
+/// then in levels, and `accuracy` is set.
+pub fn evaluate_levels(pred: &[f32], truth: &[f32]) -> Metrics {
+    let hits = pred.iter().zip(truth).filter(|(p, t)| p == t).count();
+    Metrics {
+        accuracy: Some(hits as f64 / truth.len().max(1) as f64),
+        ..evaluate(pred, truth, f32::INFINITY)
     }
 }
 

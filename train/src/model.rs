@@ -8,7 +8,8 @@
 //!    shortcuts;
 //! 3. two 1D convolutions over the 121 grid positions taken as a sequence (kernel 3, stride
 //!    2: 121 → 61 → 31 positions, `32c → 32c → 16c` channels) reduce the dimensions;
-//! 4. the mean over positions and a linear layer give the scalar.
+//! 4. the mean over positions and a linear layer give the scalar (or, for the classifier of
+//!    the evaluation, one logit per quality level).
 //!
 //! For u = 2 the widths are `c × [16, 16, 32, 32, 32, 32, 16]`, the paper's list; the paper
 //! leaves the 1D reduction and the head open, and these are our choices. ReLU everywhere,
@@ -32,11 +33,18 @@ pub struct GraspNet {
     units: Vec<Unit>,
     reduce: [nn::Conv1D; 2],
     head: nn::Linear,
+    outputs: i64,
 }
 
 impl GraspNet {
-    /// Creates the layers under `root`.
+    /// Creates the regressor's layers under `root`.
     pub fn new(root: &nn::Path, cfg: &ModelConfig) -> Self {
+        Self::with_outputs(root, cfg, 1)
+    }
+
+    /// Creates the layers with `outputs` values per example (`[batch]` when 1, else
+    /// `[batch, outputs]`).
+    pub fn with_outputs(root: &nn::Path, cfg: &ModelConfig, outputs: i64) -> Self {
         let c = cfg.width;
         let same = nn::ConvConfig { padding: cfg.kernel / 2, ..Default::default() };
         let conv = |name: String, i: i64, o: i64| nn::conv2d(root / name, i, o, cfg.kernel, same);
@@ -58,13 +66,13 @@ impl GraspNet {
             nn::conv1d(root / "reduce0", 32 * c, 32 * c, 3, red),
             nn::conv1d(root / "reduce1", 32 * c, 16 * c, 3, red),
         ];
-        let head = nn::linear(root / "head", 16 * c, 1, Default::default());
-        Self { input, units, reduce, head }
+        let head = nn::linear(root / "head", 16 * c, outputs, Default::default());
+        Self { input, units, reduce, head, outputs }
     }
 }
 
 impl Module for GraspNet {
-    /// `x`: `[batch, 3, 11, 11]` normalised patches; returns `[batch]`.
+    /// `x`: `[batch, 3, 11, 11]` normalised patches; returns `[batch]` (or `[batch, outputs]`).
     fn forward(&self, x: &Tensor) -> Tensor {
         let mut h = self.input.forward(x).relu();
         for u in &self.units {
@@ -80,9 +88,15 @@ impl Module for GraspNet {
         for r in &self.reduce {
             s = r.forward(&s).relu();
         }
-        self.head
-            .forward(&s.mean_dim(Some([2i64].as_slice()), false, tch::Kind::Float))
-            .squeeze_dim(1)
+        let y = self.head.forward(&s.mean_dim(Some([2i64].as_slice()), false, tch::Kind::Float));
+        if self.outputs == 1 { y.squeeze_dim(1) } else { y }
+    }
+}
+
+impl GraspNet {
+    /// Values per example: 1 for the regressor, the number of levels for a classifier.
+    pub fn outputs(&self) -> i64 {
+        self.outputs
     }
 }
 

@@ -8,9 +8,9 @@
 
 use crate::TrainError;
 use crate::adam::Adam;
-use crate::config::{DeviceChoice, ModelConfig, TrainConfig};
-use crate::data::{Normalization, ShardSet, read_split, train_batches};
-use crate::metrics::{Metrics, evaluate};
+use crate::config::{DeviceChoice, ModelConfig, TrainConfig, level};
+use crate::data::{Examples, Normalization, ShardSet, read_split, train_batches};
+use crate::metrics::{Metrics, evaluate, evaluate_levels};
 use crate::model::{GraspNet, parameter_count};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
@@ -88,7 +88,7 @@ fn named_parameters(vs: &VarStore) -> Vec<(String, Tensor)> {
     v
 }
 
-/// Predicts qualities (N) for flattened raw patches.
+/// Predicts qualities (N) for flattened raw patches; for a classifier, the arg-max level.
 pub fn predict(net: &GraspNet, norm: &Normalization, patches: &[f32], device: Device) -> Vec<f32> {
     let n = patches.len() / suction_schema::PATCH_LEN;
     let mut out = Vec::with_capacity(n);
@@ -98,13 +98,36 @@ pub fn predict(net: &GraspNet, norm: &Normalization, patches: &[f32], device: De
             norm.patches(&mut x);
             let b = (x.len() / suction_schema::PATCH_LEN) as i64;
             let t = Tensor::from_slice(&x).reshape([b, 3, 11, 11]).to_device(device);
-            let y =
-                Vec::<f32>::try_from(net.forward(&t).to_device(Device::Cpu).to_kind(Kind::Float))
+            let y = net.forward(&t);
+            if net.outputs() == 1 {
+                let y = Vec::<f32>::try_from(y.to_device(Device::Cpu).to_kind(Kind::Float))
                     .unwrap_or_default();
-            out.extend(y.into_iter().map(|v| norm.quality(v)));
+                out.extend(y.into_iter().map(|v| norm.quality(v)));
+            } else {
+                let y = y.argmax(1, false).to_device(Device::Cpu).to_kind(Kind::Float);
+                out.extend(Vec::<f32>::try_from(y).unwrap_or_default());
+            }
         }
     });
     out
+}
+
+/// Held-out metrics: against the quality, or against the level for a classifier.
+fn score(
+    net: &GraspNet,
+    norm: &Normalization,
+    eval: &Examples,
+    cfg: &TrainConfig,
+    device: Device,
+) -> Metrics {
+    let pred = predict(net, norm, &eval.patches, device);
+    if cfg.class_thresholds.is_empty() {
+        evaluate(&pred, &eval.quality, cfg.relative_error_floor)
+    } else {
+        let truth: Vec<f32> =
+            eval.quality.iter().map(|&q| level(q, &cfg.class_thresholds) as f32).collect();
+        evaluate_levels(&pred, &truth)
+    }
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
@@ -190,7 +213,7 @@ pub fn train(
         static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
         let _guard = INIT.lock().unwrap_or_else(|e| e.into_inner());
         tch::manual_seed(cfg.seed as i64);
-        GraspNet::new(&vs.root(), &cfg.model)
+        GraspNet::with_outputs(&vs.root(), &cfg.model, cfg.outputs())
     };
     let names: Vec<String> = named_parameters(&vs).into_iter().map(|(n, _)| n).collect();
     let mut adam = Adam::new(
@@ -215,6 +238,7 @@ pub fn train(
         start = s.epoch + 1;
     }
 
+    let classifier = !cfg.class_thresholds.is_empty();
     let mut last = None;
     for epoch in start..=cfg.epochs {
         let lr = cfg.lr_at(epoch);
@@ -222,6 +246,7 @@ pub fn train(
         let rx = train_batches(
             shards.files.clone(),
             norm,
+            cfg.class_thresholds.clone(),
             cfg.seed,
             epoch,
             cfg.batch_size,
@@ -239,7 +264,11 @@ pub fn train(
             for p in params.iter_mut() {
                 p.zero_grad();
             }
-            let loss = net.forward(&x).mse_loss(&y, tch::Reduction::Mean);
+            let loss = if classifier {
+                net.forward(&x).cross_entropy_for_logits(&y.to_kind(Kind::Int64))
+            } else {
+                net.forward(&x).mse_loss(&y, tch::Reduction::Mean)
+            };
             loss.backward();
             adam.step(&mut params, lr);
             loss_sum += loss.double_value(&[]);
@@ -249,8 +278,7 @@ pub fn train(
         }
         bar.finish_and_clear();
         let secs = t0.elapsed().as_secs_f64();
-        let pred = predict(&net, &norm, &eval.patches, device);
-        let metrics = evaluate(&pred, &eval.quality, cfg.relative_error_floor);
+        let metrics = score(&net, &norm, &eval, cfg, device);
         let entry = EpochLog {
             epoch,
             lr,
@@ -288,11 +316,7 @@ pub fn train(
     }
     let metrics = match last {
         Some(m) => m,
-        None => evaluate(
-            &predict(&net, &norm, &eval.patches, device),
-            &eval.quality,
-            cfg.relative_error_floor,
-        ),
+        None => score(&net, &norm, &eval, cfg, device),
     };
     vs.save(out.join("model.safetensors")).map_err(TrainError::Torch)?;
     let card = ModelCard {

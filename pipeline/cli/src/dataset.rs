@@ -362,19 +362,7 @@ pub fn slurm_cmd(a: SlurmArgs) -> Result<()> {
         );
         return Ok(());
     }
-    let sbatch = |args: &[&str]| -> Result<String> {
-        let o = std::process::Command::new("sbatch")
-            .args(args)
-            .output()
-            .context("running sbatch (is Slurm installed?)")?;
-        if !o.status.success() {
-            bail!("sbatch {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr).trim());
-        }
-        Ok(String::from_utf8_lossy(&o.stdout).trim().split(';').next().unwrap_or("").to_string())
-    };
-    let jid = sbatch(&["--parsable", &array.to_string_lossy()])?;
-    let fid =
-        sbatch(&["--parsable", &format!("--dependency=afterok:{jid}"), &fin.to_string_lossy()])?;
+    let (jid, fid) = slurm::submit_chain(&array, &fin).map_err(anyhow::Error::msg)?;
     writeln!(std::io::stdout(), "{jid} {fid}")?;
     eprintln!("submitted array job {jid} ({} tasks) and finalize job {fid}", job.tasks);
     Ok(())

@@ -1,0 +1,296 @@
+//! Sweep configs (TOML) and presets: which models are trained, with what shared budget, and
+//! how the noise study is run.
+
+use serde::{Deserialize, Serialize};
+use suction_train::{ModelConfig, TrainConfig};
+
+/// Fig. 9 of the paper: every width factor × every kernel size, at a fixed depth.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridConfig {
+    /// Width factors `c`.
+    pub widths: Vec<i64>,
+    /// Kernel sizes `k`.
+    pub kernels: Vec<i64>,
+    /// ResNet units `u`.
+    pub units: i64,
+}
+
+/// Table 1 of the paper: ResNet depth at a fixed width and kernel.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DepthConfig {
+    /// ResNet units `u`.
+    pub units: Vec<i64>,
+    /// Width factor `c`.
+    pub width: i64,
+    /// Kernel size `k`.
+    pub kernel: i64,
+}
+
+/// Held-out evaluation of every member.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Test rows every member is scored on (the first ones in shard order; `0`: all).
+    pub examples: u64,
+    /// Candidates scored at once for the timing (the paper's 2,000).
+    pub candidates: usize,
+    /// Timed repeats of that scoring (the median is reported).
+    pub timing_repeats: usize,
+}
+
+/// The noise-robustness study (Fig. 10, Table 5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseConfig {
+    /// Held-out grasps, picked evenly by rank over the sealed qualities (`q < F_N`).
+    pub examples: usize,
+    /// Noise levels σ (fraction of the cup radius), ascending; the first is the reference.
+    pub sigmas: Vec<f64>,
+    /// Degree of the polynomial fit of prediction against true quality.
+    pub degree: usize,
+    /// Seed of the new noise.
+    pub seed: u64,
+    /// Test rows scanned for candidates (`0`: the whole test split).
+    pub scan_limit: u64,
+    /// Ranking: the best `top_k` of groups of `group` grasps.
+    pub top_k: usize,
+    /// Group size for the top-k comparison.
+    pub group: usize,
+}
+
+/// The 3-level classifier of Table 5.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClassifierConfig {
+    /// Quality thresholds (N), ascending: see [`TrainConfig::class_thresholds`].
+    pub thresholds: Vec<f32>,
+    /// Its architecture (the regression reference's, for a fair comparison).
+    pub model: ModelConfig,
+}
+
+/// A sweep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepConfig {
+    /// Sweep name (default report folder `reports/<name>`).
+    pub name: String,
+    /// The budget every member shares; `model` and `class_thresholds` are set per member.
+    pub train: TrainConfig,
+    /// Fig. 9.
+    pub grid: GridConfig,
+    /// Table 1.
+    pub depth: DepthConfig,
+    /// The regressor the noise study uses (also trained if not in the grid or depth lists).
+    pub reference: ModelConfig,
+    /// Table 5's classifier.
+    pub classifier: ClassifierConfig,
+    /// Held-out evaluation.
+    pub eval: EvalConfig,
+    /// Noise study.
+    pub noise: NoiseConfig,
+}
+
+/// Names of the presets.
+pub const PRESETS: [&str; 3] = ["paper", "default", "tiny"];
+
+impl SweepConfig {
+    /// `paper`: the paper's 200-epoch budget for every member (a GPU or a cluster);
+    /// `default`: the same sweep on a budget that finishes in about an hour on 2 CPU cores;
+    /// `tiny`: two small regressors and a classifier, seconds, for tests.
+    pub fn preset(name: &str) -> Option<Self> {
+        let paper = Self {
+            name: name.into(),
+            train: TrainConfig { eval_examples: 20_000, ..TrainConfig::preset("paper")? },
+            grid: GridConfig { widths: vec![1, 2, 4, 8], kernels: vec![3, 5, 7], units: 2 },
+            depth: DepthConfig { units: vec![2, 3, 4, 5], width: 4, kernel: 3 },
+            reference: ModelConfig { width: 4, kernel: 3, units: 2 },
+            classifier: ClassifierConfig {
+                thresholds: vec![3.0, 10.0],
+                model: ModelConfig { width: 4, kernel: 3, units: 2 },
+            },
+            eval: EvalConfig { examples: 20_000, candidates: 2_000, timing_repeats: 10 },
+            noise: NoiseConfig {
+                examples: 6_000,
+                sigmas: vec![0.01, 0.03, 0.05, 0.07, 0.09],
+                degree: 5,
+                seed: 1,
+                scan_limit: 0,
+                top_k: 10,
+                group: 2_000,
+            },
+        };
+        match name {
+            "paper" => Some(paper),
+            "default" => Some(Self {
+                train: TrainConfig {
+                    name: "default".into(),
+                    epochs: 3,
+                    examples_per_epoch: 12_000,
+                    lr: 0.001,
+                    lr_milestones: vec![2],
+                    shuffle_buffer: 20_000,
+                    eval_examples: 2_000,
+                    ..TrainConfig::preset("default")?
+                },
+                eval: EvalConfig { examples: 10_000, ..paper.eval.clone() },
+                noise: NoiseConfig { scan_limit: 150_000, ..paper.noise.clone() },
+                ..paper
+            }),
+            "tiny" => Some(Self {
+                train: TrainConfig {
+                    epochs: 2,
+                    examples_per_epoch: 3_000,
+                    threads: 1,
+                    ..TrainConfig::preset("tiny")?
+                },
+                grid: GridConfig { widths: vec![1], kernels: vec![3], units: 2 },
+                depth: DepthConfig { units: vec![3], width: 1, kernel: 3 },
+                reference: ModelConfig { width: 1, kernel: 3, units: 2 },
+                classifier: ClassifierConfig {
+                    thresholds: vec![3.0, 10.0],
+                    model: ModelConfig { width: 1, kernel: 3, units: 2 },
+                },
+                eval: EvalConfig { examples: 0, candidates: 2_000, timing_repeats: 2 },
+                noise: NoiseConfig {
+                    examples: 150,
+                    sigmas: vec![0.01, 0.05, 0.09],
+                    scan_limit: 0,
+                    ..paper.noise.clone()
+                },
+                ..paper
+            }),
+            _ => None,
+        }
+    }
+
+    /// Checks the fields; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        self.train.validate().map_err(|e| format!("train: {e}"))?;
+        if self.grid.widths.is_empty() || self.grid.kernels.is_empty() {
+            return Err("grid.widths and grid.kernels must not be empty".into());
+        }
+        let thresholds = &self.classifier.thresholds;
+        if thresholds.is_empty() {
+            return Err("classifier.thresholds must not be empty".into());
+        }
+        for m in self.members() {
+            m.train.validate().map_err(|e| format!("member {}: {e}", m.id))?;
+        }
+        let n = &self.noise;
+        if n.sigmas.len() < 2 || n.sigmas.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(format!(
+                "noise.sigmas must be at least two increasing values, got {:?}",
+                n.sigmas
+            ));
+        }
+        if n.sigmas.iter().any(|&s| !(0.0..=1.0).contains(&s)) {
+            return Err("noise.sigmas are fractions of the cup radius, in [0, 1]".into());
+        }
+        if n.examples <= n.degree + 1 {
+            return Err(format!(
+                "noise.examples ({}) must exceed noise.degree + 1 ({})",
+                n.examples,
+                n.degree + 1
+            ));
+        }
+        if n.top_k == 0 || n.group < n.top_k {
+            return Err("noise.top_k must be >= 1 and at most noise.group".into());
+        }
+        if self.eval.candidates == 0 || self.eval.timing_repeats == 0 {
+            return Err("eval.candidates and eval.timing_repeats must be >= 1".into());
+        }
+        Ok(())
+    }
+
+    /// The members, in training order (cheapest-first within the grid), without duplicates:
+    /// the grid, the depth list, the reference regressor, the classifier.
+    pub fn members(&self) -> Vec<Member> {
+        let mut out: Vec<Member> = Vec::new();
+        let mut add = |model: ModelConfig, classifier: bool| {
+            let id = Member::id_of(&model, classifier);
+            if out.iter().any(|m| m.id == id) {
+                return;
+            }
+            let train = TrainConfig {
+                name: format!("{}-{id}", self.name),
+                model,
+                class_thresholds: if classifier {
+                    self.classifier.thresholds.clone()
+                } else {
+                    Vec::new()
+                },
+                ..self.train.clone()
+            };
+            out.push(Member { id, model, classifier, train });
+        };
+        for &width in &self.grid.widths {
+            for &kernel in &self.grid.kernels {
+                add(ModelConfig { width, kernel, units: self.grid.units }, false);
+            }
+        }
+        for &units in &self.depth.units {
+            add(ModelConfig { width: self.depth.width, kernel: self.depth.kernel, units }, false);
+        }
+        add(self.reference, false);
+        add(self.classifier.model, true);
+        out
+    }
+}
+
+/// One model of the sweep: an independent training job.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Member {
+    /// Folder name under `members/`: `c4-k3-u2`, or `classifier-c4-k3-u2`.
+    pub id: String,
+    /// Architecture.
+    pub model: ModelConfig,
+    /// Whether it is the quality-level classifier.
+    pub classifier: bool,
+    /// Its full training config.
+    pub train: TrainConfig,
+}
+
+impl Member {
+    /// The folder name of a member.
+    pub fn id_of(m: &ModelConfig, classifier: bool) -> String {
+        let base = format!("c{}-k{}-u{}", m.width, m.kernel, m.units);
+        if classifier { format!("classifier-{base}") } else { base }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid_and_cover_the_papers_sweep() {
+        for p in PRESETS {
+            let cfg = SweepConfig::preset(p).unwrap();
+            cfg.validate().unwrap_or_else(|e| panic!("{p}: {e}"));
+            let text = toml::to_string(&cfg).unwrap();
+            assert_eq!(toml::from_str::<SweepConfig>(&text).unwrap(), cfg, "{p} round trip");
+        }
+        let paper = SweepConfig::preset("paper").unwrap();
+        let ids: Vec<String> = paper.members().into_iter().map(|m| m.id).collect();
+        // 12 grid members, u = 3, 4, 5 at c = 4, k = 3 (u = 2 is in the grid), the classifier.
+        assert_eq!(ids.len(), 12 + 3 + 1, "{ids:?}");
+        assert!(ids.contains(&"c8-k7-u2".to_string()) && ids.contains(&"c4-k3-u5".to_string()));
+        assert_eq!(ids.last().unwrap(), "classifier-c4-k3-u2");
+        assert_eq!(SweepConfig::preset("tiny").unwrap().members().len(), 3);
+    }
+
+    #[test]
+    fn bad_configs_name_the_field() {
+        let mut cfg = SweepConfig::preset("tiny").unwrap();
+        cfg.noise.sigmas = vec![0.05, 0.01];
+        assert!(cfg.validate().unwrap_err().contains("noise.sigmas"));
+        let mut cfg = SweepConfig::preset("tiny").unwrap();
+        cfg.grid.kernels = vec![4];
+        assert!(cfg.validate().unwrap_err().contains("model.kernel"));
+        let mut cfg = SweepConfig::preset("tiny").unwrap();
+        cfg.classifier.thresholds = vec![10.0, 3.0];
+        assert!(cfg.validate().unwrap_err().contains("class_thresholds"));
+    }
+}

@@ -1,0 +1,612 @@
+//! Gathers a finished sweep into its report: the architecture tables (Fig. 9, Table 1), the
+//! noise study (Fig. 10, Table 5), CSVs, PNG plots and `index.md`.
+//!
+//! Every number in the report is computed here from the members' `eval.json` and from the
+//! noise study run on the spot (it takes seconds to minutes: scoring a few thousand patches
+//! per σ with two models), so the report is always consistent with what is on disk.
+
+use crate::config::Member;
+use crate::noise::NoiseSet;
+use crate::plot::{BarPanel, NoisePanel, grouped_bars, noise_figure};
+use crate::stats::{PolyFit, kendall_tau_b, mean_bias, top_k_overlap};
+use crate::sweep::{MemberResult, Sweep};
+use crate::{EvalError, write_atomic};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use suction_train::Scorer;
+use suction_train::config::level;
+use suction_train::data::ShardSet;
+use suction_train::metrics::spearman;
+
+/// The noise study's results at one σ.
+#[derive(Debug, Clone, Serialize)]
+pub struct SigmaResult {
+    /// Noise level (fraction of the cup radius).
+    pub sigma: f64,
+    /// Regression: Spearman of prediction against true quality.
+    pub spearman: f64,
+    /// Regression: mean of prediction − truth (N).
+    pub mean_bias: f64,
+    /// Regression: mean absolute error (N).
+    pub abs_error: f64,
+    /// Regression: the polynomial fit's coefficients (scaled variable, see `PolyFit`).
+    pub fit_coefficients: Vec<f64>,
+    /// Regression: whether the fit increases over the whole range of true quality.
+    pub fit_increasing: bool,
+    /// Regression: the fit's smallest slope over the range (N per N).
+    pub fit_min_slope: f64,
+    /// Regression: Kendall τ-b of the prediction against its own prediction at the reference σ.
+    pub kendall_vs_reference: f64,
+    /// Regression: share of the reference top-k (per group) still in the top-k.
+    pub top_k_kept: f64,
+    /// Regression predictions put into the classifier's levels: changes −(L−1)…(L−1)
+    /// against the reference σ.
+    pub regression_level_changes: Vec<u64>,
+    /// Classifier: level changes −(L−1)…(L−1) against its prediction at the reference σ.
+    pub class_level_changes: Vec<u64>,
+    /// Classifier: share of grasps whose level changed.
+    pub class_changed: f64,
+    /// Classifier: share predicted at the true level.
+    pub class_accuracy: f64,
+    /// Classifier: Kendall τ-b of levels against its levels at the reference σ.
+    pub class_kendall_vs_reference: f64,
+}
+
+/// The whole noise study.
+#[derive(Debug, Clone, Serialize)]
+pub struct NoiseStudy {
+    /// Grasps scored.
+    pub grasps: usize,
+    /// Sealed test rows they were picked from.
+    pub candidates: usize,
+    /// Their true-quality range (N).
+    pub quality_range: [f32; 2],
+    /// The regression member.
+    pub regressor: String,
+    /// The classifier member.
+    pub classifier: String,
+    /// Its thresholds (N).
+    pub thresholds: Vec<f32>,
+    /// Per σ, ascending; the first is the reference.
+    pub sigmas: Vec<SigmaResult>,
+    /// Share of grasps whose true level is each level.
+    pub true_level_shares: Vec<f64>,
+    /// The top-k of the ranking comparison.
+    pub top_k: usize,
+}
+
+fn find<'a>(members: &'a [Member], id: &str) -> &'a Member {
+    members.iter().find(|m| m.id == id).expect("member of the config")
+}
+
+fn changes(reference: &[usize], other: &[usize], levels: usize) -> Vec<u64> {
+    let mut h = vec![0u64; 2 * levels - 1];
+    for (r, o) in reference.iter().zip(other) {
+        h[(*o as i64 - *r as i64 + levels as i64 - 1) as usize] += 1;
+    }
+    h
+}
+
+/// Runs the noise study of `sweep` (its reference regressor and classifier must be trained)
+/// and writes `noise/predictions.csv`.
+pub fn noise_study(sweep: &Sweep) -> Result<NoiseStudy, EvalError> {
+    let cfg = &sweep.config;
+    let members = sweep.members();
+    let reg_id = Member::id_of(&cfg.reference, false);
+    let cls_id = Member::id_of(&cfg.classifier.model, true);
+    let (reg, cls) = (find(&members, &reg_id), find(&members, &cls_id));
+    let device = suction_train::run::device(cfg.train.device)?;
+    if cfg.train.threads > 0 {
+        tch::set_num_threads(cfg.train.threads);
+    }
+    let reg_scorer = Scorer::load(&sweep.member_dir(reg), device)?;
+    let cls_scorer = Scorer::load(&sweep.member_dir(cls), device)?;
+
+    let ds_cfg_path = sweep.data.path.join("config.toml");
+    let text = std::fs::read_to_string(&ds_cfg_path).map_err(|e| EvalError::io(&ds_cfg_path, e))?;
+    let ds_cfg: suction_dataset::DatasetConfig = toml::from_str(&text)
+        .map_err(|e| EvalError::Data(format!("{}: {e}", ds_cfg_path.display())))?;
+    let f_n = ds_cfg.metric.normal_force() as f32;
+    let shards = ShardSet::open(&sweep.data.path)?;
+    let set = NoiseSet::build(&shards.files, f_n, &cfg.noise)?;
+    let truth = set.truth();
+    let n = truth.len();
+    let thresholds = &cfg.classifier.thresholds;
+    let levels = thresholds.len() + 1;
+    let to_levels = |v: &[f32]| -> Vec<usize> { v.iter().map(|&q| level(q, thresholds)).collect() };
+    let true_levels = to_levels(&truth);
+
+    let reg_pred: Vec<Vec<f32>> = set.patches.iter().map(|p| reg_scorer.score(p)).collect();
+    let cls_pred: Vec<Vec<usize>> = set
+        .patches
+        .iter()
+        .map(|p| cls_scorer.score(p).into_iter().map(|l| l as usize).collect())
+        .collect();
+
+    // Top-k groups: the grasps shuffled (they are sorted by quality) and cut into groups.
+    let mut order: Vec<usize> = (0..n).collect();
+    order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(cfg.noise.seed));
+    let groups: Vec<Vec<usize>> = if n < cfg.noise.group {
+        vec![order]
+    } else {
+        order.chunks_exact(cfg.noise.group).map(|c| c.to_vec()).collect()
+    };
+
+    let x: Vec<f64> = truth.iter().map(|&t| t as f64).collect();
+    let reg_ref_levels = to_levels(&reg_pred[0]);
+    let mut sigmas = Vec::new();
+    for (i, &sigma) in set.sigmas.iter().enumerate() {
+        let p = &reg_pred[i];
+        let y: Vec<f64> = p.iter().map(|&v| v as f64).collect();
+        let fit = PolyFit::fit(&x, &y, cfg.noise.degree);
+        let cls_f: Vec<f32> = cls_pred[i].iter().map(|&l| l as f32).collect();
+        let cls_ref_f: Vec<f32> = cls_pred[0].iter().map(|&l| l as f32).collect();
+        let class_changes = changes(&cls_pred[0], &cls_pred[i], levels);
+        let unchanged = class_changes[levels - 1];
+        sigmas.push(SigmaResult {
+            sigma,
+            spearman: spearman(p, &truth),
+            mean_bias: mean_bias(p, &truth),
+            abs_error: p.iter().zip(&truth).map(|(a, b)| (a - b).abs() as f64).sum::<f64>()
+                / n as f64,
+            fit_coefficients: fit.as_ref().map(|f| f.coefficients.clone()).unwrap_or_default(),
+            fit_increasing: fit.as_ref().is_some_and(PolyFit::is_increasing),
+            fit_min_slope: fit.as_ref().map_or(f64::NAN, |f| f.min_slope(10_001)),
+            kendall_vs_reference: kendall_tau_b(&reg_pred[0], p),
+            top_k_kept: top_k_overlap(&reg_pred[0], p, cfg.noise.top_k, &groups),
+            regression_level_changes: changes(&reg_ref_levels, &to_levels(p), levels),
+            class_changed: 1.0 - unchanged as f64 / n as f64,
+            class_level_changes: class_changes,
+            class_accuracy: cls_pred[i].iter().zip(&true_levels).filter(|(a, b)| a == b).count()
+                as f64
+                / n as f64,
+            class_kendall_vs_reference: kendall_tau_b(&cls_ref_f, &cls_f),
+        });
+    }
+
+    // Every prediction, for anyone who wants to redo the analysis.
+    let dir = sweep.dir.join("noise");
+    std::fs::create_dir_all(&dir).map_err(|e| EvalError::io(&dir, e))?;
+    let mut csv = String::from("example_id,quality,true_level,sigma,regression,classifier_level\n");
+    for (i, &sigma) in set.sigmas.iter().enumerate() {
+        for (j, g) in set.grasps.iter().enumerate() {
+            let _ = writeln!(
+                csv,
+                "{},{},{},{},{},{}",
+                g.example_id, g.quality, true_levels[j], sigma, reg_pred[i][j], cls_pred[i][j]
+            );
+        }
+    }
+    write_atomic(&dir.join("predictions.csv"), csv.as_bytes())?;
+
+    let panels: Vec<NoisePanel> = set
+        .sigmas
+        .iter()
+        .zip(&sigmas)
+        .enumerate()
+        .map(|(i, (s, r))| NoisePanel {
+            title: format!(
+                "σ = {:.0} %: Spearman {:.3}, fit {}",
+                s * 100.0,
+                r.spearman,
+                if r.fit_increasing { "increasing" } else { "not monotonic" }
+            ),
+            predicted: reg_pred[i].clone(),
+            fit: PolyFit::fit(
+                &x,
+                &reg_pred[i].iter().map(|&v| v as f64).collect::<Vec<_>>(),
+                cfg.noise.degree,
+            ),
+        })
+        .collect();
+    noise_figure(&sweep.dir.join("fig10_noise.png"), &truth, &panels)?;
+
+    Ok(NoiseStudy {
+        grasps: n,
+        candidates: set.candidates,
+        quality_range: [truth[0], truth[n - 1]],
+        regressor: reg_id,
+        classifier: cls_id,
+        thresholds: thresholds.clone(),
+        true_level_shares: (0..levels)
+            .map(|l| true_levels.iter().filter(|&&t| t == l).count() as f64 / n as f64)
+            .collect(),
+        sigmas,
+        top_k: cfg.noise.top_k,
+    })
+}
+
+fn md_row(cells: &[String]) -> String {
+    format!("| {} |\n", cells.join(" | "))
+}
+
+fn architecture_table(rows: &[&MemberResult]) -> String {
+    let mut s = md_row(
+        &[
+            "c",
+            "k",
+            "u",
+            "parameters",
+            "abs error (N)",
+            "rel error",
+            "RMSE (N)",
+            "Spearman",
+            "top-10 of 2,000",
+            "score 2,000 (ms)",
+            "train (s)",
+        ]
+        .map(String::from),
+    );
+    s += "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+    for r in rows {
+        s += &md_row(&[
+            r.width.to_string(),
+            r.kernel.to_string(),
+            r.units.to_string(),
+            r.parameters.to_string(),
+            format!("{:.3}", r.metrics.abs_error),
+            format!("{:.3}", r.metrics.rel_error),
+            format!("{:.3}", r.rmse),
+            format!("{:.3}", r.metrics.spearman),
+            format!("{:.2}", r.metrics.top10_precision),
+            format!("{:.1}", r.score_ms),
+            format!("{:.0}", r.train_seconds),
+        ]);
+    }
+    s
+}
+
+fn changes_header(levels: usize) -> Vec<String> {
+    (0..2 * levels - 1).map(|i| format!("{:+}", i as i64 - (levels as i64 - 1))).collect()
+}
+
+/// Writes the report of a sweep whose members are all done: `index.md`, CSVs and PNGs in the
+/// sweep folder. Returns the path of `index.md`.
+pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
+    let (results, missing) = sweep.results();
+    if !missing.is_empty() {
+        return Err(EvalError::Data(format!(
+            "{}: members not finished: {}\nhint: run `suction-eval sweep --out {}` to train them",
+            sweep.dir.display(),
+            missing.join(", "),
+            sweep.dir.display()
+        )));
+    }
+    let cfg = &sweep.config;
+    let dir = &sweep.dir;
+
+    // Architecture results as CSV.
+    let mut csv = String::from(
+        "id,width,kernel,units,classifier,parameters,mse,abs_error,rel_error,rmse,spearman,top10_precision,accuracy,score_ms,candidates,train_seconds,train_examples,eval_rows\n",
+    );
+    for r in &results {
+        let m = &r.metrics;
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{},{}",
+            r.id,
+            r.width,
+            r.kernel,
+            r.units,
+            r.classifier,
+            r.parameters,
+            m.mse,
+            m.abs_error,
+            m.rel_error,
+            r.rmse,
+            m.spearman,
+            m.top10_precision,
+            m.accuracy.map(|a| a.to_string()).unwrap_or_default(),
+            r.score_ms,
+            r.candidates,
+            r.train_seconds,
+            r.train_examples,
+            r.eval_rows
+        );
+    }
+    write_atomic(&dir.join("members.csv"), csv.as_bytes())?;
+
+    let get = |c: i64, k: i64, u: i64| {
+        results.iter().find(|r| !r.classifier && (r.width, r.kernel, r.units) == (c, k, u))
+    };
+    let g = &cfg.grid;
+    let grid_rows: Vec<&MemberResult> = g
+        .widths
+        .iter()
+        .flat_map(|&c| g.kernels.iter().filter_map(move |&k| get(c, k, g.units)))
+        .collect();
+    let d = &cfg.depth;
+    let depth_rows: Vec<&MemberResult> =
+        d.units.iter().filter_map(|&u| get(d.width, d.kernel, u)).collect();
+
+    let groups: Vec<String> = g.widths.iter().map(|c| format!("c = {c}")).collect();
+    let by_kernel = |f: &dyn Fn(&MemberResult) -> f64| -> Vec<(String, Vec<Option<f64>>)> {
+        g.kernels
+            .iter()
+            .map(|&k| {
+                (format!("k = {k}"), g.widths.iter().map(|&c| get(c, k, g.units).map(f)).collect())
+            })
+            .collect()
+    };
+    grouped_bars(
+        &dir.join("fig9_width_kernel.png"),
+        &[
+            BarPanel {
+                title: format!("Relative error by width and kernel (u = {})", g.units),
+                y_label: "relative error",
+                groups: groups.clone(),
+                series: by_kernel(&|r| r.metrics.rel_error),
+            },
+            BarPanel {
+                title: "Time to score 2,000 candidates".into(),
+                y_label: "ms",
+                groups,
+                series: by_kernel(&|r| r.score_ms),
+            },
+        ],
+    )?;
+    let ugroups: Vec<String> = d.units.iter().map(|u| format!("u = {u}")).collect();
+    let by_units = |f: &dyn Fn(&MemberResult) -> f64| {
+        vec![(String::new(), d.units.iter().map(|&u| get(d.width, d.kernel, u).map(f)).collect())]
+    };
+    grouped_bars(
+        &dir.join("table1_depth.png"),
+        &[
+            BarPanel {
+                title: format!("Relative error by depth (c = {}, k = {})", d.width, d.kernel),
+                y_label: "relative error",
+                groups: ugroups.clone(),
+                series: by_units(&|r| r.metrics.rel_error),
+            },
+            BarPanel {
+                title: "Time to score 2,000 candidates".into(),
+                y_label: "ms",
+                groups: ugroups,
+                series: by_units(&|r| r.score_ms),
+            },
+        ],
+    )?;
+
+    let study = noise_study(sweep)?;
+    write_atomic(
+        &dir.join("noise.json"),
+        &serde_json::to_vec_pretty(&study).expect("serializable"),
+    )?;
+    let levels = study.thresholds.len() + 1;
+    let mut ncsv = String::from(
+        "sigma,spearman,mean_bias,abs_error,fit_increasing,fit_min_slope,kendall_vs_reference,top_k_kept,class_changed,class_accuracy,class_kendall_vs_reference",
+    );
+    for h in changes_header(levels) {
+        let _ = write!(ncsv, ",class_change_{h},regression_change_{h}");
+    }
+    ncsv.push('\n');
+    for s in &study.sigmas {
+        let _ = write!(
+            ncsv,
+            "{},{},{},{},{},{},{},{},{},{},{}",
+            s.sigma,
+            s.spearman,
+            s.mean_bias,
+            s.abs_error,
+            s.fit_increasing,
+            s.fit_min_slope,
+            s.kendall_vs_reference,
+            s.top_k_kept,
+            s.class_changed,
+            s.class_accuracy,
+            s.class_kendall_vs_reference
+        );
+        for (a, b) in s.class_level_changes.iter().zip(&s.regression_level_changes) {
+            let _ = write!(ncsv, ",{a},{b}");
+        }
+        ncsv.push('\n');
+    }
+    write_atomic(&dir.join("noise.csv"), ncsv.as_bytes())?;
+
+    let md = index_md(sweep, &results, &grid_rows, &depth_rows, &study);
+    let path = dir.join("index.md");
+    write_atomic(&path, md.as_bytes())?;
+    Ok(path)
+}
+
+fn pct(v: f64) -> String {
+    format!("{:.1} %", v * 100.0)
+}
+
+fn index_md(
+    sweep: &Sweep,
+    results: &[MemberResult],
+    grid_rows: &[&MemberResult],
+    depth_rows: &[&MemberResult],
+    study: &NoiseStudy,
+) -> String {
+    let cfg = &sweep.config;
+    let t = &cfg.train;
+    let mut s = String::new();
+    let _ = writeln!(s, "# Sweep report: {}\n", cfg.name);
+    let _ = writeln!(
+        s,
+        "Written by `suction-eval report` ({} {}). Dataset `{}` (manifest SHA-256 `{}`). \
+         Every member was trained with the same data and budget: {} epochs × {} examples, \
+         batch {}, Adam lr {} (×{} after epochs {:?}), seed {}; each is scored on the same {} \
+         held-out rows. Timings: {}.\n",
+        env!("CARGO_PKG_NAME"),
+        env!("CARGO_PKG_VERSION"),
+        sweep.data.path.display(),
+        sweep.data.manifest_sha256,
+        t.epochs,
+        if t.examples_per_epoch == 0 {
+            "all".to_string()
+        } else {
+            t.examples_per_epoch.to_string()
+        },
+        t.batch_size,
+        t.lr,
+        t.lr_gamma,
+        t.lr_milestones,
+        t.seed,
+        results.first().map_or(0, |r| r.eval_rows),
+        results.first().map_or(String::new(), |r| r.timed_on.clone()),
+    );
+    let _ = writeln!(
+        s,
+        "Errors are in N, relative error is Eq. 6 over true quality ≥ {} N, top-10 is the share \
+         of the 10 truly best of each 2,000 that the model also ranks in its best 10 (lower \
+         quality is better). Files: [members.csv](members.csv), [noise.csv](noise.csv), \
+         [noise.json](noise.json), [noise/predictions.csv](noise/predictions.csv).\n",
+        t.relative_error_floor
+    );
+
+    let _ = writeln!(s, "## Width × kernel (Fig. 9)\n");
+    s += &architecture_table(grid_rows);
+    s += "\n![Fig. 9](fig9_width_kernel.png)\n\n";
+    if let Some(best) =
+        grid_rows.iter().min_by(|a, b| a.metrics.rel_error.total_cmp(&b.metrics.rel_error))
+    {
+        let _ = writeln!(
+            s,
+            "Lowest relative error in the grid: c = {}, k = {} ({:.3}, {} parameters, {:.1} ms for 2,000).\n",
+            best.width, best.kernel, best.metrics.rel_error, best.parameters, best.score_ms
+        );
+    }
+
+    let _ = writeln!(s, "## Depth (Table 1)\n");
+    s += &architecture_table(depth_rows);
+    s += "\n![Table 1](table1_depth.png)\n\n";
+
+    let levels = study.thresholds.len() + 1;
+    let _ = writeln!(s, "## Noise robustness (Fig. 10)\n");
+    let _ = writeln!(
+        s,
+        "{} held-out grasps picked evenly by rank from {} sealed test rows (true quality {:.2}–{:.2} N), \
+         each re-rendered at every σ from its noise-free patch with one new noise draw per grasp \
+         (the same draw scaled by σ). Model: `{}`. A degree-{} polynomial is fitted to prediction \
+         against true quality; *increasing* means its slope is positive over the whole range.\n",
+        study.grasps,
+        study.candidates,
+        study.quality_range[0],
+        study.quality_range[1],
+        study.regressor,
+        cfg.noise.degree
+    );
+    s += &md_row(
+        &["σ", "Spearman", "mean bias (N)", "abs error (N)", "fit increasing", "min slope"]
+            .map(String::from),
+    );
+    s += "|---:|---:|---:|---:|:---:|---:|\n";
+    for r in &study.sigmas {
+        s += &md_row(&[
+            format!("{:.0} %", r.sigma * 100.0),
+            format!("{:.3}", r.spearman),
+            format!("{:+.3}", r.mean_bias),
+            format!("{:.3}", r.abs_error),
+            if r.fit_increasing { "yes" } else { "no" }.into(),
+            format!("{:.3}", r.fit_min_slope),
+        ]);
+    }
+    s += "\n![Fig. 10](fig10_noise.png)\n\n";
+
+    let _ = writeln!(s, "## Regression against classification under noise (Table 5)\n");
+    let bounds: Vec<String> = study.thresholds.iter().map(|t| format!("{t} N")).collect();
+    let _ = writeln!(
+        s,
+        "The classifier `{}` (same architecture, data and budget, cross-entropy) predicts {} levels \
+         of quality split at {} (level 0 best; unsealed grasps, q = F_N, are always the last level). \
+         Of these grasps {} are truly at each level. Level changes count, per σ, how many grasps \
+         moved by −{}…+{} levels against the same model's prediction at σ = {:.0} %. The \
+         regression model's predictions, cut at the same thresholds, are counted the same way; \
+         its ranking is compared with its own σ = {:.0} % ranking by Kendall τ-b and by how many \
+         of the top {} in each group of {} stay in the top {}.\n",
+        study.classifier,
+        levels,
+        bounds.join(" and "),
+        study.true_level_shares.iter().map(|v| pct(*v)).collect::<Vec<_>>().join(" / "),
+        levels - 1,
+        levels - 1,
+        study.sigmas[0].sigma * 100.0,
+        study.sigmas[0].sigma * 100.0,
+        cfg.noise.top_k,
+        cfg.noise.group.min(study.grasps),
+        cfg.noise.top_k
+    );
+    let mut header = vec!["σ".to_string(), "model".to_string()];
+    header.extend(changes_header(levels));
+    header.extend(["changed", "level accuracy", "τ-b vs ref", "top-k kept"].map(String::from));
+    s += &md_row(&header);
+    s += &format!("|---:|:---|{}---:|---:|---:|---:|\n", "---:|".repeat(2 * levels - 1));
+    for r in &study.sigmas {
+        let n = study.grasps as f64;
+        let changed = |h: &[u64]| 1.0 - h[levels - 1] as f64 / n;
+        let mut row = vec![format!("{:.0} %", r.sigma * 100.0), "classifier".into()];
+        row.extend(r.class_level_changes.iter().map(|c| c.to_string()));
+        row.extend([
+            pct(r.class_changed),
+            pct(r.class_accuracy),
+            format!("{:.3}", r.class_kendall_vs_reference),
+            "–".into(),
+        ]);
+        s += &md_row(&row);
+        let mut row = vec![String::new(), "regression".into()];
+        row.extend(r.regression_level_changes.iter().map(|c| c.to_string()));
+        row.extend([
+            pct(changed(&r.regression_level_changes)),
+            "–".into(),
+            format!("{:.3}", r.kendall_vs_reference),
+            pct(r.top_k_kept),
+        ]);
+        s += &md_row(&row);
+    }
+    s += "\n";
+    s += &conclusion(study);
+
+    let _ = writeln!(s, "\n## Configs\n");
+    let _ = writeln!(
+        s,
+        "The sweep config (`sweep.toml`); each member's exact training config is `members/<id>/config.toml`.\n"
+    );
+    let _ = writeln!(s, "```toml\n{}```", toml::to_string(cfg).expect("serializable"));
+    s
+}
+
+/// What the noise study shows, stated from its numbers (whichever way they fall).
+fn conclusion(study: &NoiseStudy) -> String {
+    let last = study.sigmas.last().expect("two or more σ");
+    let first = &study.sigmas[0];
+    let mono: Vec<String> = study
+        .sigmas
+        .iter()
+        .filter(|r| r.fit_increasing)
+        .map(|r| format!("{:.0} %", r.sigma * 100.0))
+        .collect();
+    let levels = study.thresholds.len() + 1;
+    let reg_changed = 1.0 - last.regression_level_changes[levels - 1] as f64 / study.grasps as f64;
+    let mut s = format!(
+        "**What this data shows.** The regression fit is increasing at {} of {} noise levels{}. \
+         From σ = {:.0} % to {:.0} % the regression model's Spearman against the truth goes \
+         {:.3} → {:.3}, its ranking keeps Kendall τ-b {:.3} against its own least-noisy \
+         ranking and {} of its top {} per group; the classifier changes the level of {} of the \
+         grasps (τ-b {:.3}), the regression model cut at the same thresholds {}. ",
+        mono.len(),
+        study.sigmas.len(),
+        if mono.is_empty() { String::new() } else { format!(" (σ = {})", mono.join(", ")) },
+        first.sigma * 100.0,
+        last.sigma * 100.0,
+        first.spearman,
+        last.spearman,
+        last.kendall_vs_reference,
+        pct(last.top_k_kept),
+        study.top_k,
+        pct(last.class_changed),
+        last.class_kendall_vs_reference,
+        pct(reg_changed),
+    );
+    s += if last.class_changed > reg_changed {
+        "Here the classifier's output changes more than the regression model's under the same noise, as the paper claims.\n"
+    } else {
+        "Here the classifier's output does not change more than the regression model's under the same noise: this data does not support the paper's claim.\n"
+    };
+    s
+}

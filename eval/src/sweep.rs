@@ -1,0 +1,365 @@
+//! A sweep folder and its members: each member is trained with `suction_train::train` into
+//! `members/<id>/`, then scored on the sweep's common held-out rows and timed, which writes
+//! `members/<id>/eval.json`.
+//!
+//! A member is an independent job that is safe to run again: with `eval.json` present it is
+//! skipped, with a finished model only the evaluation runs, with a checkpoint training resumes
+//! from it (bit for bit, see `suction_train::run`). So an interrupted sweep, local or a
+//! requeued Slurm task, continues where it stopped and never retrains a finished member.
+
+use crate::config::{Member, SweepConfig};
+use crate::{EvalError, write_atomic};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use suction_train::data::{ShardSet, read_split};
+use suction_train::metrics::{Metrics, evaluate, evaluate_levels};
+use suction_train::{Scorer, TrainOptions, train};
+
+/// The sweep config file in a sweep folder.
+pub const CONFIG_FILE: &str = "sweep.toml";
+/// The dataset record in a sweep folder.
+pub const DATA_FILE: &str = "dataset.json";
+
+/// Which dataset a sweep uses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetRef {
+    /// The dataset folder, absolute.
+    pub path: PathBuf,
+    /// SHA-256 of its `manifest.json`.
+    pub manifest_sha256: String,
+}
+
+/// An open sweep folder.
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    /// The folder.
+    pub dir: PathBuf,
+    /// Its config.
+    pub config: SweepConfig,
+    /// Its dataset.
+    pub data: DatasetRef,
+}
+
+/// How far a member has got.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MemberState {
+    /// Nothing on disk.
+    NotStarted,
+    /// Checkpointed after this many epochs.
+    Training(u32),
+    /// Trained, not yet evaluated.
+    Trained,
+    /// `eval.json` written.
+    Done,
+}
+
+/// A member's results (its `eval.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MemberResult {
+    /// Member id.
+    pub id: String,
+    /// Width factor.
+    pub width: i64,
+    /// Kernel size.
+    pub kernel: i64,
+    /// ResNet units.
+    pub units: i64,
+    /// Whether it is the level classifier.
+    pub classifier: bool,
+    /// Trainable parameters.
+    pub parameters: i64,
+    /// Metrics on the sweep's held-out rows (in levels for the classifier).
+    pub metrics: Metrics,
+    /// Root mean squared error (N; levels for the classifier).
+    pub rmse: f64,
+    /// Held-out rows scored.
+    pub eval_rows: usize,
+    /// Median time to score `candidates` patches in one batch (ms).
+    pub score_ms: f64,
+    /// Candidates per timed batch.
+    pub candidates: usize,
+    /// Where it was timed: libtorch device and CPU threads.
+    pub timed_on: String,
+    /// Training time summed over epochs (s), from the run's log.
+    pub train_seconds: f64,
+    /// Training examples seen.
+    pub train_examples: u64,
+}
+
+fn sha256_file(path: &Path) -> Result<String, EvalError> {
+    use sha2::Digest;
+    let bytes = std::fs::read(path).map_err(|e| {
+        EvalError::Data(format!(
+            "{}: {e}\nhint: generate and finalize the dataset first (`make dataset`)",
+            path.display()
+        ))
+    })?;
+    Ok(sha2::Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
+}
+
+impl Sweep {
+    /// Creates the sweep folder `dir` for `config` over the dataset folder `data`, or opens it
+    /// when it already holds exactly this sweep. Another config or another dataset there is
+    /// refused, so results of different sweeps never mix.
+    pub fn create(dir: &Path, config: SweepConfig, data: &Path) -> Result<Self, EvalError> {
+        config.validate().map_err(|e| EvalError::Config(format!("sweep config: {e}")))?;
+        let abs = std::fs::canonicalize(data).map_err(|e| {
+            EvalError::Data(format!(
+                "{}: {e}\nhint: pass the dataset folder with DATA=… (made by `make dataset`)",
+                data.display()
+            ))
+        })?;
+        let data_ref =
+            DatasetRef { manifest_sha256: sha256_file(&abs.join("manifest.json"))?, path: abs };
+        std::fs::create_dir_all(dir).map_err(|e| EvalError::io(dir, e))?;
+        let text = toml::to_string(&config).expect("serializable");
+        let cfg_path = dir.join(CONFIG_FILE);
+        match std::fs::read_to_string(&cfg_path) {
+            Ok(old) if old != text => {
+                return Err(EvalError::Config(format!(
+                    "{} holds a sweep with another config ({})\nhint: choose another OUT folder, or run `suction-eval sweep --out {}` with no preset to continue that one",
+                    dir.display(),
+                    cfg_path.display(),
+                    dir.display()
+                )));
+            }
+            Ok(_) => {}
+            Err(_) => write_atomic(&cfg_path, text.as_bytes())?,
+        }
+        let data_path = dir.join(DATA_FILE);
+        match std::fs::read(&data_path) {
+            Ok(old) => {
+                let old: DatasetRef = serde_json::from_slice(&old)
+                    .map_err(|e| EvalError::Data(format!("{}: {e}", data_path.display())))?;
+                if old != data_ref {
+                    return Err(EvalError::Config(format!(
+                        "{} is a sweep over {} (manifest {}), not {} (manifest {})\nhint: choose another OUT folder",
+                        dir.display(),
+                        old.path.display(),
+                        &old.manifest_sha256[..12.min(old.manifest_sha256.len())],
+                        data_ref.path.display(),
+                        &data_ref.manifest_sha256[..12]
+                    )));
+                }
+            }
+            Err(_) => write_atomic(
+                &data_path,
+                &serde_json::to_vec_pretty(&data_ref).expect("serializable"),
+            )?,
+        }
+        Ok(Self { dir: dir.into(), config, data: data_ref })
+    }
+
+    /// Opens an existing sweep folder; fails if its dataset changed since.
+    pub fn open(dir: &Path) -> Result<Self, EvalError> {
+        let cfg_path = dir.join(CONFIG_FILE);
+        let text = std::fs::read_to_string(&cfg_path).map_err(|e| {
+            EvalError::Config(format!(
+                "{}: {e}\nhint: start the sweep with `suction-eval sweep --preset … --data … --out {}`",
+                cfg_path.display(),
+                dir.display()
+            ))
+        })?;
+        let config: SweepConfig = toml::from_str(&text)
+            .map_err(|e| EvalError::Config(format!("{}: {e}", cfg_path.display())))?;
+        let data_path = dir.join(DATA_FILE);
+        let bytes = std::fs::read(&data_path).map_err(|e| EvalError::io(&data_path, e))?;
+        let data: DatasetRef = serde_json::from_slice(&bytes)
+            .map_err(|e| EvalError::Data(format!("{}: {e}", data_path.display())))?;
+        let now = sha256_file(&data.path.join("manifest.json"))?;
+        if now != data.manifest_sha256 {
+            return Err(EvalError::Data(format!(
+                "{}: the dataset changed since the sweep started (manifest {} → {})\nhint: start a new sweep in another folder",
+                data.path.display(),
+                &data.manifest_sha256[..12],
+                &now[..12]
+            )));
+        }
+        Ok(Self { dir: dir.into(), config, data })
+    }
+
+    /// The members, in order.
+    pub fn members(&self) -> Vec<Member> {
+        self.config.members()
+    }
+
+    /// A member's run folder.
+    pub fn member_dir(&self, m: &Member) -> PathBuf {
+        self.dir.join("members").join(&m.id)
+    }
+
+    /// How far member `m` has got.
+    pub fn state(&self, m: &Member) -> MemberState {
+        let d = self.member_dir(m);
+        if d.join("eval.json").exists() {
+            MemberState::Done
+        } else if d.join("model.json").exists() {
+            MemberState::Trained
+        } else if let Ok(text) = std::fs::read_to_string(d.join("checkpoint/state.json")) {
+            let epoch = serde_json::from_str::<serde_json::Value>(&text)
+                .ok()
+                .and_then(|v| v["epoch"].as_u64())
+                .unwrap_or(0);
+            MemberState::Training(epoch as u32)
+        } else {
+            MemberState::NotStarted
+        }
+    }
+
+    /// Trains (or resumes) and evaluates member `index`; skips one already done. With
+    /// `stop_after_epoch` it stops checkpointed after that epoch and returns `None`.
+    pub fn run_member(
+        &self,
+        index: usize,
+        stop_after_epoch: Option<u32>,
+        progress: bool,
+        mut log: impl FnMut(&str),
+    ) -> Result<Option<MemberResult>, EvalError> {
+        let members = self.members();
+        let m = members.get(index).ok_or_else(|| {
+            EvalError::Config(format!(
+                "member index {index} out of range: the sweep has {} members (0..{})",
+                members.len(),
+                members.len()
+            ))
+        })?;
+        let dir = self.member_dir(m);
+        let eval_path = dir.join("eval.json");
+        if let Ok(bytes) = std::fs::read(&eval_path) {
+            if let Ok(r) = serde_json::from_slice::<MemberResult>(&bytes) {
+                log(&format!("{}: done, skipped", m.id));
+                return Ok(Some(r));
+            }
+            log(&format!("{}: {} unreadable, evaluating again", m.id, eval_path.display()));
+        }
+        if !dir.join("model.json").exists() {
+            let resume = dir.join("checkpoint/state.json").exists();
+            log(&format!(
+                "{}: {} ({} epochs × {} examples)",
+                m.id,
+                if resume { "resuming" } else { "training" },
+                m.train.epochs,
+                m.train.examples_per_epoch
+            ));
+            let opts = TrainOptions { resume, stop_after_epoch, progress };
+            let id = m.id.clone();
+            let card = train(&m.train, &self.data.path, &dir, opts, |e| {
+                log(&format!(
+                    "{id}: epoch {}/{}: train loss {:.4}, {:.0} ex/s, held-out mse {:.3}",
+                    e.epoch, m.train.epochs, e.train_loss, e.examples_per_s, e.metrics.mse
+                ))
+            })?;
+            if card.is_none() {
+                return Ok(None);
+            }
+        }
+        let result = self.evaluate_member(m, &dir)?;
+        write_atomic(&eval_path, &serde_json::to_vec_pretty(&result).expect("serializable"))?;
+        let r = &result.metrics;
+        let summary = match r.accuracy {
+            Some(acc) => format!("level accuracy {acc:.3}, spearman {:.3}", r.spearman),
+            None => format!(
+                "abs error {:.3} N, rel {:.3}, spearman {:.3}",
+                r.abs_error, r.rel_error, r.spearman
+            ),
+        };
+        log(&format!(
+            "{}: held-out {summary}; {} scored in {:.1} ms",
+            m.id, result.candidates, result.score_ms
+        ));
+        Ok(Some(result))
+    }
+
+    /// Scores member `m` on the common held-out rows and times it.
+    fn evaluate_member(&self, m: &Member, dir: &Path) -> Result<MemberResult, EvalError> {
+        let device = suction_train::run::device(m.train.device)?;
+        if m.train.threads > 0 {
+            tch::set_num_threads(m.train.threads);
+        }
+        let scorer = Scorer::load(dir, device)?;
+        let shards = ShardSet::open(&self.data.path)?;
+        let held = read_split(&shards.files, "test", self.config.eval.examples)?;
+        if held.is_empty() {
+            return Err(EvalError::Data(format!(
+                "{}: no test rows to evaluate on",
+                self.data.path.display()
+            )));
+        }
+        let pred = scorer.score(&held.patches);
+        let metrics = if m.classifier {
+            let t = &m.train.class_thresholds;
+            let truth: Vec<f32> =
+                held.quality.iter().map(|&q| suction_train::config::level(q, t) as f32).collect();
+            evaluate_levels(&pred, &truth)
+        } else {
+            evaluate(&pred, &held.quality, m.train.relative_error_floor)
+        };
+        // The timing batch: the first `candidates` held-out patches (repeated if fewer).
+        let n = self.config.eval.candidates;
+        let per = suction_schema::PATCH_LEN;
+        let batch: Vec<f32> = (0..n)
+            .flat_map(|i| {
+                let j = i % held.len();
+                held.patches[j * per..(j + 1) * per].iter().copied()
+            })
+            .collect();
+        let _ = scorer.score(&batch); // warm-up
+        let mut times: Vec<f64> = (0..self.config.eval.timing_repeats)
+            .map(|_| {
+                let t = Instant::now();
+                let _ = scorer.score(&batch);
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        let (train_seconds, train_examples) = train_time(&dir.join("metrics.jsonl"));
+        Ok(MemberResult {
+            id: m.id.clone(),
+            width: m.model.width,
+            kernel: m.model.kernel,
+            units: m.model.units,
+            classifier: m.classifier,
+            parameters: scorer.card.parameters,
+            rmse: metrics.mse.sqrt(),
+            metrics,
+            eval_rows: held.len(),
+            score_ms: times[times.len() / 2],
+            candidates: n,
+            timed_on: format!("{device:?}, {} CPU threads", tch::get_num_threads()),
+            train_seconds,
+            train_examples,
+        })
+    }
+
+    /// Results of every member that is done, and the ids of those that are not.
+    pub fn results(&self) -> (Vec<MemberResult>, Vec<String>) {
+        let (mut done, mut missing) = (Vec::new(), Vec::new());
+        for m in self.members() {
+            let p = self.member_dir(&m).join("eval.json");
+            match std::fs::read(&p).ok().and_then(|b| serde_json::from_slice(&b).ok()) {
+                Some(r) => done.push(r),
+                None => missing.push(m.id),
+            }
+        }
+        (done, missing)
+    }
+}
+
+/// Training seconds and examples summed over a run's `metrics.jsonl`.
+fn train_time(path: &Path) -> (f64, u64) {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let mut secs = 0.0;
+    let mut n = 0;
+    for line in text.lines() {
+        if let Ok(v) = serde_json::from_str::<serde_json::Value>(line) {
+            let ex = v["examples"].as_u64().unwrap_or(0);
+            let rate = v["examples_per_s"].as_f64().unwrap_or(0.0);
+            if rate > 0.0 {
+                secs += ex as f64 / rate;
+            }
+            n += ex;
+        }
+    }
+    (secs, n)
+}
