@@ -13,7 +13,8 @@
 #   make bench              metric, end-to-end dataset and model benchmarks
 #
 # Variables are optional: PRESET (paper | default | tiny), MESHES (builtin or a folder),
-# OUT (output folder: shards/<preset> for datasets, runs/<preset> for training), ROWS
+# OUT (output folder: shards/<preset> for datasets, runs/<preset> for training,
+# reports/<preset> for sweeps), ROWS
 # (number of examples), DATA (the dataset a model trains or a sweep runs on, default shards/<preset>),
 # THREADS. LIBTORCH=/path/to/libtorch uses your own libtorch instead of the venv's torch.
 

@@ -178,7 +178,7 @@ fn run(cli: Cli) -> Result<()> {
             match sweep.run_member(index, stop_after, false, log)? {
                 Some(_) => Ok(()),
                 None => {
-                    log(&format!("stopped; run the same command again to continue"));
+                    log("stopped; run the same command again to continue");
                     Ok(())
                 }
             }

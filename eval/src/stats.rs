@@ -22,7 +22,7 @@ impl PolyFit {
         let n = x.len().min(y.len());
         let x_min = x.iter().copied().fold(f64::INFINITY, f64::min);
         let x_max = x.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        if n < degree + 1 || !(x_max > x_min) {
+        if n < degree + 1 || x_max.partial_cmp(&x_min) != Some(std::cmp::Ordering::Greater) {
             return None;
         }
         let scale = |v: f64| (2.0 * v - x_min - x_max) / (x_max - x_min);

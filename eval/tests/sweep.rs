@@ -40,9 +40,9 @@ fn a_tiny_sweep_trains_evaluates_and_reports() {
     let e = report::write_report(&sweep).unwrap_err().to_string();
     assert!(e.contains("c1-k3-u2") && e.contains("classifier-c1-k3-u2"), "{e}");
 
-    for i in 0..members.len() {
+    for (i, m) in members.iter().enumerate() {
         let r = sweep.run_member(i, None, false, |_| {}).unwrap().unwrap();
-        assert_eq!(sweep.state(&members[i]), MemberState::Done);
+        assert_eq!(sweep.state(m), MemberState::Done);
         assert!(r.score_ms > 0.0 && r.parameters > 0 && r.eval_rows > 100);
         if r.classifier {
             let acc = r.metrics.accuracy.unwrap();

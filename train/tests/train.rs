@@ -146,3 +146,37 @@ fn resume_after_a_stop_gives_the_same_weights() {
     };
     assert_eq!(strip(&log_a), strip(&log_b), "metrics (throughput aside) match");
 }
+
+#[test]
+fn a_classifier_beats_always_guessing_the_commonest_level() {
+    let out = tempfile::tempdir().unwrap();
+    let cfg = TrainConfig { class_thresholds: vec![3.0, 10.0], ..tiny() };
+    assert_eq!(cfg.outputs(), 3);
+    let card =
+        train(&cfg, dataset(), out.path(), TrainOptions::default(), |_| {}).unwrap().unwrap();
+    let eval = suction_train::data::read_split(
+        &suction_train::data::ShardSet::open(dataset()).unwrap().files,
+        "test",
+        0,
+    )
+    .unwrap();
+    let levels: Vec<usize> = eval
+        .quality
+        .iter()
+        .map(|&q| suction_train::config::level(q, &cfg.class_thresholds))
+        .collect();
+    let commonest = (0..3)
+        .map(|l| levels.iter().filter(|&&v| v == l).count() as f64 / levels.len() as f64)
+        .fold(0.0, f64::max);
+    let acc = card.metrics.accuracy.expect("a classifier reports accuracy");
+    assert!(acc > commonest + 0.05, "accuracy {acc} vs commonest level {commonest}");
+    // The saved classifier predicts levels, and the same ones.
+    let scorer = suction_train::Scorer::load(out.path(), Device::Cpu).unwrap();
+    assert!(scorer.is_classifier());
+    let pred = scorer.score(&eval.patches);
+    assert!(pred.iter().all(|&p| p == 0.0 || p == 1.0 || p == 2.0));
+    let hits = pred.iter().zip(&levels).filter(|(p, l)| **p as usize == **l).count();
+    assert!((hits as f64 / levels.len() as f64 - acc).abs() < 1e-9);
+    // Regression configs keep their TOML unchanged (no empty thresholds written).
+    assert!(!toml::to_string(&tiny()).unwrap().contains("class_thresholds"));
+}
