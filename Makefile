@@ -43,10 +43,13 @@ endif
 GEN_ARGS := --preset $(PRESET) --out $(DATA_OUT) \
             $(if $(MESHES),--meshes $(MESHES)) $(if $(ROWS),--examples $(ROWS)) $(if $(THREADS),--threads $(THREADS))
 
-.PHONY: build dataset verify stats meshes venv train sweep test lint bench bench-metric bench-dataset bench-train clean
+.PHONY: build build-eval dataset verify stats meshes venv train sweep test lint bench bench-metric bench-dataset bench-train clean
 
 build:
 	$(CARGO) build --release -p suction-cli
+
+build-eval: venv
+	$(TORCH_ENV) $(CARGO) build --release -p suction-eval
 
 dataset: build
 	$(SUCTION) generate $(GEN_ARGS)
@@ -77,8 +80,7 @@ train: venv
 	  $(if $(RESUME),--resume) $(if $(DEVICE),--device $(DEVICE))
 
 # Every member is trained, evaluated and skipped when done: run it again to resume.
-sweep: venv
-	$(TORCH_ENV) $(CARGO) build --release -p suction-eval
+sweep: build-eval
 	$(TORCH_ENV) target/release/suction-eval sweep --preset $(PRESET) --data $(DATA) --out $(SWEEP_OUT)
 
 lint: venv

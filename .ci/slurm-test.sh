@@ -2,12 +2,18 @@
 # Generates a small dataset through a real Slurm (a single-node controller and daemon on
 # 127.0.0.1, as in ../shared/docs/slurm-local.md): a 3-task job array plus the dependent
 # finalize job, one task requeued mid-way, then checks the shards are byte-identical to a
-# local run. Needs root (it installs Debian's Slurm if missing). Usage: .ci/slurm-test.sh
+# local run; then a tiny evaluation sweep over that dataset as a job array (one task per
+# member) with the dependent report job. Needs root (it installs Debian's Slurm if missing). Usage: .ci/slurm-test.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
 suction="$root/target/release/suction"
 [ -x "$suction" ] || cargo build --release -p suction-cli
+eval_bin="$root/target/release/suction-eval"
+[ -x "$eval_bin" ] || make build-eval
+# suction-eval links the venv's libtorch; sbatch passes this environment to the jobs.
+LD_LIBRARY_PATH="$(echo "$root"/.venv/lib/python3*/site-packages/torch/lib):${LD_LIBRARY_PATH:-}"
+export LD_LIBRARY_PATH
 
 if ! command -v slurmctld >/dev/null || ! command -v munged >/dev/null; then
   apt-get update -qq
@@ -100,4 +106,17 @@ for f in "$local_out"/part-*.parquet; do
 done
 cmp "$local_out/manifest.json" "$out/manifest.json"
 echo "slurm: $(ls "$out"/part-*.parquet | wc -l) shards byte-identical to the local run"
+
+sweep="$work/sweep"
+read -r sj rj < <("$eval_bin" slurm --preset tiny --data "$out" --out "$sweep" --parallel 2 --cpus-per-task 1 --time 00:20:00 --submit)
+echo "sweep array job $sj, report job $rj"
+for _ in $(seq 1200); do
+  [ -z "$(squeue -h -j "$sj,$rj" 2>/dev/null)" ] && break
+  sleep 0.5
+done
+[ -f "$sweep/index.md" ] || { echo "no sweep report"; cat "$sweep"/slurm/*.log; exit 1; }
+"$eval_bin" status --out "$sweep"
+[ "$("$eval_bin" status --out "$sweep" | grep -c ' done$')" = 3 ] || { echo "members not done"; exit 1; }
+grep -q "What this data shows" "$sweep/index.md"
+echo "slurm: sweep of 3 members and its report written by the job array"
 rm -rf "$work"
