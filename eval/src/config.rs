@@ -152,11 +152,12 @@ impl SweepConfig {
                     thresholds: vec![3.0, 10.0],
                     model: ModelConfig { width: 1, kernel: 3, units: 2 },
                 },
-                eval: EvalConfig { examples: 0, candidates: 2_000, timing_repeats: 2 },
+                // Limits that a test dataset never reaches, so a big dataset stays quick.
+                eval: EvalConfig { examples: 5_000, candidates: 2_000, timing_repeats: 2 },
                 noise: NoiseConfig {
                     examples: 150,
                     sigmas: vec![0.01, 0.05, 0.09],
-                    scan_limit: 0,
+                    scan_limit: 20_000,
                     ..paper.noise.clone()
                 },
                 ..paper
