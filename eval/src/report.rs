@@ -76,6 +76,8 @@ pub struct NoiseStudy {
     pub true_level_shares: Vec<f64>,
     /// The top-k of the ranking comparison.
     pub top_k: usize,
+    /// Share of grasps the classifier puts at each level at the reference σ.
+    pub classifier_level_shares: Vec<f64>,
 }
 
 fn find<'a>(members: &'a [Member], id: &str) -> &'a Member {
@@ -216,6 +218,9 @@ pub fn noise_study(sweep: &Sweep) -> Result<NoiseStudy, EvalError> {
             .collect(),
         sigmas,
         top_k: cfg.noise.top_k,
+        classifier_level_shares: (0..levels)
+            .map(|l| cls_pred[0].iter().filter(|&&p| p == l).count() as f64 / n as f64)
+            .collect(),
     })
 }
 
@@ -608,5 +613,19 @@ fn conclusion(study: &NoiseStudy) -> String {
     } else {
         "Here the classifier's output does not change more than the regression model's under the same noise: this data does not support the paper's claim.\n"
     };
+    let commonest = study.true_level_shares.iter().copied().fold(0.0, f64::max);
+    if first.class_accuracy < commonest + 0.05 {
+        let shares: Vec<String> = study.classifier_level_shares.iter().map(|v| pct(*v)).collect();
+        s += &format!(
+            "\n*Caveat:* at σ = {:.0} % the classifier's level accuracy ({}) is hardly above always \
+             answering the commonest level ({}); it puts {} of the grasps at each level, so its \
+             stability is largely that of a nearly constant output. Train longer (the `paper` \
+             preset) before drawing conclusions from this comparison.\n",
+            first.sigma * 100.0,
+            pct(first.class_accuracy),
+            pct(commonest),
+            shares.join(" / ")
+        );
+    }
     s
 }
