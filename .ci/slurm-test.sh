@@ -59,7 +59,7 @@ CONF
 pids=()
 started_munge=0
 stop() {
-  scancel --full --user=root 2>/dev/null || true
+  timeout 20 scancel --full --user=root 2>/dev/null || true
   for _ in $(seq 50); do ls "$work"/spool/localhost_* >/dev/null 2>&1 || break; sleep 0.2; done
   for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
   sleep 1
