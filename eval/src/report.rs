@@ -140,6 +140,7 @@ pub fn noise_study(sweep: &Sweep) -> Result<NoiseStudy, EvalError> {
     let x: Vec<f64> = truth.iter().map(|&t| t as f64).collect();
     let reg_ref_levels = to_levels(&reg_pred[0]);
     let mut sigmas = Vec::new();
+    let mut fits = Vec::new();
     for (i, &sigma) in set.sigmas.iter().enumerate() {
         let p = &reg_pred[i];
         let y: Vec<f64> = p.iter().map(|&v| v as f64).collect();
@@ -167,6 +168,7 @@ pub fn noise_study(sweep: &Sweep) -> Result<NoiseStudy, EvalError> {
                 / n as f64,
             class_kendall_vs_reference: kendall_tau_b(&cls_ref_f, &cls_f),
         });
+        fits.push(fit);
     }
 
     // Every prediction, for anyone who wants to redo the analysis.
@@ -188,8 +190,9 @@ pub fn noise_study(sweep: &Sweep) -> Result<NoiseStudy, EvalError> {
         .sigmas
         .iter()
         .zip(&sigmas)
+        .zip(fits)
         .enumerate()
-        .map(|(i, (s, r))| NoisePanel {
+        .map(|(i, ((s, r), fit))| NoisePanel {
             title: format!(
                 "σ = {:.0} %: Spearman {:.3}, fit {}",
                 s * 100.0,
@@ -197,11 +200,7 @@ pub fn noise_study(sweep: &Sweep) -> Result<NoiseStudy, EvalError> {
                 if r.fit_increasing { "increasing" } else { "not monotonic" }
             ),
             predicted: reg_pred[i].clone(),
-            fit: PolyFit::fit(
-                &x,
-                &reg_pred[i].iter().map(|&v| v as f64).collect::<Vec<_>>(),
-                cfg.noise.degree,
-            ),
+            fit,
         })
         .collect();
     noise_figure(&sweep.dir.join("fig10_noise.png"), &truth, &panels)?;
