@@ -7,6 +7,7 @@
 #   make meshes             download the paper-like YCB list into meshes/ycb, export the built-ins to meshes/procedural
 #   make train              train the default preset on shards/default into runs/default
 #   make train PRESET=tiny DATA=shards/tiny OUT=runs/tiny
+#   make evaluate MODEL=runs/ycb DATA=shards/ycb-seed7   a model and the baselines on every row of another dataset
 #   make sweep              architecture sweep + noise study on shards/default, report in reports/default (about 1 h)
 #   make sweep PRESET=tiny DATA=shards/tiny OUT=/tmp/sweep
 #   make test               formatting, lints and every test (sets up .venv with torch and pyarrow first)
@@ -16,7 +17,7 @@
 # OUT (output folder: shards/<preset> for datasets, runs/<preset> for training,
 # reports/<preset> for sweeps), ROWS
 # (number of examples), DATA (the dataset a model trains or a sweep runs on, default shards/<preset>),
-# THREADS. LIBTORCH=/path/to/libtorch uses your own libtorch instead of the venv's torch.
+# THREADS, MODEL (the run folder `make evaluate` scores, default runs/<preset>). LIBTORCH=/path/to/libtorch uses your own libtorch instead of the venv's torch.
 
 SHELL    := /bin/bash
 CARGO    ?= cargo
@@ -43,7 +44,7 @@ endif
 GEN_ARGS := --preset $(PRESET) --out $(DATA_OUT) \
             $(if $(MESHES),--meshes $(MESHES)) $(if $(ROWS),--examples $(ROWS)) $(if $(THREADS),--threads $(THREADS))
 
-.PHONY: build build-eval dataset verify stats meshes venv train sweep test lint bench bench-metric bench-dataset bench-train clean
+.PHONY: build build-eval dataset verify stats meshes venv train evaluate sweep test lint bench bench-metric bench-dataset bench-train clean
 
 build:
 	$(CARGO) build --release -p suction-cli
@@ -78,6 +79,10 @@ train: venv
 	$(TORCH_ENV) $(CARGO) build --release -p suction-train
 	$(TORCH_ENV) target/release/suction-train train --preset $(PRESET) --data $(DATA) --out $(RUN_OUT) \
 	  $(if $(RESUME),--resume) $(if $(DEVICE),--device $(DEVICE))
+
+evaluate: venv
+	$(TORCH_ENV) $(CARGO) build --release -p suction-train
+	$(TORCH_ENV) target/release/suction-train evaluate --model $(or $(MODEL),runs/$(PRESET)) --data $(DATA) --rows all
 
 # Every member is trained, evaluated and skipped when done: run it again to resume.
 sweep: build-eval

@@ -123,18 +123,26 @@ impl SweepConfig {
         };
         match name {
             "paper" => Some(paper),
+            // c = 8 and the paper's depth list at c = 4 only converge on the `paper` budget (a
+            // GPU or a cluster); on 2 CPU cores the grid stops at c = 4 and the depth list,
+            // the reference and the classifier use the default training preset's c = 2.
             "default" => Some(Self {
                 train: TrainConfig {
                     name: "default".into(),
-                    epochs: 3,
-                    examples_per_epoch: 12_000,
-                    lr: 0.001,
-                    lr_milestones: vec![2],
-                    shuffle_buffer: 20_000,
-                    eval_examples: 2_000,
+                    epochs: 6,
+                    examples_per_epoch: 50_000,
+                    shuffle_buffer: 50_000,
+                    eval_examples: 5_000,
                     ..TrainConfig::preset("default")?
                 },
-                eval: EvalConfig { examples: 10_000, ..paper.eval.clone() },
+                grid: GridConfig { widths: vec![1, 2, 4], kernels: vec![3, 5, 7], units: 2 },
+                depth: DepthConfig { units: vec![2, 3, 4, 5], width: 2, kernel: 3 },
+                reference: ModelConfig { width: 2, kernel: 3, units: 2 },
+                classifier: ClassifierConfig {
+                    thresholds: vec![3.0, 10.0],
+                    model: ModelConfig { width: 2, kernel: 3, units: 2 },
+                },
+                eval: EvalConfig { examples: 20_000, ..paper.eval.clone() },
                 noise: NoiseConfig { scan_limit: 150_000, ..paper.noise.clone() },
                 ..paper
             }),

@@ -17,6 +17,7 @@ use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use suction_train::Scorer;
+use suction_train::baselines::BaselineResult;
 use suction_train::config::level;
 use suction_train::data::ShardSet;
 use suction_train::metrics::spearman;
@@ -234,30 +235,69 @@ fn architecture_table(rows: &[&MemberResult]) -> String {
             "k",
             "u",
             "parameters",
+            "converged",
+            "Spearman all / sealed / fully sealed",
+            "top-10 of 2,000",
+            "regret@1 (N)",
+            "seal AUC",
             "abs error (N)",
             "rel error",
             "RMSE (N)",
-            "Spearman",
-            "top-10 of 2,000",
             "score 2,000 (ms)",
             "train (s)",
         ]
         .map(String::from),
     );
-    s += "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+    s += "|---:|---:|---:|---:|:---:|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
     for r in rows {
+        let m = &r.metrics;
         s += &md_row(&[
             r.width.to_string(),
             r.kernel.to_string(),
             r.units.to_string(),
             r.parameters.to_string(),
-            format!("{:.3}", r.metrics.abs_error),
-            format!("{:.3}", r.metrics.rel_error),
+            if r.converged { "yes".into() } else { "**not converged**".into() },
+            format!(
+                "{:.3} / {:.3} / {:.3}",
+                m.spearman, m.spearman_sealed, m.spearman_fully_sealed
+            ),
+            format!("{:.2}", m.top10_precision),
+            format!("{:.2}", m.regret_at_1),
+            format!("{:.3}", m.seal_auc),
+            format!("{:.3}", m.abs_error),
+            format!("{:.3}", m.rel_error),
             format!("{:.3}", r.rmse),
-            format!("{:.3}", r.metrics.spearman),
-            format!("{:.2}", r.metrics.top10_precision),
             format!("{:.1}", r.score_ms),
             format!("{:.0}", r.train_seconds),
+        ]);
+    }
+    s
+}
+
+/// The baselines on the members' held-out rows, as a table with the same metric columns.
+fn baseline_table(baselines: &[BaselineResult]) -> String {
+    let mut s = String::from(
+        "| baseline | Spearman all / sealed / fully sealed | top-10 of 2,000 | regret@1 (N) | seal AUC | abs error (N) | rel error | RMSE (N) | score 2,000 (ms) |\n|---|---|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for b in baselines {
+        let m = &b.metrics;
+        s += &md_row(&[
+            b.name.clone(),
+            format!(
+                "{:.3} / {:.3} / {:.3}",
+                m.spearman, m.spearman_sealed, m.spearman_fully_sealed
+            ),
+            format!("{:.2}", m.top10_precision),
+            format!("{:.2}", m.regret_at_1),
+            format!("{:.3}", m.seal_auc),
+            format!("{:.3}", m.abs_error),
+            format!("{:.3}", m.rel_error),
+            format!("{:.3}", m.rmse),
+            if b.name == "mean" {
+                "–".into()
+            } else {
+                format!("{:.1} ({} threads)", b.ms_per_2000, b.threads)
+            },
         ]);
     }
     s
@@ -284,25 +324,31 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
 
     // Architecture results as CSV.
     let mut csv = String::from(
-        "id,width,kernel,units,classifier,parameters,mse,abs_error,rel_error,rmse,spearman,top10_precision,accuracy,score_ms,candidates,train_seconds,train_examples,eval_rows\n",
+        "id,width,kernel,units,classifier,parameters,converged,mse,abs_error,rel_error,rmse,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,regret_at_1,regret_at_1_p90,seal_auc,accuracy,score_ms,candidates,train_seconds,train_examples,eval_rows\n",
     );
     for r in &results {
         let m = &r.metrics;
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{},{}",
             r.id,
             r.width,
             r.kernel,
             r.units,
             r.classifier,
             r.parameters,
+            r.converged,
             m.mse,
             m.abs_error,
             m.rel_error,
             r.rmse,
             m.spearman,
+            m.spearman_sealed,
+            m.spearman_fully_sealed,
             m.top10_precision,
+            m.regret_at_1,
+            m.regret_at_1_p90,
+            m.seal_auc,
             m.accuracy.map(|a| a.to_string()).unwrap_or_default(),
             r.score_ms,
             r.candidates,
@@ -410,7 +456,8 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
     }
     write_atomic(&dir.join("noise.csv"), ncsv.as_bytes())?;
 
-    let md = index_md(sweep, &results, &grid_rows, &depth_rows, &study);
+    let baselines = sweep.baselines()?;
+    let md = index_md(sweep, &baselines, &results, &grid_rows, &depth_rows, &study);
     let path = dir.join("index.md");
     write_atomic(&path, md.as_bytes())?;
     Ok(path)
@@ -422,6 +469,7 @@ fn pct(v: f64) -> String {
 
 fn index_md(
     sweep: &Sweep,
+    baselines: &[BaselineResult],
     results: &[MemberResult],
     grid_rows: &[&MemberResult],
     depth_rows: &[&MemberResult],
@@ -464,18 +512,20 @@ fn index_md(
         t.relative_error_floor
     );
 
+    let _ = writeln!(s, "## Baselines\n");
+    let _ = writeln!(
+        s,
+        "On the same held-out rows: the training mean, the plane fit (`2 F_N sin(α/2)` of the \
+         least-squares plane of the observed patch inside the cup) and the patch metric (the \
+         label's own seal test and QP on the observed, noisy patch). A member is worth its cost \
+         where it beats these on the ranking columns.\n"
+    );
+    s += &baseline_table(baselines);
+    s += "\n";
     let _ = writeln!(s, "## Width × kernel (Fig. 9)\n");
     s += &architecture_table(grid_rows);
     s += "\n![Fig. 9](fig9_width_kernel.png)\n\n";
-    if let Some(best) =
-        grid_rows.iter().min_by(|a, b| a.metrics.rel_error.total_cmp(&b.metrics.rel_error))
-    {
-        let _ = writeln!(
-            s,
-            "Lowest relative error in the grid: c = {}, k = {} ({:.3}, {} parameters, {:.1} ms for 2,000).\n",
-            best.width, best.kernel, best.metrics.rel_error, best.parameters, best.score_ms
-        );
-    }
+    s += &grid_conclusion(grid_rows);
 
     let _ = writeln!(s, "## Depth (Table 1)\n");
     s += &architecture_table(depth_rows);
@@ -564,6 +614,16 @@ fn index_md(
         s += &md_row(&row);
     }
     s += "\n";
+    for (role, id) in [("regression model", &study.regressor), ("classifier", &study.classifier)] {
+        if let Some(r) = results.iter().find(|r| &r.id == id).filter(|r| !r.converged) {
+            let _ = writeln!(
+                s,
+                "*Not converged:* the {role} `{id}` ({}); read the comparison below as the \
+                 budget's, not the method's.\n",
+                r.convergence
+            );
+        }
+    }
     s += &conclusion(study);
 
     let _ = writeln!(s, "\n## Configs\n");
@@ -572,6 +632,53 @@ fn index_md(
         "The sweep config (`sweep.toml`); each member's exact training config is `members/<id>/config.toml`.\n"
     );
     let _ = writeln!(s, "```toml\n{}```", toml::to_string(cfg).expect("serializable"));
+    s
+}
+
+/// What the width × kernel grid shows, from converged members only.
+fn grid_conclusion(rows: &[&MemberResult]) -> String {
+    let converged: Vec<&&MemberResult> = rows.iter().filter(|r| r.converged).collect();
+    let flagged: Vec<String> = rows.iter().filter(|r| !r.converged).map(|r| r.id.clone()).collect();
+    let mut s = String::new();
+    if !flagged.is_empty() {
+        let _ = writeln!(
+            s,
+            "*Not converged* (validation loss still falling by 2 % or more in the last epoch; \
+             their numbers reflect the budget, not the architecture, and no conclusion below \
+             uses them): {}.\n",
+            flagged.join(", ")
+        );
+    }
+    let best = |f: &dyn Fn(&MemberResult) -> f64| {
+        converged.iter().copied().max_by(|a, b| f(a).total_cmp(&f(b)))
+    };
+    match (best(&|r| r.metrics.spearman_fully_sealed), best(&|r| -r.metrics.rel_error)) {
+        (Some(rank), Some(err)) => {
+            let _ = writeln!(
+                s,
+                "**What this grid shows** (converged members only): the best ranking of fully \
+                 sealed grasps is c = {}, k = {} (Spearman {:.3}, top-10 {:.2}, {:.1} ms for \
+                 2,000); the lowest relative error is c = {}, k = {} ({:.3}, {} parameters).\n",
+                rank.width,
+                rank.kernel,
+                rank.metrics.spearman_fully_sealed,
+                rank.metrics.top10_precision,
+                rank.score_ms,
+                err.width,
+                err.kernel,
+                err.metrics.rel_error,
+                err.parameters
+            );
+        }
+        _ => {
+            let _ = writeln!(
+                s,
+                "**No member of the grid converged**, so this budget supports no conclusion \
+                 about width or kernel; run the `paper` preset (GPU or cluster) or a larger \
+                 budget.\n"
+            );
+        }
+    }
     s
 }
 
@@ -613,11 +720,11 @@ fn conclusion(study: &NoiseStudy) -> String {
         "Here the classifier's output does not change more than the regression model's under the same noise: this data does not support the paper's claim.\n"
     };
     let commonest = study.true_level_shares.iter().copied().fold(0.0, f64::max);
-    if first.class_accuracy < commonest + 0.05 {
+    if first.class_accuracy < commonest + 0.15 {
         let shares: Vec<String> = study.classifier_level_shares.iter().map(|v| pct(*v)).collect();
         s += &format!(
-            "\n*Caveat:* at σ = {:.0} % the classifier's level accuracy ({}) is hardly above always \
-             answering the commonest level ({}); it puts {} of the grasps at each level, so its \
+            "\n*Caveat:* at σ = {:.0} % the classifier's level accuracy ({}) is less than 15 points \
+             above always answering the commonest level ({}); it puts {} of the grasps at each level, so its \
              stability is largely that of a nearly constant output. Train longer (the `paper` \
              preset) before drawing conclusions from this comparison.\n",
             first.sigma * 100.0,

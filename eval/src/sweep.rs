@@ -12,7 +12,8 @@ use crate::{EvalError, write_atomic};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use suction_train::data::{ShardSet, read_split};
+use suction_train::baselines::{BaselineResult, run_baselines};
+use suction_train::data::{Rows, ShardSet, read_rows, read_test};
 use suction_train::metrics::{Metrics, evaluate, evaluate_levels};
 use suction_train::{Scorer, TrainOptions, train};
 
@@ -85,6 +86,12 @@ pub struct MemberResult {
     pub train_seconds: f64,
     /// Training examples seen.
     pub train_examples: u64,
+    /// Whether training reached a plateau (or stopped early) on its validation loss.
+    #[serde(default)]
+    pub converged: bool,
+    /// Why it is judged converged or not.
+    #[serde(default)]
+    pub convergence: String,
 }
 
 fn sha256_file(path: &Path) -> Result<String, EvalError> {
@@ -279,7 +286,7 @@ impl Sweep {
         }
         let scorer = Scorer::load(dir, device)?;
         let shards = ShardSet::open(&self.data.path)?;
-        let held = read_split(&shards.files, "test", self.config.eval.examples)?;
+        let held = read_test(&shards.files, self.config.eval.examples)?;
         if held.is_empty() {
             return Err(EvalError::Data(format!(
                 "{}: no test rows to evaluate on",
@@ -291,9 +298,10 @@ impl Sweep {
             let t = &m.train.class_thresholds;
             let truth: Vec<f32> =
                 held.quality.iter().map(|&q| suction_train::config::level(q, t) as f32).collect();
-            evaluate_levels(&pred, &truth)
+            evaluate_levels(&pred, &truth, &held.sealed_fraction)
         } else {
-            evaluate(&pred, &held.quality, m.train.relative_error_floor)
+            let f_n = shards.metric.normal_force() as f32;
+            evaluate(&pred, &held.truth(), &suction_train::run::eval_options(&m.train, f_n))
         };
         // The timing batch: the first `candidates` held-out patches (repeated if fewer).
         let n = self.config.eval.candidates;
@@ -329,7 +337,27 @@ impl Sweep {
             timed_on: format!("{device:?}, {} CPU threads", tch::get_num_threads()),
             train_seconds,
             train_examples,
+            converged: scorer.card.convergence.converged,
+            convergence: scorer.card.convergence.reason.clone(),
         })
+    }
+
+    /// The baselines (mean, plane fit, patch metric) on the members' held-out rows, computed
+    /// once and kept in `baselines.json`.
+    pub fn baselines(&self) -> Result<Vec<BaselineResult>, EvalError> {
+        let path = self.dir.join("baselines.json");
+        if let Some(b) = std::fs::read(&path).ok().and_then(|b| serde_json::from_slice(&b).ok()) {
+            return Ok(b);
+        }
+        let shards = ShardSet::open(&self.data.path)?;
+        let held = read_test(&shards.files, self.config.eval.examples)?;
+        let train = read_rows(&shards.files, Rows::Train { validation_fraction: 0.0 }, 20_000)?;
+        let f_n = shards.metric.normal_force() as f32;
+        let opts = suction_train::run::eval_options(&self.config.train, f_n);
+        let b = run_baselines(&held, &shards.metric, train.mean_quality(), &opts);
+        let bytes = serde_json::to_vec_pretty(&b).expect("serializable");
+        write_atomic(&path, &bytes)?;
+        Ok(b)
     }
 
     /// Results of every member that is done, and the ids of those that are not.

@@ -60,6 +60,9 @@ fn a_tiny_sweep_trains_evaluates_and_reports() {
     let index = report::write_report(&sweep).unwrap();
     let md = std::fs::read_to_string(&index).unwrap();
     for section in [
+        "## Baselines",
+        "patch-metric",
+        "plane-fit",
         "## Width × kernel (Fig. 9)",
         "## Depth (Table 1)",
         "## Noise robustness (Fig. 10)",

@@ -50,3 +50,26 @@ impl Adam {
         });
     }
 }
+
+/// Scales the gradients so that their global L2 norm is at most `max_norm` (no-op for
+/// `max_norm <= 0`); returns the norm before scaling. Keeps a bad batch early in training
+/// from throwing wide models off (c = 8 blew up in epoch 1 without it).
+pub fn clip_grad_norm(params: &[Tensor], max_norm: f64) -> f64 {
+    let grads: Vec<Tensor> = params.iter().map(|p| p.grad()).filter(|g| g.defined()).collect();
+    if grads.is_empty() {
+        return 0.0;
+    }
+    let norm = tch::no_grad(|| {
+        let sq: Vec<Tensor> = grads.iter().map(|g| g.square().sum(Kind::Float)).collect();
+        Tensor::stack(&sq, 0).sum(Kind::Float).sqrt().double_value(&[])
+    });
+    if max_norm > 0.0 && norm > max_norm {
+        let scale = max_norm / (norm + 1e-12);
+        tch::no_grad(|| {
+            for mut g in grads {
+                let _ = g.g_mul_scalar_(scale);
+            }
+        });
+    }
+    norm
+}

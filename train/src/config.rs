@@ -73,6 +73,125 @@ pub struct TrainConfig {
     /// better, as for the quality). Trained with cross-entropy; it predicts the arg-max level.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub class_thresholds: Vec<f32>,
+    /// How the network sees the patch and what it predicts (the training recipe).
+    #[serde(default)]
+    pub recipe: Recipe,
+}
+
+/// What the network is shown.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum InputMode {
+    /// The patch in mm, standardised per channel (the first models).
+    #[default]
+    Mm,
+    /// The patch in cup radii: every value divided by the radius estimated from the patch's
+    /// own x, y channels, z clipped to `±3 r`, then standardised. The metric is scale-free in
+    /// `r` (every strain, limit and the noise are relative to it), so this removes a nuisance
+    /// the network would otherwise have to learn.
+    CupRadii,
+}
+
+/// What the network predicts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Head {
+    /// One value: the quality, trained with MSE on the standardised quality.
+    #[default]
+    Quality,
+    /// Two values: a seal logit trained with BCE on `sealed_fraction`, and the mean quality
+    /// of the sealed rotations `q_s` (trained on rows that seal at least once, weighted by
+    /// `sealed_fraction`). The label is exactly `(1 − p) F_N + p q_s`, so the prediction is
+    /// `(1 − p̂) F_N + p̂ q̂_s`. Separates "does it seal" from "how well", which a single
+    /// MSE head mixes up (most of its loss is the 35 N rows).
+    SealQuality,
+}
+
+/// The target transform of the quality head.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Target {
+    /// The quality in N.
+    #[default]
+    Linear,
+    /// `ln(1 + q)`: resolves the good end (0–5 N), where a planner chooses.
+    Log,
+}
+
+/// The learning-rate schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Schedule {
+    /// `lr × lr_gamma^(milestones passed)`, per epoch.
+    #[default]
+    Step,
+    /// Linear warm-up over `warmup_fraction` of the steps, then cosine to zero, per batch.
+    Cosine,
+}
+
+/// The training recipe: input, head, schedule and regularisation. The defaults reproduce the
+/// first models (mm input, one MSE head, step schedule).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Recipe {
+    /// Input representation.
+    pub input: InputMode,
+    /// Output head (a classifier, `class_thresholds` set, has its own and ignores this).
+    pub head: Head,
+    /// Target transform of the quality head.
+    pub target: Target,
+    /// Learning-rate schedule.
+    pub schedule: Schedule,
+    /// Share of all steps spent warming up (cosine schedule).
+    pub warmup_fraction: f64,
+    /// Gradient clipping: the largest global gradient norm (`0`: off).
+    pub grad_clip: f64,
+    /// Random symmetries of the square patch (the 8 of the dihedral group: quarter turns and
+    /// mirrors), which leave the label unchanged (see `augment`).
+    pub augment: bool,
+    /// Share of the training split held out as the validation split (chosen by example id),
+    /// used for model selection, early stopping and the convergence flag. Never the test split.
+    pub validation_fraction: f64,
+    /// Early stopping: stop after this many epochs without a better validation loss (`0`: off).
+    pub patience: u32,
+    /// A run has converged when its last epoch improved the validation loss by less than this
+    /// share (or it stopped early).
+    pub plateau_tolerance: f64,
+}
+
+impl Default for Recipe {
+    fn default() -> Self {
+        Self {
+            input: InputMode::Mm,
+            head: Head::Quality,
+            target: Target::Linear,
+            schedule: Schedule::Step,
+            warmup_fraction: 0.0,
+            grad_clip: 0.0,
+            augment: false,
+            validation_fraction: 0.02,
+            patience: 0,
+            plateau_tolerance: 0.02,
+        }
+    }
+}
+
+impl Recipe {
+    /// The recipe the presets use (see `train/README.md` for the ablation behind it).
+    pub fn ranking() -> Self {
+        Self {
+            input: InputMode::CupRadii,
+            head: Head::SealQuality,
+            target: Target::Log,
+            schedule: Schedule::Cosine,
+            warmup_fraction: 0.03,
+            grad_clip: 5.0,
+            augment: true,
+            validation_fraction: 0.02,
+            patience: 4,
+            plateau_tolerance: 0.02,
+        }
+    }
 }
 
 /// The level of quality `q` for ascending `thresholds` (see [`TrainConfig::class_thresholds`]).
@@ -104,14 +223,17 @@ impl TrainConfig {
             device: DeviceChoice::Auto,
             threads: 0,
             class_thresholds: Vec::new(),
+            recipe: Recipe::ranking(),
         };
         match name {
             "paper" => Some(base),
             "default" => Some(Self {
-                epochs: 12,
-                examples_per_epoch: 60_000,
-                lr_milestones: vec![8, 11],
-                eval_examples: 20_000,
+                model: ModelConfig { width: 2, kernel: 3, units: 2 },
+                epochs: 10,
+                examples_per_epoch: 400_000,
+                lr: 0.001,
+                lr_milestones: vec![],
+                eval_examples: 30_000,
                 ..base
             }),
             "tiny" => Some(Self {
@@ -151,17 +273,45 @@ impl TrainConfig {
         if t.iter().any(|v| !v.is_finite()) || t.windows(2).any(|w| w[0] >= w[1]) {
             return Err(format!("class_thresholds must be finite and increasing, got {t:?}"));
         }
+        let r = &self.recipe;
+        if !(0.0..0.5).contains(&r.validation_fraction) {
+            return Err(format!(
+                "recipe.validation_fraction must be in [0, 0.5), got {}",
+                r.validation_fraction
+            ));
+        }
+        if !(0.0..1.0).contains(&r.warmup_fraction) || r.grad_clip < 0.0 {
+            return Err("recipe.warmup_fraction must be in [0, 1) and grad_clip >= 0".into());
+        }
         Ok(())
     }
 
     /// Outputs of the network: 1 for regression, one logit per level for a classifier.
     pub fn outputs(&self) -> i64 {
-        if self.class_thresholds.is_empty() { 1 } else { self.class_thresholds.len() as i64 + 1 }
+        match (self.class_thresholds.len(), self.recipe.head) {
+            (0, Head::Quality) => 1,
+            (0, Head::SealQuality) => 2,
+            (n, _) => n as i64 + 1,
+        }
     }
 
-    /// The learning rate during epoch `epoch` (1-based).
-    pub fn lr_at(&self, epoch: u32) -> f64 {
-        let decays = self.lr_milestones.iter().filter(|&&m| epoch > m).count();
-        self.lr * self.lr_gamma.powi(decays as i32)
+    /// The learning rate during epoch `epoch` (1-based) at `progress` ∈ [0, 1) through it.
+    pub fn lr_at(&self, epoch: u32, progress: f64) -> f64 {
+        match self.recipe.schedule {
+            Schedule::Step => {
+                let decays = self.lr_milestones.iter().filter(|&&m| epoch > m).count();
+                self.lr * self.lr_gamma.powi(decays as i32)
+            }
+            Schedule::Cosine => {
+                let t = ((epoch - 1) as f64 + progress.clamp(0.0, 1.0)) / self.epochs as f64;
+                let w = self.recipe.warmup_fraction;
+                if t < w {
+                    self.lr * (t / w).max(0.01)
+                } else {
+                    let u = (t - w) / (1.0 - w);
+                    self.lr * 0.5 * (1.0 + (std::f64::consts::PI * u).cos()).max(0.002)
+                }
+            }
+        }
     }
 }

@@ -7,8 +7,10 @@
 //! order depends only on (seed, epoch): a resumed run sees the same batches.
 
 use crate::TrainError;
+use crate::config::{Head, InputMode, Recipe, Target};
+use crate::input::{CELLS, apply_symmetry, to_cup_radii};
 use arrow_array::cast::AsArray;
-use arrow_array::types::Float32Type;
+use arrow_array::types::{Float32Type, Float64Type, UInt64Type};
 use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use rand::seq::SliceRandom;
@@ -17,7 +19,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, sync_channel};
-use suction_schema::{PATCH_LEN, col};
+use suction_schema::{PATCH_LEN, Split, col};
 
 /// The shard files of a finished dataset, from its `manifest.json`.
 #[derive(Debug, Clone)]
@@ -26,6 +28,11 @@ pub struct ShardSet {
     pub files: Vec<PathBuf>,
     /// SHA-256 of `manifest.json` (recorded in the model card).
     pub manifest_sha256: String,
+    /// Rows in all shards.
+    pub examples: u64,
+    /// The label physics the dataset was made with (`config.toml`): `F_N`, for the seal
+    /// head and the metrics, and the patch-metric baseline.
+    pub metric: suction_grasp::MetricConfig,
 }
 
 impl ShardSet {
@@ -44,26 +51,102 @@ impl ShardSet {
         }
         #[derive(Deserialize)]
         struct Manifest {
+            examples: u64,
             shards: Vec<Shard>,
         }
         let m: Manifest = serde_json::from_slice(&text)
             .map_err(|e| TrainError::Data(format!("{}: {e}", path.display())))?;
         use sha2::Digest;
         let sha: String = sha2::Sha256::digest(&text).iter().map(|b| format!("{b:02x}")).collect();
+        let cfg_path = dir.join("config.toml");
+        let cfg_text =
+            std::fs::read_to_string(&cfg_path).map_err(|e| TrainError::io(&cfg_path, e))?;
+        let cfg: suction_dataset::DatasetConfig = toml::from_str(&cfg_text)
+            .map_err(|e| TrainError::Data(format!("{}: {e}", cfg_path.display())))?;
         Ok(Self {
             files: m.shards.into_iter().map(|s| dir.join(s.file)).collect(),
             manifest_sha256: sha,
+            examples: m.examples,
+            metric: cfg.metric,
         })
     }
 }
 
-/// Rows in memory: patches (`n × 363`, mm) and qualities (N).
+/// Which rows to read: the dataset's `split` column, with the validation split carved from
+/// the training rows by example id ([`is_validation`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Rows {
+    /// The test split.
+    Test,
+    /// Training rows outside the validation split.
+    Train {
+        /// The validation share left out.
+        validation_fraction: f64,
+    },
+    /// The validation split: training rows chosen by [`is_validation`].
+    Validation {
+        /// Its share of the training rows.
+        fraction: f64,
+    },
+    /// Every row (a dataset never trained on, such as one made with another seed).
+    All,
+}
+
+/// Whether training row `example_id` belongs to the validation split of share `fraction`:
+/// a hash of the id, so the choice is the same for every run and epoch and independent of
+/// the training seed.
+pub fn is_validation(example_id: u64, fraction: f64) -> bool {
+    // splitmix64
+    let mut z = example_id.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^= z >> 31;
+    ((z >> 11) as f64 / (1u64 << 53) as f64) < fraction
+}
+
+impl Rows {
+    fn keeps(&self, test: bool, example_id: u64) -> bool {
+        match *self {
+            Rows::Test => test,
+            Rows::Train { validation_fraction } => {
+                !test && !is_validation(example_id, validation_fraction)
+            }
+            Rows::Validation { fraction } => !test && is_validation(example_id, fraction),
+            Rows::All => true,
+        }
+    }
+}
+
+/// One stored row, as the trainer and the baselines read it.
+#[derive(Debug, Clone, Copy)]
+pub struct Row<'a> {
+    /// Global example index.
+    pub example_id: u64,
+    /// The raw patch (363 values, mm).
+    pub patch: &'a [f32],
+    /// The label (N).
+    pub quality: f32,
+    /// Share of rotations that sealed.
+    pub sealed_fraction: f32,
+    /// Cup radius (mm).
+    pub radius_mm: f32,
+    /// Height of the table relative to the grasp centre (mm): `−1000 c_z`.
+    pub table_mm: f32,
+}
+
+/// Rows in memory: patches (`n × 363`, mm) and what the metrics and baselines need.
 #[derive(Debug, Clone, Default)]
 pub struct Examples {
     /// Flattened patches.
     pub patches: Vec<f32>,
-    /// Labels.
+    /// Labels (N).
     pub quality: Vec<f32>,
+    /// `sealed_fraction`.
+    pub sealed_fraction: Vec<f32>,
+    /// Cup radii (mm).
+    pub radius_mm: Vec<f32>,
+    /// Table height relative to the centre (mm).
+    pub table_mm: Vec<f32>,
 }
 
 impl Examples {
@@ -75,20 +158,43 @@ impl Examples {
     pub fn is_empty(&self) -> bool {
         self.quality.is_empty()
     }
+    fn push(&mut self, r: &Row) {
+        self.patches.extend_from_slice(r.patch);
+        self.quality.push(r.quality);
+        self.sealed_fraction.push(r.sealed_fraction);
+        self.radius_mm.push(r.radius_mm);
+        self.table_mm.push(r.table_mm);
+    }
+    /// Mean label (N): the mean predictor's answer.
+    pub fn mean_quality(&self) -> f32 {
+        (self.quality.iter().map(|&q| q as f64).sum::<f64>() / self.len().max(1) as f64) as f32
+    }
+    /// The truth for [`crate::metrics::evaluate`].
+    pub fn truth(&self) -> crate::metrics::Truth<'_> {
+        crate::metrics::Truth { quality: &self.quality, sealed_fraction: &self.sealed_fraction }
+    }
 }
 
-/// Calls `f(patch, quality)` for every row of `file` in `split`.
+/// Calls `f(row)` for every row of `file` that `rows` selects, until `f` returns false.
 fn for_each_row(
     file: &Path,
-    split: &str,
-    mut f: impl FnMut(&[f32], f32) -> bool,
+    rows: Rows,
+    mut f: impl FnMut(&Row) -> bool,
 ) -> Result<bool, TrainError> {
     let err = |e: String| TrainError::Data(format!("{}: {e}", file.display()));
     let handle = std::fs::File::open(file).map_err(|e| err(e.to_string()))?;
     let builder =
         ParquetRecordBatchReaderBuilder::try_new(handle).map_err(|e| err(e.to_string()))?;
-    let mask =
-        ProjectionMask::columns(builder.parquet_schema(), [col::PATCH, col::QUALITY, col::SPLIT]);
+    let cols = [
+        col::EXAMPLE_ID,
+        col::SPLIT,
+        col::CENTER,
+        col::RADIUS_MM,
+        col::PATCH,
+        col::QUALITY,
+        col::SEALED_FRACTION,
+    ];
+    let mask = ProjectionMask::columns(builder.parquet_schema(), cols);
     let reader = builder
         .with_projection(mask)
         .with_batch_size(2048)
@@ -99,14 +205,29 @@ fn for_each_row(
         let get = |n: &str| batch.column_by_name(n).ok_or_else(|| err(format!("no column {n}")));
         let patch = get(col::PATCH)?.as_fixed_size_list().clone();
         let values = patch.values().as_primitive::<Float32Type>().clone();
+        let center = get(col::CENTER)?.as_fixed_size_list().clone();
+        let center_v = center.values().as_primitive::<Float64Type>().clone();
+        let ids = get(col::EXAMPLE_ID)?.as_primitive::<UInt64Type>().clone();
         let quality = get(col::QUALITY)?.as_primitive::<Float32Type>().clone();
+        let sealed = get(col::SEALED_FRACTION)?.as_primitive::<Float32Type>().clone();
+        let radius = get(col::RADIUS_MM)?.as_primitive::<Float32Type>().clone();
         let splits = get(col::SPLIT)?.as_string::<i32>().clone();
         for i in 0..batch.num_rows() {
-            if splits.value(i) != split {
+            let id = ids.value(i);
+            if !rows.keeps(splits.value(i) == Split::Test.as_str(), id) {
                 continue;
             }
             let off = patch.value_offset_at(i);
-            if !f(&values.values()[off..off + PATCH_LEN], quality.value(i)) {
+            let c_z = center_v.values()[center.value_offset_at(i) + 2];
+            let row = Row {
+                example_id: id,
+                patch: &values.values()[off..off + PATCH_LEN],
+                quality: quality.value(i),
+                sealed_fraction: sealed.value(i),
+                radius_mm: radius.value(i),
+                table_mm: (-1000.0 * c_z) as f32,
+            };
+            if !f(&row) {
                 return Ok(false);
             }
         }
@@ -114,13 +235,12 @@ fn for_each_row(
     Ok(true)
 }
 
-/// Reads up to `limit` rows of `split` (`0`: all), in shard order.
-pub fn read_split(files: &[PathBuf], split: &str, limit: u64) -> Result<Examples, TrainError> {
+/// Reads up to `limit` selected rows (`0`: all), in shard order.
+pub fn read_rows(files: &[PathBuf], rows: Rows, limit: u64) -> Result<Examples, TrainError> {
     let mut ex = Examples::default();
     for file in files {
-        let more = for_each_row(file, split, |p, q| {
-            ex.patches.extend_from_slice(p);
-            ex.quality.push(q);
+        let more = for_each_row(file, rows, |r| {
+            ex.push(r);
             limit == 0 || (ex.len() as u64) < limit
         })?;
         if !more {
@@ -130,139 +250,260 @@ pub fn read_split(files: &[PathBuf], split: &str, limit: u64) -> Result<Examples
     Ok(ex)
 }
 
+/// Reads up to `limit` rows of the test split (`0`: all), in shard order.
+pub fn read_test(files: &[PathBuf], limit: u64) -> Result<Examples, TrainError> {
+    read_rows(files, Rows::Test, limit)
+}
+
 /// Input and target normalisation, fitted on training rows and stored with the model:
-/// `x' = (x − mean_c) / std_c` per channel c of the patch, `y' = (q − mean) / std`.
+/// the input transform of [`crate::input`] for `input`, then `x' = (x − mean_c) / std_c`
+/// per channel c; the target `y' = (t(q) − mean) / std` for the head's quantity `q` and the
+/// recipe's transform `t`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Normalization {
-    /// Per-channel mean of the patch (mm).
+    /// Per-channel mean of the (transformed) patch.
     pub patch_mean: [f32; 3],
-    /// Per-channel standard deviation of the patch (mm).
+    /// Per-channel standard deviation of the (transformed) patch.
     pub patch_std: [f32; 3],
-    /// Mean quality (N).
+    /// Mean of the transformed target.
     pub quality_mean: f32,
-    /// Standard deviation of the quality (N).
+    /// Standard deviation of the transformed target.
     pub quality_std: f32,
+    /// The input transform.
+    #[serde(default)]
+    pub input: InputMode,
+    /// The head the target belongs to.
+    #[serde(default)]
+    pub head: Head,
+    /// The target transform.
+    #[serde(default)]
+    pub target: Target,
+    /// `F_N` (N), the quality of an unsealed rotation.
+    #[serde(default = "default_f_n")]
+    pub f_n: f32,
+}
+
+fn default_f_n() -> f32 {
+    35.0
+}
+
+/// The mean quality of the sealed rotations, from the label and the sealed share: the label
+/// is `(1 − s) F_N + s q_s`. `F_N` when nothing sealed.
+pub fn sealed_quality(q: f32, sealed_fraction: f32, f_n: f32) -> f32 {
+    if sealed_fraction <= 0.0 {
+        return f_n;
+    }
+    ((q - (1.0 - sealed_fraction) * f_n) / sealed_fraction).clamp(0.0, f_n)
+}
+
+fn forward(t: Target, q: f32) -> f32 {
+    match t {
+        Target::Linear => q,
+        Target::Log => q.max(0.0).ln_1p(),
+    }
+}
+
+fn inverse(t: Target, y: f32) -> f32 {
+    match t {
+        Target::Linear => y,
+        Target::Log => y.exp_m1(),
+    }
 }
 
 impl Normalization {
-    /// Fits on rows.
-    pub fn fit(ex: &Examples) -> Self {
+    /// Fits on training rows for `recipe`, with `F_N` of the dataset.
+    pub fn fit(ex: &Examples, recipe: &Recipe, f_n: f32) -> Self {
+        let mut stats = Self {
+            patch_mean: [0.0; 3],
+            patch_std: [1.0; 3],
+            quality_mean: 0.0,
+            quality_std: 1.0,
+            input: recipe.input,
+            head: recipe.head,
+            target: recipe.target,
+            f_n,
+        };
+        let mut x = ex.patches.clone();
+        stats.transform(&mut x);
         let n = ex.len().max(1) as f64;
         let mut mean = [0f64; 3];
         let mut sq = [0f64; 3];
-        for p in ex.patches.chunks_exact(PATCH_LEN) {
+        for p in x.chunks_exact(PATCH_LEN) {
             for c in 0..3 {
-                for v in &p[c * 121..(c + 1) * 121] {
+                for v in &p[c * CELLS..(c + 1) * CELLS] {
                     mean[c] += *v as f64;
                     sq[c] += (*v as f64) * (*v as f64);
                 }
             }
         }
-        let cnt = n * 121.0;
+        let cnt = n * CELLS as f64;
         let ch = |c: usize| {
             let m = mean[c] / cnt;
             (m as f32, ((sq[c] / cnt - m * m).max(1e-12).sqrt()) as f32)
         };
-        let qm = ex.quality.iter().map(|&q| q as f64).sum::<f64>() / n;
-        let qv = ex.quality.iter().map(|&q| (q as f64 - qm).powi(2)).sum::<f64>() / n;
-        Self {
-            patch_mean: [ch(0).0, ch(1).0, ch(2).0],
-            patch_std: [ch(0).1, ch(1).1, ch(2).1],
-            quality_mean: qm as f32,
-            quality_std: qv.sqrt().max(1e-6) as f32,
+        stats.patch_mean = [ch(0).0, ch(1).0, ch(2).0];
+        stats.patch_std = [ch(0).1, ch(1).1, ch(2).1];
+        // The head's quantity: the quality, or for the seal head the sealed rows' q_s.
+        let t: Vec<f64> = (0..ex.len())
+            .filter(|&i| recipe.head == Head::Quality || ex.sealed_fraction[i] > 0.0)
+            .map(|i| {
+                forward(recipe.target, stats.head_quantity(ex.quality[i], ex.sealed_fraction[i]))
+                    as f64
+            })
+            .collect();
+        let tn = t.len().max(1) as f64;
+        let qm = t.iter().sum::<f64>() / tn;
+        let qv = t.iter().map(|&q| (q - qm).powi(2)).sum::<f64>() / tn;
+        stats.quality_mean = qm as f32;
+        stats.quality_std = qv.sqrt().max(1e-6) as f32;
+        stats
+    }
+
+    fn transform(&self, flat: &mut [f32]) {
+        if self.input == InputMode::CupRadii {
+            for p in flat.chunks_exact_mut(PATCH_LEN) {
+                to_cup_radii(p);
+            }
         }
     }
 
-    /// Normalises patches in place.
+    /// Turns raw patches (mm) into the network's input in place.
     pub fn patches(&self, flat: &mut [f32]) {
+        self.transform(flat);
         for p in flat.chunks_exact_mut(PATCH_LEN) {
             for c in 0..3 {
-                for v in &mut p[c * 121..(c + 1) * 121] {
+                for v in &mut p[c * CELLS..(c + 1) * CELLS] {
                     *v = (*v - self.patch_mean[c]) / self.patch_std[c];
                 }
             }
         }
     }
 
-    /// The normalised target.
-    pub fn target(&self, q: f32) -> f32 {
-        (q - self.quality_mean) / self.quality_std
+    fn head_quantity(&self, q: f32, sealed_fraction: f32) -> f32 {
+        match self.head {
+            Head::Quality => q,
+            Head::SealQuality => sealed_quality(q, sealed_fraction, self.f_n),
+        }
     }
 
-    /// A prediction back in newtons.
+    /// The normalised target of the quality head for a row.
+    pub fn target(&self, q: f32, sealed_fraction: f32) -> f32 {
+        (forward(self.target, self.head_quantity(q, sealed_fraction)) - self.quality_mean)
+            / self.quality_std
+    }
+
+    /// The quality head's output back in newtons.
     pub fn quality(&self, y: f32) -> f32 {
-        y * self.quality_std + self.quality_mean
+        inverse(self.target, y * self.quality_std + self.quality_mean)
+    }
+
+    /// The prediction (N) from the network's outputs for one row: the quality head alone,
+    /// or `(1 − p̂) F_N + p̂ q̂_s` with `p̂ = sigmoid(logit)` for the seal head.
+    pub fn predict(&self, out: &[f32]) -> f32 {
+        match self.head {
+            Head::Quality => self.quality(out[0]),
+            Head::SealQuality => {
+                let p = 1.0 / (1.0 + (-out[0]).exp());
+                let q = self.quality(out[1]).clamp(0.0, self.f_n);
+                (1.0 - p) * self.f_n + p * q
+            }
+        }
     }
 }
 
-/// One batch: normalised patches and targets.
+/// One batch: network inputs, targets and sealed shares.
 pub struct Batch {
     /// `len × 363`.
     pub x: Vec<f32>,
-    /// `len`.
+    /// `len`: the normalised target, or the level index for a classifier.
     pub y: Vec<f32>,
+    /// `len`: `sealed_fraction` (the seal head's target and the quality head's weight).
+    pub s: Vec<f32>,
 }
 
-/// Starts the background reader of one epoch's training batches. Targets are the normalised
-/// quality, or the level index (as `f32`) when `class_thresholds` is not empty.
-#[allow(clippy::too_many_arguments)]
-pub fn train_batches(
-    files: Vec<PathBuf>,
-    norm: Normalization,
-    class_thresholds: Vec<f32>,
-    seed: u64,
-    epoch: u32,
-    batch_size: usize,
-    buffer: usize,
-    limit: u64,
-) -> Receiver<Result<Batch, TrainError>> {
+impl Batch {
+    fn with_capacity(n: usize) -> Self {
+        Self {
+            x: Vec::with_capacity(n * PATCH_LEN),
+            y: Vec::with_capacity(n),
+            s: Vec::with_capacity(n),
+        }
+    }
+}
+
+/// One epoch of the training stream.
+#[derive(Debug, Clone)]
+pub struct Stream {
+    /// The shard files.
+    pub files: Vec<PathBuf>,
+    /// Input and target normalisation.
+    pub norm: Normalization,
+    /// A classifier's thresholds (empty for regression).
+    pub class_thresholds: Vec<f32>,
+    /// Training seed.
+    pub seed: u64,
+    /// Epoch (1-based): with the seed, it fixes the order.
+    pub epoch: u32,
+    /// Rows per batch.
+    pub batch_size: usize,
+    /// Rows in the shuffle buffer.
+    pub buffer: usize,
+    /// Rows in the epoch (`0`: every training row).
+    pub limit: u64,
+    /// The validation share, skipped.
+    pub validation_fraction: f64,
+    /// Apply a random symmetry to each row.
+    pub augment: bool,
+}
+
+/// Starts the background reader of one epoch's training batches.
+pub fn train_batches(st: Stream) -> Receiver<Result<Batch, TrainError>> {
     let (tx, rx) = sync_channel(8);
     std::thread::spawn(move || {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        rng.set_stream(epoch as u64);
-        let mut order = files;
+        let mut rng = ChaCha8Rng::seed_from_u64(st.seed);
+        rng.set_stream(st.epoch as u64);
+        let mut order = st.files.clone();
         order.shuffle(&mut rng);
-        let mut pool: Vec<(Vec<f32>, f32)> = Vec::with_capacity(buffer);
-        let mut out = Batch {
-            x: Vec::with_capacity(batch_size * PATCH_LEN),
-            y: Vec::with_capacity(batch_size),
-        };
+        type Kept = (Vec<f32>, f32, f32);
+        let mut pool: Vec<Kept> = Vec::with_capacity(st.buffer);
+        let mut out = Batch::with_capacity(st.batch_size);
         let mut emitted = 0u64;
-        let mut emit = |row: (Vec<f32>, f32), out: &mut Batch| -> bool {
-            let mut p = row.0;
+        let norm = st.norm;
+        let mut emit = |row: Kept, out: &mut Batch, rng: &mut ChaCha8Rng| -> bool {
+            let mut p = if st.augment {
+                apply_symmetry(&row.0, rng.random_range(0..8u8)).to_vec()
+            } else {
+                row.0
+            };
             norm.patches(&mut p);
             out.x.extend_from_slice(&p);
-            out.y.push(if class_thresholds.is_empty() {
-                norm.target(row.1)
+            out.y.push(if st.class_thresholds.is_empty() {
+                norm.target(row.1, row.2)
             } else {
-                crate::config::level(row.1, &class_thresholds) as f32
+                crate::config::level(row.1, &st.class_thresholds) as f32
             });
+            out.s.push(row.2);
             emitted += 1;
-            if out.y.len() == batch_size {
-                let full = std::mem::replace(
-                    out,
-                    Batch {
-                        x: Vec::with_capacity(batch_size * PATCH_LEN),
-                        y: Vec::with_capacity(batch_size),
-                    },
-                );
+            if out.y.len() == st.batch_size {
+                let full = std::mem::replace(out, Batch::with_capacity(st.batch_size));
                 if tx.send(Ok(full)).is_err() {
                     return false;
                 }
             }
-            limit == 0 || emitted < limit
+            st.limit == 0 || emitted < st.limit
         };
         let mut going = true;
+        let rows = Rows::Train { validation_fraction: st.validation_fraction };
         for file in &order {
-            let r = for_each_row(file, "train", |p, q| {
-                let row = (p.to_vec(), q);
-                if pool.len() < buffer {
+            let r = for_each_row(file, rows, |r| {
+                let row = (r.patch.to_vec(), r.quality, r.sealed_fraction);
+                if pool.len() < st.buffer {
                     pool.push(row);
                     return true;
                 }
                 let k = rng.random_range(0..pool.len());
                 let old = std::mem::replace(&mut pool[k], row);
-                going = emit(old, &mut out);
+                going = emit(old, &mut out, &mut rng);
                 going
             });
             match r {
@@ -276,8 +517,8 @@ pub fn train_batches(
         }
         if going {
             pool.shuffle(&mut rng);
-            for row in pool.drain(..) {
-                if !emit(row, &mut out) {
+            for row in std::mem::take(&mut pool) {
+                if !emit(row, &mut out, &mut rng) {
                     break;
                 }
             }
@@ -287,4 +528,39 @@ pub fn train_batches(
         }
     });
     rx
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_label_splits_into_seal_and_sealed_quality() {
+        // Six of eight rotations sealed with mean 2 N: q = 0.25 · 35 + 0.75 · 2.
+        let q = 0.25 * 35.0 + 0.75 * 2.0;
+        assert!((sealed_quality(q, 0.75, 35.0) - 2.0).abs() < 1e-5);
+        assert_eq!(sealed_quality(35.0, 0.0, 35.0), 35.0);
+        assert_eq!(sealed_quality(1.5, 1.0, 35.0), 1.5);
+    }
+
+    #[test]
+    fn the_seal_head_prediction_recombines_like_the_label() {
+        let recipe = Recipe::ranking();
+        let ex = Examples {
+            patches: vec![0.0; 2 * PATCH_LEN],
+            quality: vec![1.0, 35.0],
+            sealed_fraction: vec![1.0, 0.0],
+            radius_mm: vec![20.0; 2],
+            table_mm: vec![-50.0; 2],
+        };
+        let n = Normalization::fit(&ex, &recipe, 35.0);
+        // Targets round-trip through the log transform and the standardisation.
+        let y = n.target(1.0, 1.0);
+        assert!((n.quality(y) - 1.0).abs() < 1e-5);
+        // A certain seal gives the quality head's value; a certain miss gives F_N.
+        assert!((n.predict(&[30.0, y]) - 1.0).abs() < 1e-4);
+        assert!((n.predict(&[-30.0, y]) - 35.0).abs() < 1e-4);
+        // Even odds: halfway between.
+        assert!((n.predict(&[0.0, y]) - 18.0).abs() < 1e-4);
+    }
 }

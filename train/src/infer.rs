@@ -26,7 +26,7 @@ impl Scorer {
         let card: ModelCard = serde_json::from_slice(&text)
             .map_err(|e| TrainError::Data(format!("{}: {e}", card_path.display())))?;
         let mut vs = VarStore::new(device);
-        let net = GraspNet::with_outputs(&vs.root(), &card.model, card.config.outputs());
+        let net = GraspNet::for_config(&vs.root(), &card.config);
         vs.load(run.join("model.safetensors")).map_err(TrainError::Torch)?;
         Ok(Self { _vs: vs, net, norm: card.normalization, device, card })
     }
@@ -39,6 +39,6 @@ impl Scorer {
 
     /// Whether the model is a classifier into quality levels.
     pub fn is_classifier(&self) -> bool {
-        self.net.outputs() > 1
+        self.net.is_classifier()
     }
 }

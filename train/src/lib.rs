@@ -4,17 +4,24 @@
 //! - [`config`]: training configs and presets (`paper`, `default`, `tiny`).
 //! - [`model`]: the ResNet-style regressor, configurable in width, kernel and depth.
 //! - [`data`]: the shards as a shuffled, streamed training split and an in-memory test split.
-//! - [`adam`]: Adam with checkpointable state.
-//! - [`metrics`]: MSE, absolute and relative error, Spearman, top-10-of-2,000 precision.
+//! - [`input`]: the patch as the network sees it (cup radii, symmetries): one definition.
+//! - [`adam`]: Adam with checkpointable state and gradient clipping.
+//! - [`metrics`]: what a planner needs: ranking of sealed rows, top-10-of-2,000, regret@1,
+//!   seal AUC, and the error metrics of the paper.
+//! - [`baselines`]: the mean, plane-fit and patch-metric scorers beside every model.
 //! - [`run`]: the training job, checkpoints, resume and the model card.
 //! - [`infer`]: a saved model scoring patches.
+//! - [`evaluation`]: a model beside the baselines on any dataset, and the table.
 
 #![deny(missing_docs)]
 
 pub mod adam;
+pub mod baselines;
 pub mod config;
 pub mod data;
+pub mod evaluation;
 pub mod infer;
+pub mod input;
 pub mod metrics;
 pub mod model;
 pub mod run;

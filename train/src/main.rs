@@ -66,6 +66,31 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Score a trained model and the baselines (mean, plane fit, patch metric) on a
+    /// dataset's rows: prints the table and writes it as JSON.
+    ///
+    /// The honest check is a dataset the model never saw: the same preset made with another
+    /// seed (copy the training dataset's config.toml, change `seed`, `suction generate
+    /// --config`), scored with `--rows all`.
+    ///
+    /// Example: suction-train evaluate --model runs/ycb --data shards/ycb-seed7 --rows all
+    Evaluate {
+        /// The run folder (with model.json and model.safetensors).
+        #[arg(long)]
+        model: PathBuf,
+        /// The dataset folder (with manifest.json).
+        #[arg(long)]
+        data: PathBuf,
+        /// Which rows: `test` (the held-out split) or `all` (a dataset never trained on).
+        #[arg(long, default_value = "test", value_parser = ["test", "all"])]
+        rows: String,
+        /// At most this many rows (0: all selected).
+        #[arg(long, default_value_t = 100_000)]
+        examples: u64,
+        /// Where to write the JSON. Default: <model>/evaluation-<dataset name>.json.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Training throughput and the time to score 2,000 candidates, for c = 1, 2, 4, 8.
     Bench {
         /// Repeats of the 2,000-candidate scoring (the median is reported).
@@ -142,28 +167,87 @@ fn run(cli: Cli) -> Result<()> {
                 progress: true,
             };
             let card = train(&cfg, &data, &out, opts, |e| {
+                let m = &e.metrics;
                 eprintln!(
-                    "epoch {:>3}: lr {:.2e}, train loss {:.4}, {:.0} ex/s | test mse {:.3} (mean predictor {:.3}), abs {:.3} N, rel {:.3}, spearman {:.3}, top10 {:.2}",
+                    "epoch {:>3}: lr {:.2e}, train loss {:.4}, val loss {:.4}, {:.0} ex/s | test spearman {:.3} / sealed {:.3} / fully sealed {:.3}, top10 {:.2}, regret@1 {:.2} N, rel {:.3}, rmse {:.2} N",
                     e.epoch,
                     e.lr,
                     e.train_loss,
+                    e.validation_loss,
                     e.examples_per_s,
-                    e.metrics.mse,
-                    e.metrics.mse_of_mean,
-                    e.metrics.abs_error,
-                    e.metrics.rel_error,
-                    e.metrics.spearman,
-                    e.metrics.top10_precision
+                    m.spearman,
+                    m.spearman_sealed,
+                    m.spearman_fully_sealed,
+                    m.top10_precision,
+                    m.regret_at_1,
+                    m.rel_error,
+                    m.rmse,
                 );
             })?;
             match card {
-                Some(card) => eprintln!(
-                    "saved {} ({} parameters)",
-                    out.join("model.safetensors").display(),
-                    card.parameters
-                ),
+                Some(card) => {
+                    eprintln!(
+                        "saved {} ({} parameters); model = epoch {} of {}; {}",
+                        out.join("model.safetensors").display(),
+                        card.parameters,
+                        card.best_epoch,
+                        card.epochs,
+                        card.convergence.reason
+                    );
+                    let name = format!(
+                        "model (c={}, k={}, u={})",
+                        cfg.model.width, cfg.model.kernel, cfg.model.units
+                    );
+                    writeln!(
+                        std::io::stdout().lock(),
+                        "held-out test split of {} ({} rows, {} groups of 2,000):\n\n{}",
+                        data.display(),
+                        card.metrics.rows,
+                        card.metrics.groups,
+                        suction_train::evaluation::table(
+                            &name,
+                            &card.metrics,
+                            None,
+                            &card.baselines
+                        )
+                    )?;
+                }
                 None => eprintln!("stopped; continue with --resume --out {}", out.display()),
             }
+            Ok(())
+        }
+        Command::Evaluate { model, data, rows, examples, out } => {
+            let which = if rows == "all" {
+                suction_train::data::Rows::All
+            } else {
+                suction_train::data::Rows::Test
+            };
+            let ev = suction_train::evaluation::evaluate_run(
+                &model,
+                &data,
+                which,
+                examples,
+                tch::Device::cuda_if_available(),
+            )?;
+            let name = data.file_name().map_or("data".into(), |n| n.to_string_lossy().to_string());
+            let out = out.unwrap_or_else(|| model.join(format!("evaluation-{name}.json")));
+            std::fs::write(&out, serde_json::to_vec_pretty(&ev)?)
+                .with_context(|| format!("writing {}", out.display()))?;
+            writeln!(
+                std::io::stdout().lock(),
+                "{} rows ({}) of {} ({} groups of 2,000):\n\n{}",
+                ev.metrics.rows,
+                ev.rows,
+                data.display(),
+                ev.metrics.groups,
+                suction_train::evaluation::table(
+                    "model",
+                    &ev.metrics,
+                    Some(ev.ms_per_2000),
+                    &ev.baselines
+                )
+            )?;
+            eprintln!("wrote {}", out.display());
             Ok(())
         }
         Command::Score { model, shard, out } => {

@@ -1,22 +1,57 @@
-//! Held-out metrics: MSE, absolute error (Eq. 5), relative error (Eq. 6), Spearman rank
-//! correlation and the precision of the top 10 of 2,000.
+//! Held-out metrics, chosen for what a planner does with a model: rank ~2,000 candidates and
+//! execute the best.
+//!
+//! - error: MSE, RMSE, absolute error (Eq. 5), relative error (Eq. 6);
+//! - ranking: Spearman over all rows, over sealed rows (`q < F_N`) and over fully sealed rows
+//!   (`sealed_fraction = 1`), where the planner's choice is actually made;
+//! - planning: top-10-of-2,000 precision (tie-aware) and regret@1 over groups of 2,000
+//!   ([`groups`]: disjoint when the rows allow at least 50 groups, else 50 seeded draws);
+//! - sealing: seal AUC, how well the predicted quality separates sealed from unsealed rows.
 
+use rand::SeedableRng;
+use rand::seq::index::sample;
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-/// Metrics of predictions against truth (both in N).
+/// Metrics of predictions against truth (both in N, lower is better).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
+    /// Rows scored.
+    #[serde(default)]
+    pub rows: u64,
     /// Mean squared error (N²).
     pub mse: f64,
+    /// Root of [`Metrics::mse`] (N).
+    #[serde(default)]
+    pub rmse: f64,
     /// Mean absolute error (N), Eq. 5.
     pub abs_error: f64,
     /// Mean of `|pred − true| / true` over examples with `true >= floor`, Eq. 6.
     pub rel_error: f64,
-    /// Spearman rank correlation (ties get their average rank).
+    /// Spearman rank correlation over all rows (ties get their average rank).
     pub spearman: f64,
-    /// How many of the 10 truly best (lowest-quality) grasps of 2,000 are among the 10 the
-    /// model ranks best, averaged over disjoint groups of 2,000 (a smaller set is one group).
+    /// Spearman over sealed rows (`quality < F_N`).
+    #[serde(default)]
+    pub spearman_sealed: f64,
+    /// Spearman over fully sealed rows (`sealed_fraction = 1`).
+    #[serde(default)]
+    pub spearman_fully_sealed: f64,
+    /// Top-10-of-2,000 precision, tie-aware: a predicted top-10 row is a hit when its true
+    /// quality is at most the group's 10th-best true quality. Mean over [`Metrics::groups`].
     pub top10_precision: f64,
+    /// Regret@1 (N): true quality of the best-ranked row of a group minus the group's best,
+    /// mean over groups.
+    #[serde(default)]
+    pub regret_at_1: f64,
+    /// 90th percentile of regret@1 over groups (N).
+    #[serde(default)]
+    pub regret_at_1_p90: f64,
+    /// Groups of 2,000 behind the top-10 and regret figures.
+    #[serde(default)]
+    pub groups: u64,
+    /// Area under the ROC curve of the predicted quality as a test of "sealed" (`q < F_N`).
+    #[serde(default)]
+    pub seal_auc: f64,
     /// MSE of always predicting the mean of the truth (the baseline to beat).
     pub mse_of_mean: f64,
     /// For a classifier (predictions and truth are levels): the share predicted exactly.
@@ -24,7 +59,40 @@ pub struct Metrics {
     pub accuracy: Option<f64>,
 }
 
-fn ranks(v: &[f32]) -> Vec<f64> {
+/// The truth the metrics compare with.
+#[derive(Debug, Clone, Copy)]
+pub struct Truth<'a> {
+    /// Quality (N).
+    pub quality: &'a [f32],
+    /// `sealed_fraction` of each row.
+    pub sealed_fraction: &'a [f32],
+}
+
+/// How the metrics are taken.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EvalOptions {
+    /// Eq. 6 is taken over rows whose true quality is at least this (N).
+    pub rel_floor: f32,
+    /// The unsealed quality `F_N` (N): rows below it are sealed.
+    pub f_n: f32,
+    /// Candidates per group (2,000, as a planner samples).
+    pub group: usize,
+    /// Groups at the least: drawn with replacement across groups when the rows are fewer
+    /// than `group × min_groups`.
+    pub min_groups: usize,
+    /// The top-k of the precision (10).
+    pub k: usize,
+    /// Seed of the group draws.
+    pub seed: u64,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        Self { rel_floor: 1.0, f_n: 35.0, group: 2000, min_groups: 50, k: 10, seed: 0 }
+    }
+}
+
+pub(crate) fn ranks(v: &[f32]) -> Vec<f64> {
     let mut idx: Vec<usize> = (0..v.len()).collect();
     idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
     let mut r = vec![0.0; v.len()];
@@ -46,6 +114,9 @@ fn ranks(v: &[f32]) -> Vec<f64> {
 /// Pearson correlation.
 fn pearson(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len() as f64;
+    if a.is_empty() {
+        return 0.0;
+    }
     let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
     let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
     for (x, y) in a.iter().zip(b) {
@@ -61,61 +132,132 @@ pub fn spearman(pred: &[f32], truth: &[f32]) -> f64 {
     pearson(&ranks(pred), &ranks(truth))
 }
 
-/// Top-`k` precision in groups of `group`: the share of the true best `k` (lowest quality)
-/// that the prediction also puts in its best `k`.
-pub fn top_k_precision(pred: &[f32], truth: &[f32], k: usize, group: usize) -> f64 {
-    let n = pred.len();
+/// Spearman over the rows where `keep` holds.
+fn spearman_where(pred: &[f32], truth: &[f32], keep: impl Fn(usize) -> bool) -> f64 {
+    let (p, t): (Vec<f32>, Vec<f32>) =
+        (0..truth.len()).filter(|&i| keep(i)).map(|i| (pred[i], truth[i])).unzip();
+    spearman(&p, &t)
+}
+
+/// The groups of `group` row indices the planning metrics average over: disjoint groups in
+/// row order when there are rows for at least `min_groups` of them, else `min_groups` groups
+/// each drawn without replacement by a seeded sampler (one group of all rows when there are
+/// fewer rows than `group`).
+pub fn groups(n: usize, group: usize, min_groups: usize, seed: u64) -> Vec<Vec<usize>> {
     if n == 0 {
+        return Vec::new();
+    }
+    if n < group {
+        return vec![(0..n).collect()];
+    }
+    if n / group >= min_groups {
+        return (0..n / group).map(|g| (g * group..(g + 1) * group).collect()).collect();
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..min_groups).map(|_| sample(&mut rng, n, group).into_vec()).collect()
+}
+
+/// Indices of the `k` lowest values of `v` among `idx`, ties broken by index.
+fn best_k(v: &[f32], idx: &[usize], k: usize) -> Vec<usize> {
+    let mut s = idx.to_vec();
+    s.sort_by(|&a, &b| v[a].total_cmp(&v[b]).then(a.cmp(&b)));
+    s.truncate(k.min(s.len()));
+    s
+}
+
+/// Tie-aware top-`k` precision of one group: the share of the predicted best `k` whose true
+/// quality is at most the group's `k`-th best true quality.
+pub fn top_k_hits(pred: &[f32], truth: &[f32], idx: &[usize], k: usize) -> f64 {
+    let t = best_k(truth, idx, k);
+    let Some(&kth) = t.last() else { return 0.0 };
+    let bar = truth[kth];
+    let p = best_k(pred, idx, k);
+    p.iter().filter(|&&i| truth[i] <= bar).count() as f64 / p.len() as f64
+}
+
+/// Regret@1 of one group: the true quality of the predicted best minus the group's best (N).
+pub fn regret_at_1(pred: &[f32], truth: &[f32], idx: &[usize]) -> f64 {
+    let (Some(&p), Some(&t)) = (best_k(pred, idx, 1).first(), best_k(truth, idx, 1).first()) else {
+        return 0.0;
+    };
+    (truth[p] - truth[t]) as f64
+}
+
+/// Area under the ROC curve of `score` (lower means "positive") for the rows where
+/// `positive` holds: the probability that a random positive scores lower than a random
+/// negative, ties counting one half. 0.5 when either class is empty.
+pub fn auc_lower_is_positive(score: &[f32], positive: &[bool]) -> f64 {
+    let r = ranks(score);
+    let n_pos = positive.iter().filter(|&&p| p).count() as f64;
+    let n_neg = positive.len() as f64 - n_pos;
+    if n_pos == 0.0 || n_neg == 0.0 {
+        return 0.5;
+    }
+    // Mann–Whitney: the rank sum of the negatives among all (ascending scores).
+    let neg_rank_sum: f64 = r.iter().zip(positive).filter(|(_, p)| !**p).map(|(r, _)| r).sum();
+    (neg_rank_sum - n_neg * (n_neg + 1.0) / 2.0) / (n_pos * n_neg)
+}
+
+/// The `q`-quantile of `v` (linear interpolation), 0 for an empty slice.
+pub fn quantile(v: &[f64], q: f64) -> f64 {
+    if v.is_empty() {
         return 0.0;
     }
-    let groups = (n / group).max(1);
-    let mut total = 0.0;
-    for g in 0..groups {
-        let range = if groups == 1 { 0..n } else { g * group..(g + 1) * group };
-        let best = |v: &[f32]| {
-            let mut idx: Vec<usize> = range.clone().collect();
-            idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]).then(a.cmp(&b)));
-            idx.truncate(k.min(idx.len()));
-            idx
-        };
-        let (t, p) = (best(truth), best(pred));
-        let hit = t.iter().filter(|i| p.contains(i)).count();
-        total += hit as f64 / t.len().max(1) as f64;
-    }
-    total / groups as f64
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let x = q.clamp(0.0, 1.0) * (s.len() - 1) as f64;
+    let (lo, hi) = (x.floor() as usize, x.ceil() as usize);
+    s[lo] + (s[hi] - s[lo]) * (x - lo as f64)
 }
 
 /// All metrics.
-pub fn evaluate(pred: &[f32], truth: &[f32], floor: f32) -> Metrics {
-    let n = truth.len().max(1) as f64;
-    let mse = pred.iter().zip(truth).map(|(p, t)| ((p - t) as f64).powi(2)).sum::<f64>() / n;
-    let abs_error = pred.iter().zip(truth).map(|(p, t)| ((p - t) as f64).abs()).sum::<f64>() / n;
+pub fn evaluate(pred: &[f32], truth: &Truth, opts: &EvalOptions) -> Metrics {
+    let q = truth.quality;
+    assert_eq!(pred.len(), q.len(), "one prediction per row");
+    let n = q.len().max(1) as f64;
+    let mse = pred.iter().zip(q).map(|(p, t)| ((p - t) as f64).powi(2)).sum::<f64>() / n;
+    let abs_error = pred.iter().zip(q).map(|(p, t)| ((p - t) as f64).abs()).sum::<f64>() / n;
     let rel: Vec<f64> = pred
         .iter()
-        .zip(truth)
-        .filter(|(_, t)| **t >= floor)
+        .zip(q)
+        .filter(|(_, t)| **t >= opts.rel_floor)
         .map(|(p, t)| ((p - t) / t).abs() as f64)
         .collect();
-    let mean = truth.iter().map(|&t| t as f64).sum::<f64>() / n;
-    let mse_of_mean = truth.iter().map(|&t| (t as f64 - mean).powi(2)).sum::<f64>() / n;
+    let mean = q.iter().map(|&t| t as f64).sum::<f64>() / n;
+    let mse_of_mean = q.iter().map(|&t| (t as f64 - mean).powi(2)).sum::<f64>() / n;
+    // Unsealed rows are exactly F_N; anything below it sealed at least once.
+    let sealed: Vec<bool> = q.iter().map(|&t| t < opts.f_n - 1e-4).collect();
+    let gs = groups(q.len(), opts.group, opts.min_groups, opts.seed);
+    let hits: Vec<f64> = gs.iter().map(|g| top_k_hits(pred, q, g, opts.k)).collect();
+    let regrets: Vec<f64> = gs.iter().map(|g| regret_at_1(pred, q, g)).collect();
+    let mean_of = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     Metrics {
+        rows: q.len() as u64,
         mse,
+        rmse: mse.sqrt(),
         abs_error,
-        rel_error: rel.iter().sum::<f64>() / rel.len().max(1) as f64,
-        spearman: spearman(pred, truth),
-        top10_precision: top_k_precision(pred, truth, 10, 2000),
+        rel_error: mean_of(&rel),
+        spearman: spearman(pred, q),
+        spearman_sealed: spearman_where(pred, q, |i| sealed[i]),
+        spearman_fully_sealed: spearman_where(pred, q, |i| truth.sealed_fraction[i] >= 1.0),
+        top10_precision: mean_of(&hits),
+        regret_at_1: mean_of(&regrets),
+        regret_at_1_p90: quantile(&regrets, 0.9),
+        groups: gs.len() as u64,
+        seal_auc: auc_lower_is_positive(pred, &sealed),
         mse_of_mean,
         accuracy: None,
     }
 }
 
-/// Metrics of a classifier: predicted and true levels (as `f32`); [`evaluate`]'s fields are
-/// then in levels, and `accuracy` is set.
-pub fn evaluate_levels(pred: &[f32], truth: &[f32]) -> Metrics {
+/// Metrics of a classifier: predicted and true levels (as `f32`); [`evaluate`]'s error and
+/// ranking fields are then in levels, and `accuracy` is set.
+pub fn evaluate_levels(pred: &[f32], truth: &[f32], sealed_fraction: &[f32]) -> Metrics {
     let hits = pred.iter().zip(truth).filter(|(p, t)| p == t).count();
+    let opts = EvalOptions { rel_floor: f32::INFINITY, f_n: f32::INFINITY, ..Default::default() };
     Metrics {
         accuracy: Some(hits as f64 / truth.len().max(1) as f64),
-        ..evaluate(pred, truth, f32::INFINITY)
+        ..evaluate(pred, &Truth { quality: truth, sealed_fraction }, &opts)
     }
 }
 
@@ -123,22 +265,107 @@ pub fn evaluate_levels(pred: &[f32], truth: &[f32]) -> Metrics {
 mod tests {
     use super::*;
 
+    fn ones(n: usize) -> Vec<f32> {
+        vec![1.0; n]
+    }
+
     #[test]
     fn perfect_and_reversed_rankings() {
-        let t: Vec<f32> = (0..100).map(|i| i as f32).collect();
+        let t: Vec<f32> = (0..100).map(|i| i as f32 * 0.3).collect();
         let r: Vec<f32> = t.iter().map(|x| -x).collect();
-        assert!((spearman(&t, &t) - 1.0).abs() < 1e-12);
-        assert!((spearman(&r, &t) + 1.0).abs() < 1e-12);
-        assert_eq!(top_k_precision(&t, &t, 10, 2000), 1.0);
-        assert_eq!(top_k_precision(&r, &t, 10, 2000), 0.0);
-        let m = evaluate(&t, &t, 1.0);
+        let sf = ones(100);
+        let truth = Truth { quality: &t, sealed_fraction: &sf };
+        let o = EvalOptions::default();
+        let m = evaluate(&t, &truth, &o);
+        assert!((m.spearman - 1.0).abs() < 1e-12);
+        assert_eq!((m.top10_precision, m.regret_at_1), (1.0, 0.0));
         assert_eq!((m.mse, m.abs_error, m.rel_error), (0.0, 0.0, 0.0));
+        let m = evaluate(&r, &truth, &o);
+        assert!((m.spearman + 1.0).abs() < 1e-12);
+        assert_eq!(m.top10_precision, 0.0);
+        assert!((m.regret_at_1 - 99.0 * 0.3).abs() < 1e-4); // picks the worst row
     }
 
     #[test]
     fn ties_get_average_ranks_and_the_floor_filters() {
         assert_eq!(ranks(&[3.0, 1.0, 3.0, 2.0]), vec![3.5, 1.0, 3.5, 2.0]);
-        let m = evaluate(&[0.5, 2.0], &[0.0, 1.0], 1.0);
+        let sf = ones(2);
+        let m = evaluate(
+            &[0.5, 2.0],
+            &Truth { quality: &[0.0, 1.0], sealed_fraction: &sf },
+            &EvalOptions::default(),
+        );
         assert_eq!(m.rel_error, 1.0); // only the second example counts: |2 − 1| / 1
+    }
+
+    #[test]
+    fn top_k_counts_tied_rows_as_hits() {
+        // Twelve rows share the best true quality: any 10 of them are a perfect answer.
+        let mut truth = vec![0.0f32; 12];
+        truth.extend((0..88).map(|i| 1.0 + i as f32));
+        let idx: Vec<usize> = (0..100).collect();
+        let mut pred = truth.clone();
+        pred[0] = 50.0; // row 0 ranked poorly; rows 1..=11 remain, ten of them chosen
+        assert_eq!(top_k_hits(&pred, &truth, &idx, 10), 1.0);
+        // Ranking two non-tied rows first costs two hits.
+        pred[20] = -2.0;
+        pred[30] = -1.0;
+        assert_eq!(top_k_hits(&pred, &truth, &idx, 10), 0.8);
+        // Regret: the predicted best (row 20, truth 9) minus the best (0).
+        assert_eq!(regret_at_1(&pred, &truth, &idx), 9.0);
+    }
+
+    #[test]
+    fn groups_are_disjoint_when_rows_allow_else_seeded_draws() {
+        let g = groups(100_000, 2000, 50, 1);
+        assert_eq!(g.len(), 50);
+        assert_eq!(g[1][0], 2000);
+        let g = groups(5000, 2000, 50, 1);
+        assert_eq!(g.len(), 50);
+        for grp in &g {
+            let mut s = grp.clone();
+            s.sort();
+            s.dedup();
+            assert_eq!(s.len(), 2000, "no row twice within a group");
+            assert!(s.iter().all(|&i| i < 5000));
+        }
+        assert_eq!(g, groups(5000, 2000, 50, 1), "seeded");
+        assert_ne!(g, groups(5000, 2000, 50, 2));
+        assert_eq!(groups(30, 2000, 50, 1), vec![(0..30).collect::<Vec<_>>()]);
+    }
+
+    #[test]
+    fn regret_quantile_and_group_mean_on_a_known_case() {
+        // 4,000 rows = 2 groups when min_groups is 2; the model is right in the first group
+        // and picks a row 5 N worse than the best in the second.
+        let truth: Vec<f32> = (0..4000).map(|i| (i % 2000) as f32 * 0.01).collect();
+        let mut pred = truth.clone();
+        pred[2500] = -1.0; // truth 5.0 in group 2
+        let sf = ones(4000);
+        let o = EvalOptions { min_groups: 2, ..Default::default() };
+        let m = evaluate(&pred, &Truth { quality: &truth, sealed_fraction: &sf }, &o);
+        assert_eq!(m.groups, 2);
+        assert!((m.regret_at_1 - 2.5).abs() < 1e-5, "{}", m.regret_at_1);
+        assert!((m.top10_precision - 0.95).abs() < 1e-12);
+        assert!((quantile(&[0.0, 5.0], 0.9) - 4.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn seal_auc_and_subset_spearman() {
+        let truth = [35.0, 35.0, 1.0, 2.0, 3.0];
+        let sf = [0.0, 0.0, 1.0, 1.0, 0.5];
+        let o = EvalOptions::default();
+        let t = Truth { quality: &truth, sealed_fraction: &sf };
+        let perfect = evaluate(&[30.0, 31.0, 1.0, 2.0, 3.0], &t, &o);
+        assert_eq!(perfect.seal_auc, 1.0);
+        assert!((perfect.spearman_sealed - 1.0).abs() < 1e-12);
+        // Sealed rows ordered backwards, but still below the unsealed ones.
+        let m = evaluate(&[30.0, 31.0, 3.0, 2.0, 1.0], &t, &o);
+        assert_eq!(m.seal_auc, 1.0);
+        assert!((m.spearman_sealed + 1.0).abs() < 1e-12);
+        assert!((m.spearman_fully_sealed + 1.0).abs() < 1e-12);
+        // One unsealed row predicted best: 3 of 6 pairs lost.
+        assert_eq!(evaluate(&[0.0, 31.0, 1.0, 2.0, 3.0], &t, &o).seal_auc, 0.5);
+        assert_eq!(auc_lower_is_positive(&[1.0, 1.0], &[true, false]), 0.5);
     }
 }

@@ -34,6 +34,7 @@ pub struct GraspNet {
     reduce: [nn::Conv1D; 2],
     head: nn::Linear,
     outputs: i64,
+    classifier: bool,
 }
 
 impl GraspNet {
@@ -42,8 +43,17 @@ impl GraspNet {
         Self::with_outputs(root, cfg, 1)
     }
 
+    /// Creates the layers a training config asks for: a regressor (one or, with the seal head,
+    /// two outputs) or a classifier (one logit per level).
+    pub fn for_config(root: &nn::Path, cfg: &crate::TrainConfig) -> Self {
+        Self {
+            classifier: !cfg.class_thresholds.is_empty(),
+            ..Self::with_outputs(root, &cfg.model, cfg.outputs())
+        }
+    }
+
     /// Creates the layers with `outputs` values per example (`[batch]` when 1, else
-    /// `[batch, outputs]`).
+    /// `[batch, outputs]`); more than one output is taken for a classifier.
     pub fn with_outputs(root: &nn::Path, cfg: &ModelConfig, outputs: i64) -> Self {
         let c = cfg.width;
         let same = nn::ConvConfig { padding: cfg.kernel / 2, ..Default::default() };
@@ -67,7 +77,7 @@ impl GraspNet {
             nn::conv1d(root / "reduce1", 32 * c, 16 * c, 3, red),
         ];
         let head = nn::linear(root / "head", 16 * c, outputs, Default::default());
-        Self { input, units, reduce, head, outputs }
+        Self { input, units, reduce, head, outputs, classifier: outputs > 1 }
     }
 }
 
@@ -97,6 +107,11 @@ impl GraspNet {
     /// Values per example: 1 for the regressor, the number of levels for a classifier.
     pub fn outputs(&self) -> i64 {
         self.outputs
+    }
+
+    /// Whether the outputs are class logits.
+    pub fn is_classifier(&self) -> bool {
+        self.classifier
     }
 }
 

@@ -7,10 +7,11 @@
 //! `model.safetensors` with `model.json` (the model card).
 
 use crate::TrainError;
-use crate::adam::Adam;
-use crate::config::{DeviceChoice, ModelConfig, TrainConfig, level};
-use crate::data::{Examples, Normalization, ShardSet, read_split, train_batches};
-use crate::metrics::{Metrics, evaluate, evaluate_levels};
+use crate::adam::{Adam, clip_grad_norm};
+use crate::baselines::{BaselineResult, run_baselines};
+use crate::config::{DeviceChoice, Head, ModelConfig, TrainConfig, level};
+use crate::data::{Examples, Normalization, Rows, ShardSet, Stream, read_rows, train_batches};
+use crate::metrics::{EvalOptions, Metrics, evaluate, evaluate_levels};
 use crate::model::{GraspNet, parameter_count};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
@@ -36,12 +37,70 @@ pub struct ModelCard {
     pub config: TrainConfig,
     /// Epochs trained.
     pub epochs: u32,
-    /// Metrics of the last epoch on the held-out split.
+    /// The epoch whose weights are the model (the best validation loss).
+    #[serde(default)]
+    pub best_epoch: u32,
+    /// Whether training reached a plateau, and why it is judged so.
+    #[serde(default)]
+    pub convergence: Convergence,
+    /// Metrics of the model on the held-out (test) split.
     pub metrics: Metrics,
+    /// Metrics of the model on the validation split (carved from the training rows).
+    #[serde(default)]
+    pub validation: Option<Metrics>,
+    /// The baselines on the same held-out rows.
+    #[serde(default)]
+    pub baselines: Vec<BaselineResult>,
     /// Input layout.
     pub input: String,
     /// Output meaning.
     pub output: String,
+}
+
+/// Whether a run converged: its validation loss stopped improving.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Convergence {
+    /// Reached a plateau (last epoch improved the validation loss by less than the recipe's
+    /// `plateau_tolerance`) or stopped early.
+    pub converged: bool,
+    /// Stopped by early stopping.
+    pub stopped_early: bool,
+    /// Relative improvement of the validation loss in the last epoch (positive: better).
+    pub last_improvement: f64,
+    /// A sentence saying which.
+    pub reason: String,
+}
+
+/// Judges convergence from the validation losses, one per epoch.
+pub fn convergence(val_losses: &[f64], tolerance: f64, stopped_early: bool) -> Convergence {
+    let last_improvement = match val_losses {
+        [.., a, b] if *a > 0.0 => (a - b) / a,
+        _ => f64::INFINITY,
+    };
+    let plateau = last_improvement < tolerance;
+    let reason = if stopped_early {
+        "stopped early: the validation loss stopped improving".to_string()
+    } else if val_losses.len() < 2 {
+        "not converged: fewer than 2 epochs, no plateau can be judged".to_string()
+    } else if plateau {
+        format!(
+            "converged: the last epoch improved the validation loss by {:.1} % (< {:.0} %)",
+            100.0 * last_improvement,
+            100.0 * tolerance
+        )
+    } else {
+        format!(
+            "not converged: the last epoch still improved the validation loss by {:.1} % (>= {:.0} %); train longer",
+            100.0 * last_improvement,
+            100.0 * tolerance
+        )
+    };
+    Convergence {
+        converged: stopped_early || (val_losses.len() >= 2 && plateau),
+        stopped_early,
+        last_improvement: if last_improvement.is_finite() { last_improvement } else { 0.0 },
+        reason,
+    }
 }
 
 /// One epoch's log line.
@@ -57,7 +116,13 @@ pub struct EpochLog {
     pub examples: u64,
     /// Training throughput.
     pub examples_per_s: f64,
-    /// Held-out metrics.
+    /// The training loss on the validation split.
+    #[serde(default)]
+    pub validation_loss: f64,
+    /// Validation metrics.
+    #[serde(default)]
+    pub validation: Option<Metrics>,
+    /// Held-out (test) metrics.
     #[serde(flatten)]
     pub metrics: Metrics,
 }
@@ -67,6 +132,12 @@ struct CheckpointState {
     epoch: u32,
     adam_step: i64,
     normalization: Normalization,
+    #[serde(default)]
+    validation_losses: Vec<f64>,
+    #[serde(default)]
+    best_epoch: u32,
+    #[serde(default)]
+    stopped_early: bool,
 }
 
 /// The device a config asks for.
@@ -88,28 +159,100 @@ fn named_parameters(vs: &VarStore) -> Vec<(String, Tensor)> {
     v
 }
 
+/// The network's raw outputs for network-ready inputs `x` (`b × 363`): `[b, outputs]`.
+fn outputs(net: &GraspNet, x: &[f32], device: Device) -> Vec<f32> {
+    let b = (x.len() / suction_schema::PATCH_LEN) as i64;
+    let t = Tensor::from_slice(x).reshape([b, 3, 11, 11]).to_device(device);
+    let y = net.forward(&t).reshape([-1]);
+    Vec::<f32>::try_from(y.to_device(Device::Cpu).to_kind(Kind::Float)).unwrap_or_default()
+}
+
 /// Predicts qualities (N) for flattened raw patches; for a classifier, the arg-max level.
 pub fn predict(net: &GraspNet, norm: &Normalization, patches: &[f32], device: Device) -> Vec<f32> {
     let n = patches.len() / suction_schema::PATCH_LEN;
+    let k = net.outputs() as usize;
     let mut out = Vec::with_capacity(n);
     tch::no_grad(|| {
         for chunk in patches.chunks(4096 * suction_schema::PATCH_LEN) {
             let mut x = chunk.to_vec();
             norm.patches(&mut x);
-            let b = (x.len() / suction_schema::PATCH_LEN) as i64;
-            let t = Tensor::from_slice(&x).reshape([b, 3, 11, 11]).to_device(device);
-            let y = net.forward(&t);
-            if net.outputs() == 1 {
-                let y = Vec::<f32>::try_from(y.to_device(Device::Cpu).to_kind(Kind::Float))
-                    .unwrap_or_default();
-                out.extend(y.into_iter().map(|v| norm.quality(v)));
+            let y = outputs(net, &x, device);
+            if net.is_classifier() {
+                out.extend(y.chunks_exact(k).map(|r| {
+                    r.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |m| m.0) as f32
+                }));
             } else {
-                let y = y.argmax(1, false).to_device(Device::Cpu).to_kind(Kind::Float);
-                out.extend(Vec::<f32>::try_from(y).unwrap_or_default());
+                out.extend(y.chunks_exact(k).map(|r| norm.predict(r)));
             }
         }
     });
     out
+}
+
+/// The training loss of a batch (mean): MSE of the quality head; for the seal head, BCE of
+/// the seal logit on `sealed_fraction` plus the quality head's MSE weighted by it; cross
+/// entropy for a classifier.
+fn loss(net: &GraspNet, head: Head, x: &Tensor, y: &Tensor, s: &Tensor) -> Tensor {
+    let out = net.forward(x);
+    if net.is_classifier() {
+        return out.cross_entropy_for_logits(&y.to_kind(Kind::Int64));
+    }
+    match head {
+        Head::Quality => out.mse_loss(y, tch::Reduction::Mean),
+        Head::SealQuality => {
+            let logit = out.select(1, 0);
+            let q = out.select(1, 1);
+            let bce = logit.binary_cross_entropy_with_logits::<Tensor>(
+                s,
+                None,
+                None,
+                tch::Reduction::Mean,
+            );
+            let w = s.sum(Kind::Float).clamp_min(1.0);
+            let mse = ((q - y).square() * s).sum(Kind::Float) / w;
+            bce + mse
+        }
+    }
+}
+
+/// Network-ready tensors of in-memory rows, for the validation loss.
+struct Prepared {
+    x: Vec<f32>,
+    y: Vec<f32>,
+    s: Vec<f32>,
+}
+
+fn prepare(ex: &Examples, norm: &Normalization, cfg: &TrainConfig) -> Prepared {
+    let mut x = ex.patches.clone();
+    norm.patches(&mut x);
+    let y = (0..ex.len())
+        .map(|i| {
+            if cfg.class_thresholds.is_empty() {
+                norm.target(ex.quality[i], ex.sealed_fraction[i])
+            } else {
+                level(ex.quality[i], &cfg.class_thresholds) as f32
+            }
+        })
+        .collect();
+    Prepared { x, y, s: ex.sealed_fraction.clone() }
+}
+
+/// The mean training loss over prepared rows (no gradients).
+fn mean_loss(net: &GraspNet, head: Head, p: &Prepared, device: Device) -> f64 {
+    const B: usize = 4096;
+    let (mut sum, mut n) = (0.0, 0usize);
+    tch::no_grad(|| {
+        for (k, x) in p.x.chunks(B * suction_schema::PATCH_LEN).enumerate() {
+            let b = x.len() / suction_schema::PATCH_LEN;
+            let range = k * B..k * B + b;
+            let xt = Tensor::from_slice(x).reshape([b as i64, 3, 11, 11]).to_device(device);
+            let yt = Tensor::from_slice(&p.y[range.clone()]).to_device(device);
+            let st = Tensor::from_slice(&p.s[range]).to_device(device);
+            sum += loss(net, head, &xt, &yt, &st).double_value(&[]) * b as f64;
+            n += b;
+        }
+    });
+    sum / n.max(1) as f64
 }
 
 /// Held-out metrics: against the quality, or against the level for a classifier.
@@ -122,12 +265,17 @@ fn score(
 ) -> Metrics {
     let pred = predict(net, norm, &eval.patches, device);
     if cfg.class_thresholds.is_empty() {
-        evaluate(&pred, &eval.quality, cfg.relative_error_floor)
+        evaluate(&pred, &eval.truth(), &eval_options(cfg, norm.f_n))
     } else {
         let truth: Vec<f32> =
             eval.quality.iter().map(|&q| level(q, &cfg.class_thresholds) as f32).collect();
-        evaluate_levels(&pred, &truth)
+        evaluate_levels(&pred, &truth, &eval.sealed_fraction)
     }
+}
+
+/// The metric options of a config.
+pub fn eval_options(cfg: &TrainConfig, f_n: f32) -> EvalOptions {
+    EvalOptions { rel_floor: cfg.relative_error_floor, f_n, ..EvalOptions::default() }
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
@@ -150,6 +298,9 @@ pub struct TrainOptions {
 
 /// Trains `cfg` on the dataset in `data` into the run folder `out`. `log` receives one line
 /// per epoch. Returns the model card, or `None` when stopped early by `stop_after_epoch`.
+///
+/// The model kept is the epoch with the best validation loss (the validation split is carved
+/// from the training rows, never the test split); the test split is only reported.
 pub fn train(
     cfg: &TrainConfig,
     data: &Path,
@@ -183,14 +334,25 @@ pub fn train(
     if cfg.threads > 0 {
         tch::set_num_threads(cfg.threads);
     }
-
-    let eval = read_split(&shards.files, "test", cfg.eval_examples)?;
+    let f_n = shards.metric.normal_force() as f32;
+    let recipe = cfg.recipe;
+    let eval = read_rows(&shards.files, Rows::Test, cfg.eval_examples)?;
     if eval.is_empty() {
         return Err(TrainError::Data(format!(
             "{}: the dataset has no test rows to evaluate on",
             data.display()
         )));
     }
+    let val_cap = if cfg.eval_examples == 0 { 0 } else { cfg.eval_examples };
+    let val = if recipe.validation_fraction > 0.0 {
+        read_rows(
+            &shards.files,
+            Rows::Validation { fraction: recipe.validation_fraction },
+            val_cap,
+        )?
+    } else {
+        Examples::default()
+    };
     let state_path = ckpt.join("state.json");
     let resumed: Option<CheckpointState> = if resume && state_path.exists() {
         let text = std::fs::read(&state_path).map_err(|e| TrainError::io(&state_path, e))?;
@@ -201,10 +363,12 @@ pub fn train(
     } else {
         None
     };
+    let train_rows = Rows::Train { validation_fraction: recipe.validation_fraction };
     let norm = match &resumed {
         Some(s) => s.normalization,
-        None => Normalization::fit(&read_split(&shards.files, "train", 20_000)?),
+        None => Normalization::fit(&read_rows(&shards.files, train_rows, 20_000)?, &recipe, f_n),
     };
+    let val_prepared = prepare(&val, &norm, cfg);
 
     let mut vs = VarStore::new(device);
     let net = {
@@ -213,7 +377,7 @@ pub fn train(
         static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
         let _guard = INIT.lock().unwrap_or_else(|e| e.into_inner());
         tch::manual_seed(cfg.seed as i64);
-        GraspNet::with_outputs(&vs.root(), &cfg.model, cfg.outputs())
+        GraspNet::for_config(&vs.root(), cfg)
     };
     let names: Vec<String> = named_parameters(&vs).into_iter().map(|(n, _)| n).collect();
     let mut adam = Adam::new(
@@ -221,6 +385,7 @@ pub fn train(
         cfg.betas,
     );
     let mut start = 1;
+    let (mut val_losses, mut best_epoch, mut stopped_early) = (Vec::new(), 0u32, false);
     if let Some(s) = &resumed {
         vs.load(ckpt.join("weights.safetensors")).map_err(TrainError::Torch)?;
         let moments =
@@ -236,42 +401,50 @@ pub fn train(
         }
         adam.step = s.adam_step;
         start = s.epoch + 1;
+        (val_losses, best_epoch, stopped_early) =
+            (s.validation_losses.clone(), s.best_epoch, s.stopped_early);
     }
+    // Rows an epoch sees, for the per-batch schedule: the configured budget, or (every
+    // training row) the dataset's size as an upper bound.
+    let epoch_rows =
+        if cfg.examples_per_epoch > 0 { cfg.examples_per_epoch } else { shards.examples.max(1) };
 
-    let classifier = !cfg.class_thresholds.is_empty();
-    let mut last = None;
-    for epoch in start..=cfg.epochs {
-        let lr = cfg.lr_at(epoch);
+    let mut epoch = start;
+    while epoch <= cfg.epochs && !stopped_early {
         let t0 = Instant::now();
-        let rx = train_batches(
-            shards.files.clone(),
+        let rx = train_batches(Stream {
+            files: shards.files.clone(),
             norm,
-            cfg.class_thresholds.clone(),
-            cfg.seed,
+            class_thresholds: cfg.class_thresholds.clone(),
+            seed: cfg.seed,
             epoch,
-            cfg.batch_size,
-            cfg.shuffle_buffer,
-            cfg.examples_per_epoch,
-        );
+            batch_size: cfg.batch_size,
+            buffer: cfg.shuffle_buffer,
+            limit: cfg.examples_per_epoch,
+            validation_fraction: recipe.validation_fraction,
+            augment: recipe.augment,
+        });
         let (mut loss_sum, mut batches, mut examples) = (0.0, 0u64, 0u64);
         let mut params: Vec<Tensor> = named_parameters(&vs).into_iter().map(|(_, t)| t).collect();
         let bar = progress_bar(opts.progress, cfg.examples_per_epoch, epoch, cfg.epochs);
+        let mut lr = cfg.lr_at(epoch, 0.0);
         for batch in rx {
             let batch = batch?;
             let b = batch.y.len() as i64;
             let x = Tensor::from_slice(&batch.x).reshape([b, 3, 11, 11]).to_device(device);
             let y = Tensor::from_slice(&batch.y).to_device(device);
+            let s = Tensor::from_slice(&batch.s).to_device(device);
             for p in params.iter_mut() {
                 p.zero_grad();
             }
-            let loss = if classifier {
-                net.forward(&x).cross_entropy_for_logits(&y.to_kind(Kind::Int64))
-            } else {
-                net.forward(&x).mse_loss(&y, tch::Reduction::Mean)
-            };
-            loss.backward();
+            let l = loss(&net, recipe.head, &x, &y, &s);
+            l.backward();
+            if recipe.grad_clip > 0.0 {
+                clip_grad_norm(&params, recipe.grad_clip);
+            }
+            lr = cfg.lr_at(epoch, examples as f64 / epoch_rows as f64);
             adam.step(&mut params, lr);
-            loss_sum += loss.double_value(&[]);
+            loss_sum += l.double_value(&[]);
             batches += 1;
             examples += b as u64;
             bar.set_position(examples);
@@ -279,21 +452,44 @@ pub fn train(
         bar.finish_and_clear();
         let secs = t0.elapsed().as_secs_f64();
         let metrics = score(&net, &norm, &eval, cfg, device);
+        let (validation_loss, validation) = if val.is_empty() {
+            (loss_sum / batches.max(1) as f64, None)
+        } else {
+            (
+                mean_loss(&net, recipe.head, &val_prepared, device),
+                Some(score(&net, &norm, &val, cfg, device)),
+            )
+        };
+        let best_so_far = val_losses.iter().copied().fold(f64::INFINITY, f64::min);
+        val_losses.push(validation_loss);
         let entry = EpochLog {
             epoch,
             lr,
             train_loss: loss_sum / batches.max(1) as f64,
             examples,
             examples_per_s: examples as f64 / secs.max(1e-9),
-            metrics: metrics.clone(),
+            validation_loss,
+            validation,
+            metrics,
         };
         append_logs(out, &entry)?;
         log(&entry);
-        // Checkpoint: a complete folder renamed into place.
+        // Checkpoint: a complete folder renamed into place, with the best weights so far.
         let tmp = out.join("checkpoint.tmp");
         let _ = std::fs::remove_dir_all(&tmp);
         std::fs::create_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
         vs.save(tmp.join("weights.safetensors")).map_err(TrainError::Torch)?;
+        if validation_loss < best_so_far || best_epoch == 0 {
+            best_epoch = epoch;
+            vs.save(tmp.join("best.safetensors")).map_err(TrainError::Torch)?;
+        } else {
+            let old = ckpt.join("best.safetensors");
+            std::fs::copy(&old, tmp.join("best.safetensors"))
+                .map_err(|e| TrainError::io(&old, e))?;
+        }
+        if recipe.patience > 0 && epoch - best_epoch >= recipe.patience {
+            stopped_early = true;
+        }
         let mut moments: Vec<(String, Tensor)> = Vec::new();
         for (i, n) in names.iter().enumerate() {
             moments.push((format!("m.{n}"), adam.m[i].shallow_clone()));
@@ -301,7 +497,14 @@ pub fn train(
         }
         Tensor::write_safetensors(&moments, tmp.join("adam.safetensors"))
             .map_err(TrainError::Torch)?;
-        let state = CheckpointState { epoch, adam_step: adam.step, normalization: norm };
+        let state = CheckpointState {
+            epoch,
+            adam_step: adam.step,
+            normalization: norm,
+            validation_losses: val_losses.clone(),
+            best_epoch,
+            stopped_early,
+        };
         std::fs::write(
             tmp.join("state.json"),
             serde_json::to_vec_pretty(&state).expect("serializable"),
@@ -309,14 +512,23 @@ pub fn train(
         .map_err(|e| TrainError::io(&tmp, e))?;
         let _ = std::fs::remove_dir_all(&ckpt);
         std::fs::rename(&tmp, &ckpt).map_err(|e| TrainError::io(&ckpt, e))?;
-        last = Some(metrics);
-        if opts.stop_after_epoch == Some(epoch) && epoch < cfg.epochs {
+        if opts.stop_after_epoch == Some(epoch) && epoch < cfg.epochs && !stopped_early {
             return Ok(None);
         }
+        epoch += 1;
     }
-    let metrics = match last {
-        Some(m) => m,
-        None => score(&net, &norm, &eval, cfg, device),
+    let epochs = epoch - 1;
+    if best_epoch > 0 {
+        vs.load(ckpt.join("best.safetensors")).map_err(TrainError::Torch)?;
+    }
+    let metrics = score(&net, &norm, &eval, cfg, device);
+    let validation = (!val.is_empty()).then(|| score(&net, &norm, &val, cfg, device));
+    let convergence = convergence(&val_losses, recipe.plateau_tolerance, stopped_early);
+    let baselines = if cfg.class_thresholds.is_empty() {
+        let train_mean = read_rows(&shards.files, train_rows, 20_000)?.mean_quality();
+        run_baselines(&eval, &shards.metric, train_mean, &eval_options(cfg, f_n))
+    } else {
+        Vec::new()
     };
     vs.save(out.join("model.safetensors")).map_err(TrainError::Torch)?;
     let card = ModelCard {
@@ -326,10 +538,18 @@ pub fn train(
         dataset: data.display().to_string(),
         dataset_manifest_sha256: shards.manifest_sha256,
         config: cfg.clone(),
-        epochs: cfg.epochs,
+        epochs,
+        best_epoch,
+        convergence,
         metrics,
-        input: "patch: [batch, 3, 11, 11] float32, channels x, y, z in mm relative to the grasp centre (schema column `patch`), normalised per channel with `normalization`".into(),
-        output: "predicted quality in N (lower is better), after undoing the target normalisation".into(),
+        validation,
+        baselines,
+        input: "patch: [batch, 3, 11, 11] float32, channels x, y, z in mm relative to the grasp centre (schema column `patch`), transformed as `normalization.input` says (suction_train::input) and standardised per channel with `normalization`".into(),
+        output: match (cfg.class_thresholds.is_empty(), recipe.head) {
+            (false, _) => "one logit per quality level; the prediction is the arg-max level (0 best)".into(),
+            (true, Head::Quality) => "predicted quality in N (lower is better), after undoing the target normalisation".into(),
+            (true, Head::SealQuality) => "seal logit and sealed-rotation quality; predicted quality (1 - sigmoid(logit)) F_N + sigmoid(logit) q_s in N (lower is better)".into(),
+        },
     };
     write_atomic(
         &out.join("model.json"),
@@ -373,24 +593,48 @@ fn append_logs(out: &Path, e: &EpochLog) -> Result<(), TrainError> {
     let new = !csv_path.exists();
     let mut c = open("metrics.csv")?;
     if new {
-        writeln!(c, "epoch,lr,train_loss,examples,examples_per_s,mse,abs_error,rel_error,spearman,top10_precision,mse_of_mean")
+        writeln!(c, "epoch,lr,train_loss,validation_loss,examples,examples_per_s,mse,abs_error,rel_error,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,regret_at_1,regret_at_1_p90,seal_auc,mse_of_mean")
             .map_err(|err| TrainError::io(out, err))?;
     }
     let m = &e.metrics;
     writeln!(
         c,
-        "{},{},{},{},{:.1},{},{},{},{},{},{}",
+        "{},{},{},{},{},{:.1},{},{},{},{},{},{},{},{},{},{},{}",
         e.epoch,
         e.lr,
         e.train_loss,
+        e.validation_loss,
         e.examples,
         e.examples_per_s,
         m.mse,
         m.abs_error,
         m.rel_error,
         m.spearman,
+        m.spearman_sealed,
+        m.spearman_fully_sealed,
         m.top10_precision,
+        m.regret_at_1,
+        m.regret_at_1_p90,
+        m.seal_auc,
         m.mse_of_mean
     )
     .map_err(|err| TrainError::io(out, err))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn convergence_is_a_plateau_of_the_validation_loss() {
+        let c = convergence(&[1.0, 0.5, 0.45], 0.02, false);
+        assert!(!c.converged, "10 % better in the last epoch");
+        assert!(c.reason.contains("not converged"));
+        assert!((c.last_improvement - 0.1).abs() < 1e-12);
+        let c = convergence(&[1.0, 0.5, 0.495], 0.02, false);
+        assert!(c.converged, "1 % better: a plateau");
+        assert!(convergence(&[1.0, 0.5, 0.6], 0.02, false).converged, "worse: a plateau");
+        assert!(!convergence(&[1.0], 0.02, false).converged, "one epoch says nothing");
+        assert!(convergence(&[1.0, 0.5, 0.3], 0.02, true).converged, "stopped early");
+    }
 }

@@ -96,15 +96,47 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
     assert_eq!(lines.lines().count(), tiny().epochs as usize);
     // The saved model scores the same as the trained one.
     let scorer = suction_train::Scorer::load(out.path(), Device::Cpu).unwrap();
-    let eval = suction_train::data::read_split(
-        &suction_train::data::ShardSet::open(dataset()).unwrap().files,
-        "test",
+    let shards = suction_train::data::ShardSet::open(dataset()).unwrap();
+    let eval = suction_train::data::read_test(&shards.files, 0).unwrap();
+    let pred = scorer.score(&eval.patches);
+    let opts = suction_train::run::eval_options(&tiny(), 35.0);
+    let again = suction_train::metrics::evaluate(&pred, &eval.truth(), &opts);
+    assert_eq!(again.rows, m.rows);
+    assert!((again.mse - m.mse).abs() < 1e-6 * m.mse.max(1.0));
+    assert!((again.spearman_fully_sealed - m.spearman_fully_sealed).abs() < 1e-9);
+    // The card carries the planner metrics, the validation split, convergence and baselines.
+    assert!(m.seal_auc > 0.7, "seal AUC {}", m.seal_auc);
+    assert!(card.validation.is_some(), "validation metrics");
+    assert!(!card.convergence.reason.is_empty());
+    assert!((1..=card.epochs).contains(&card.best_epoch));
+    let names: Vec<&str> = card.baselines.iter().map(|b| b.name.as_str()).collect();
+    assert_eq!(names, ["mean", "plane-fit", "patch-metric"]);
+    for b in &card.baselines {
+        assert_eq!(b.metrics.rows, m.rows, "{} on the same rows", b.name);
+    }
+    // The validation rows are training rows, never test rows, and never trained on.
+    let val = suction_train::data::read_rows(
+        &shards.files,
+        suction_train::data::Rows::Validation { fraction: tiny().recipe.validation_fraction },
         0,
     )
     .unwrap();
-    let pred = scorer.score(&eval.patches);
-    let again = suction_train::metrics::evaluate(&pred, &eval.quality, 1.0);
-    assert!((again.mse - m.mse).abs() < 1e-6 * m.mse.max(1.0));
+    assert!(!val.is_empty());
+}
+
+#[test]
+fn the_validation_split_is_carved_from_training_rows_by_id() {
+    use suction_train::data::{Rows, is_validation, read_rows};
+    let files = suction_train::data::ShardSet::open(dataset()).unwrap().files;
+    let all = read_rows(&files, Rows::All, 0).unwrap().len();
+    let test = read_rows(&files, Rows::Test, 0).unwrap().len();
+    let val = read_rows(&files, Rows::Validation { fraction: 0.1 }, 0).unwrap().len();
+    let train = read_rows(&files, Rows::Train { validation_fraction: 0.1 }, 0).unwrap().len();
+    assert_eq!(test + val + train, all, "the three splits partition the rows");
+    let share = val as f64 / (val + train) as f64;
+    assert!((share - 0.1).abs() < 0.03, "validation share {share}");
+    let hits = (0..100_000u64).filter(|&i| is_validation(i, 0.02)).count();
+    assert!((1_700..2_300).contains(&hits), "{hits} of 100,000 at 2 %");
 }
 
 #[test]
@@ -139,7 +171,7 @@ fn resume_after_a_stop_gives_the_same_weights() {
         s.lines()
             .map(|l| {
                 let mut f: Vec<_> = l.split(',').collect();
-                f.remove(4);
+                f.remove(5); // examples_per_s
                 f.join(",")
             })
             .collect::<Vec<_>>()
@@ -154,9 +186,8 @@ fn a_classifier_beats_always_guessing_the_commonest_level() {
     assert_eq!(cfg.outputs(), 3);
     let card =
         train(&cfg, dataset(), out.path(), TrainOptions::default(), |_| {}).unwrap().unwrap();
-    let eval = suction_train::data::read_split(
+    let eval = suction_train::data::read_test(
         &suction_train::data::ShardSet::open(dataset()).unwrap().files,
-        "test",
         0,
     )
     .unwrap();

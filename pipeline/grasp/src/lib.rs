@@ -11,10 +11,12 @@
 //! - [`grasp`]: one grasp, all rotations, the label.
 //! - [`sample`]: drawing examples deterministically from (seed, index).
 //! - [`explain`]: a human- and machine-readable account of one grasp.
+//! - [`baseline`]: analytic scorers of an observed patch (plane fit, the metric on the patch).
 //! - [`config`]: every constant, with the spec's defaults.
 
 #![deny(missing_docs)]
 
+pub mod baseline;
 pub mod config;
 pub mod explain;
 pub mod grasp;
