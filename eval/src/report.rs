@@ -274,31 +274,12 @@ fn architecture_table(rows: &[&MemberResult]) -> String {
     s
 }
 
-/// The baselines on the members' held-out rows, as a table with the same metric columns.
+/// The baselines on the members' held-out rows, as the same table `suction-train` prints.
 fn baseline_table(baselines: &[BaselineResult]) -> String {
-    let mut s = String::from(
-        "| baseline | Spearman all / sealed / fully sealed | top-10 of 2,000 | regret@1 (N) | seal AUC | abs error (N) | rel error | RMSE (N) | score 2,000 (ms) |\n|---|---|---:|---:|---:|---:|---:|---:|---:|\n",
-    );
+    let mut s = String::from(suction_train::evaluation::TABLE_HEADER);
     for b in baselines {
-        let m = &b.metrics;
-        s += &md_row(&[
-            b.name.clone(),
-            format!(
-                "{:.3} / {:.3} / {:.3}",
-                m.spearman, m.spearman_sealed, m.spearman_fully_sealed
-            ),
-            format!("{:.2}", m.top10_precision),
-            format!("{:.2}", m.regret_at_1),
-            format!("{:.3}", m.seal_auc),
-            format!("{:.3}", m.abs_error),
-            format!("{:.3}", m.rel_error),
-            format!("{:.3}", m.rmse),
-            if b.name == "mean" {
-                "–".into()
-            } else {
-                format!("{:.1} ({} threads)", b.ms_per_2000, b.threads)
-            },
-        ]);
+        let ms = (b.name != "mean").then_some(b.ms_per_2000);
+        s += &suction_train::evaluation::table_row(&b.name, &b.metrics, ms);
     }
     s
 }

@@ -11,9 +11,9 @@ use crate::config::{Member, SweepConfig};
 use crate::{EvalError, write_atomic};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 use suction_train::baselines::{BaselineResult, run_baselines};
 use suction_train::data::{Rows, ShardSet, read_rows, read_test};
+use suction_train::evaluation::time_scoring;
 use suction_train::metrics::{Metrics, evaluate, evaluate_levels};
 use suction_train::{Scorer, TrainOptions, train};
 
@@ -303,24 +303,9 @@ impl Sweep {
             let f_n = shards.metric.normal_force() as f32;
             evaluate(&pred, &held.truth(), &suction_train::run::eval_options(&m.train, f_n))
         };
-        // The timing batch: the first `candidates` held-out patches (repeated if fewer).
+        // Timed on the first `candidates` held-out patches (repeated if fewer).
         let n = self.config.eval.candidates;
-        let per = suction_schema::PATCH_LEN;
-        let batch: Vec<f32> = (0..n)
-            .flat_map(|i| {
-                let j = i % held.len();
-                held.patches[j * per..(j + 1) * per].iter().copied()
-            })
-            .collect();
-        let _ = scorer.score(&batch); // warm-up
-        let mut times: Vec<f64> = (0..self.config.eval.timing_repeats)
-            .map(|_| {
-                let t = Instant::now();
-                let _ = scorer.score(&batch);
-                t.elapsed().as_secs_f64() * 1e3
-            })
-            .collect();
-        times.sort_by(f64::total_cmp);
+        let score_ms = time_scoring(&scorer, &held.patches, n, self.config.eval.timing_repeats);
         let (train_seconds, train_examples) = train_time(&dir.join("metrics.jsonl"));
         Ok(MemberResult {
             id: m.id.clone(),
@@ -332,7 +317,7 @@ impl Sweep {
             rmse: metrics.mse.sqrt(),
             metrics,
             eval_rows: held.len(),
-            score_ms: times[times.len() / 2],
+            score_ms,
             candidates: n,
             timed_on: format!("{device:?}, {} CPU threads", tch::get_num_threads()),
             train_seconds,

@@ -31,16 +31,17 @@ pub struct Evaluation {
     pub baselines: Vec<BaselineResult>,
 }
 
-/// Median time (ms) for `scorer` to score 2,000 patches taken from `patches` (repeated when
-/// there are fewer), over `repeats` runs.
-pub fn time_2000(scorer: &Scorer, patches: &[f32], repeats: usize) -> f64 {
+/// Median time (ms) for `scorer` to score `n` patches in one batch, taken from `patches`
+/// (repeated when there are fewer), over `repeats` runs after a warm-up.
+pub fn time_scoring(scorer: &Scorer, patches: &[f32], n: usize, repeats: usize) -> f64 {
     let per = suction_schema::PATCH_LEN;
-    let n = patches.len() / per;
-    if n == 0 {
+    let have = patches.len() / per;
+    if have == 0 || n == 0 {
         return 0.0;
     }
-    let batch: Vec<f32> =
-        (0..2000).flat_map(|i| patches[(i % n) * per..(i % n + 1) * per].iter().copied()).collect();
+    let batch: Vec<f32> = (0..n)
+        .flat_map(|i| patches[(i % have) * per..(i % have + 1) * per].iter().copied())
+        .collect();
     let _ = scorer.score(&batch);
     let mut t: Vec<f64> = (0..repeats.max(1))
         .map(|_| {
@@ -78,7 +79,7 @@ pub fn evaluate_run(
     let opts = eval_options(&scorer.card.config, f_n);
     let pred = scorer.score(&ex.patches);
     let metrics = evaluate(&pred, &ex.truth(), &opts);
-    let ms_per_2000 = time_2000(&scorer, &ex.patches, 5);
+    let ms_per_2000 = time_scoring(&scorer, &ex.patches, 2000, 5);
     // The mean predictor answers with the mean of the data the model was trained on.
     let train_mean = match ShardSet::open(Path::new(&scorer.card.dataset)) {
         Ok(t) => {
