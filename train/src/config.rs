@@ -59,7 +59,7 @@ pub struct TrainConfig {
     pub lr_gamma: f64,
     /// Rows in the shuffle buffer.
     pub shuffle_buffer: usize,
-    /// Held-out rows evaluated each epoch (`0`: all of the test split).
+    /// Test rows evaluated each epoch, and the cap on validation rows (`0`: all).
     pub eval_examples: u64,
     /// Relative error (Eq. 6) is taken over examples whose true quality is at least this (N).
     pub relative_error_floor: f32,

@@ -189,6 +189,9 @@ pub fn predict(net: &GraspNet, norm: &Normalization, patches: &[f32], device: De
     out
 }
 
+/// Weight of the seal logit's L2 penalty (see [`loss`]).
+const LOGIT_PENALTY: f64 = 1e-4;
+
 /// The training loss of a batch (mean): MSE of the quality head; for the seal head, BCE of
 /// the seal logit on `sealed_fraction` plus the quality head's MSE weighted by it; cross
 /// entropy for a classifier.
@@ -210,7 +213,12 @@ fn loss(net: &GraspNet, head: Head, x: &Tensor, y: &Tensor, s: &Tensor) -> Tenso
             );
             let w = s.sum(Kind::Float).clamp_min(1.0);
             let mse = ((q - y).square() * s).sum(Kind::Float) / w;
-            bce + mse
+            // Half the rows never seal (s = 0), so BCE alone drives their logits towards −∞:
+            // past about −87 the gradients are denormal floats, which the CPU computes many
+            // times slower (throughput fell from 2,500 to 1,100 examples/s over a run). A small
+            // penalty holds the logits near ±7 (p̂ ≈ 1e-3: under 0.05 N of prediction error).
+            let penalty = logit.square().mean(Kind::Float) * LOGIT_PENALTY;
+            bce + mse + penalty
         }
     }
 }
@@ -343,12 +351,11 @@ pub fn train(
             data.display()
         )));
     }
-    let val_cap = if cfg.eval_examples == 0 { 0 } else { cfg.eval_examples };
     let val = if recipe.validation_fraction > 0.0 {
         read_rows(
             &shards.files,
             Rows::Validation { fraction: recipe.validation_fraction },
-            val_cap,
+            cfg.eval_examples,
         )?
     } else {
         Examples::default()
