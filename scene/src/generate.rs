@@ -1,11 +1,15 @@
 //! Seeded scene generation at the paper's clutter levels.
 
+use crate::physics::{Body, Physics, PhysicsConfig, collision_shape};
 use crate::{DEFAULT_DENSITY, SCENE_FORMAT, SceneError, SceneFile, SceneObject, Table, volume};
+use parry3d_f64::query;
+use parry3d_f64::shape::ConvexPolyhedron;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use suction_grasp::math::Vector;
+use suction_grasp::math::{Quat, Vector};
+use suction_grasp::scene::uniform_rotation;
 use suction_grasp::{MeshModel, Pose, SamplingConfig};
-use suction_mesh::{LoadOptions, MeshLibrary, MeshSet};
+use suction_mesh::{LoadOptions, Mesh, MeshLibrary, MeshSet};
 
 /// The paper's clutter levels (Table 2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -49,6 +53,39 @@ impl Level {
     pub fn typical(self) -> bool {
         self.number() >= 4
     }
+
+    /// How the objects are arranged.
+    pub fn arrangement(self) -> Arrangement {
+        match (self.number() - 1) % 3 {
+            0 => Arrangement::Independent,
+            1 => Arrangement::SingleLayer,
+            _ => Arrangement::MultiLayer,
+        }
+    }
+}
+
+/// The arrangements of Table 2.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Arrangement {
+    /// Stable poses on the table, no two touching.
+    Independent,
+    /// Stable poses on the table, each touching another, none on another.
+    SingleLayer,
+    /// Dropped from above and settled by rigid-body physics into a pile.
+    MultiLayer,
+}
+
+/// Whether a mesh of the set belongs to a level's object class: *basic* levels use the
+/// built-in primitives (boxes, cylinders, spheres, ellipsoid, capsule, cone, rounded box) but
+/// not their bumpy and dented variants, which exist to texture the dataset; *typical* levels
+/// use the 30 paper-like YCB objects ([`suction_mesh::ycb::PAPER_OBJECTS`]) when the folder
+/// has them, and every mesh of the folder otherwise (a user's own objects).
+pub fn in_class(level: Level, mesh: &Mesh, folder_has_paper_objects: bool) -> bool {
+    if level.typical() {
+        !folder_has_paper_objects || suction_mesh::ycb::PAPER_OBJECTS.contains(&mesh.name.as_str())
+    } else {
+        !(mesh.name.starts_with("bumpy_") || mesh.name.starts_with("dented_"))
+    }
 }
 
 /// What [`generate`] may vary.
@@ -60,41 +97,59 @@ pub struct GenerateConfig {
     pub seed: u64,
     /// The mesh set: `builtin` for basic levels, a folder (YCB) for typical ones.
     pub meshes: String,
-    /// Objects per scene, inclusive range.
+    /// Objects per scene, inclusive range (fewer when they do not fit).
     pub objects: [usize; 2],
     /// The table.
     pub table: Table,
     /// Smallest top-view gap between independent objects (metres).
     pub gap_m: f64,
+    /// Piles and settling.
+    pub physics: PhysicsConfig,
 }
 
 impl GenerateConfig {
-    /// The defaults of a level: 5–8 independent objects on a 0.5 × 0.4 m table, 1 cm apart.
+    /// The defaults of a level on a 0.5 × 0.4 m table: 5–8 independent objects 1 cm apart,
+    /// 8–12 touching ones, or 10–15 in a pile.
     pub fn new(level: Level, seed: u64, meshes: &str) -> Self {
+        let objects = match level.arrangement() {
+            Arrangement::Independent => [5, 8],
+            Arrangement::SingleLayer => [8, 12],
+            Arrangement::MultiLayer => [10, 15],
+        };
         Self {
             level,
             seed,
             meshes: meshes.into(),
-            objects: [5, 8],
+            objects,
             table: Table::default(),
             gap_m: 0.01,
+            physics: PhysicsConfig::default(),
         }
     }
 }
 
-/// A seeded scene. Independent levels: each object in a stable, untilted pose (a resting facet
-/// by solid angle, a random yaw), placed by rejection so that no two top-view bounding circles
-/// come closer than the gap. Objects that do not fit after 200 tries are left out.
+/// Hull vertices within this distance (m) count as touching.
+pub const TOUCH_M: f64 = 1.5e-3;
+
+struct Candidate {
+    pose: Pose,
+    /// Top-view bounding-circle radius around the pose's translation (the centre of mass).
+    radius: f64,
+}
+
+/// A seeded scene at the level's arrangement (see [`Arrangement`]):
+/// - independent: each object in a stable, untilted pose (a resting facet by solid angle, a
+///   random yaw), placed by rejection so that no two top-view bounding circles come closer
+///   than the gap;
+/// - single layer: the same poses, each new object slid along a random direction towards an
+///   object already placed until their convex hulls are within [`TOUCH_M`], rejected if it
+///   would overlap another or leave the table;
+/// - multi layer: random orientations stacked in a column over a 7 cm disc, dropped and
+///   settled with rapier ([`crate::physics`]); objects that roll off the table are left out.
+///
+/// Objects that do not fit after 200 tries are left out.
 pub fn generate(cfg: &GenerateConfig) -> Result<SceneFile, SceneError> {
     let level = cfg.level;
-    if !matches!(level, Level::BasicIndependent | Level::TypicalIndependent) {
-        return Err(SceneError::Level {
-            level: level.number(),
-            problem: "touching and piled scenes need rigid-body settling (the picking benchmark's \
-                      physics); levels 1 and 4 are available"
-                .into(),
-        });
-    }
     if level.typical() && cfg.meshes == "builtin" {
         return Err(SceneError::Level {
             level: level.number(),
@@ -102,26 +157,88 @@ pub fn generate(cfg: &GenerateConfig) -> Result<SceneFile, SceneError> {
         });
     }
     let lib = MeshLibrary::load(&MeshSet::parse(&cfg.meshes), LoadOptions::default(), &[])?;
+    let has_paper =
+        lib.meshes.iter().any(|m| suction_mesh::ycb::PAPER_OBJECTS.contains(&m.name.as_str()));
+    let class: Vec<&Mesh> = lib.meshes.iter().filter(|m| in_class(level, m, has_paper)).collect();
+    if class.is_empty() {
+        return Err(SceneError::Level {
+            level: level.number(),
+            problem: format!("the mesh set {:?} has no mesh of this level's class", cfg.meshes),
+        });
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5CE4E);
     let n = rng.random_range(cfg.objects[0]..=cfg.objects[1].max(cfg.objects[0]));
-    let pose_cfg = SamplingConfig { tilt_max_deg: 0.0, ..Default::default() };
-    let mut placed: Vec<(Vector, f64)> = Vec::new();
-    let mut objects = Vec::new();
-    let mut models: Vec<Option<MeshModel>> = (0..lib.meshes.len()).map(|_| None).collect();
-    for _ in 0..n {
-        let k = rng.random_range(0..lib.meshes.len());
+    let picks: Vec<usize> = (0..n).map(|_| rng.random_range(0..class.len())).collect();
+    let mut models: Vec<Option<(MeshModel, ConvexPolyhedron)>> =
+        class.iter().map(|_| None).collect();
+    for &k in &picks {
         if models[k].is_none() {
-            models[k] = Some(MeshModel::new(lib.meshes[k].clone())?);
+            let model = MeshModel::new(class[k].clone())?;
+            let hull =
+                ConvexPolyhedron::from_convex_hull(&model.hull_vertices).ok_or_else(|| {
+                    SceneError::Format {
+                        path: class[k].name.clone().into(),
+                        problem: "degenerate convex hull".into(),
+                    }
+                })?;
+            models[k] = Some((model, hull));
         }
-        let model = models[k].as_ref().expect("just built");
-        let pose = model.sample_pose(&pose_cfg, &mut rng);
-        // Radius of the top-view bounding circle around the pose's centre of mass (at xy 0).
-        let radius = model
-            .hull_vertices
-            .iter()
-            .map(|v| pose.apply(*v).truncate().length())
-            .fold(0.0, f64::max);
-        let half = [cfg.table.size_m[0] / 2.0 - radius, cfg.table.size_m[1] / 2.0 - radius];
+    }
+    let model = |k: usize| {
+        let (m, h) = models[k].as_ref().expect("built above");
+        (m, h)
+    };
+    let placed: Vec<(usize, Pose)> = match level.arrangement() {
+        Arrangement::Independent => place_apart(cfg, &picks, &model, &mut rng),
+        Arrangement::SingleLayer => place_touching(cfg, &picks, &model, &mut rng),
+        Arrangement::MultiLayer => drop_pile(cfg, &picks, &model, &mut rng),
+    };
+    let objects = placed
+        .into_iter()
+        .map(|(k, pose)| {
+            let (m, _) = model(k);
+            SceneObject { mesh: m.mesh.name.clone(), pose, mass_kg: volume(m) * DEFAULT_DENSITY }
+        })
+        .collect();
+    Ok(SceneFile {
+        format: SCENE_FORMAT.into(),
+        level: level.number(),
+        seed: cfg.seed,
+        meshes: cfg.meshes.clone(),
+        table: cfg.table,
+        objects,
+    })
+}
+
+fn stable_pose(model: &MeshModel, rng: &mut ChaCha8Rng) -> Candidate {
+    let pose_cfg = SamplingConfig { tilt_max_deg: 0.0, ..Default::default() };
+    let pose = model.sample_pose(&pose_cfg, rng);
+    let radius =
+        model.hull_vertices.iter().map(|v| pose.apply(*v).truncate().length()).fold(0.0, f64::max);
+    Candidate { pose, radius }
+}
+
+fn moved(pose: Pose, xy: Vector) -> Pose {
+    Pose::new(pose.rotation(), pose.translation() + xy)
+}
+
+fn on_table(cfg: &GenerateConfig, xy: Vector, radius: f64) -> bool {
+    xy.x.abs() + radius <= cfg.table.size_m[0] / 2.0
+        && xy.y.abs() + radius <= cfg.table.size_m[1] / 2.0
+}
+
+fn place_apart<'a>(
+    cfg: &GenerateConfig,
+    picks: &[usize],
+    model: &dyn Fn(usize) -> (&'a MeshModel, &'a ConvexPolyhedron),
+    rng: &mut ChaCha8Rng,
+) -> Vec<(usize, Pose)> {
+    let mut circles: Vec<(Vector, f64)> = Vec::new();
+    let mut out = Vec::new();
+    for &k in picks {
+        let (m, _) = model(k);
+        let c = stable_pose(m, rng);
+        let half = [cfg.table.size_m[0] / 2.0 - c.radius, cfg.table.size_m[1] / 2.0 - c.radius];
         if half[0] <= 0.0 || half[1] <= 0.0 {
             continue;
         }
@@ -131,24 +248,106 @@ pub fn generate(cfg: &GenerateConfig) -> Result<SceneFile, SceneError> {
                 rng.random_range(-half[1]..half[1]),
                 0.0,
             );
-            if placed.iter().all(|(p, r)| (*p - xy).length() >= r + radius + cfg.gap_m) {
-                placed.push((xy, radius));
-                let t = pose.translation() + xy;
-                objects.push(SceneObject {
-                    mesh: model.mesh.name.clone(),
-                    pose: Pose::new(pose.rotation(), t),
-                    mass_kg: volume(model) * DEFAULT_DENSITY,
-                });
+            if circles.iter().all(|(p, r)| (*p - xy).length() >= r + c.radius + cfg.gap_m) {
+                circles.push((xy, c.radius));
+                out.push((k, moved(c.pose, xy)));
                 break;
             }
         }
     }
-    Ok(SceneFile {
-        format: SCENE_FORMAT.into(),
-        level: level.number(),
-        seed: cfg.seed,
-        meshes: cfg.meshes.clone(),
-        table: cfg.table,
-        objects,
-    })
+    out
+}
+
+fn hull_distance(a: &ConvexPolyhedron, pa: &Pose, b: &ConvexPolyhedron, pb: &Pose) -> f64 {
+    query::distance(&pa.to_parry(), a, &pb.to_parry(), b).map_or(0.0, |d| d.distance)
+}
+
+fn place_touching<'a>(
+    cfg: &GenerateConfig,
+    picks: &[usize],
+    model: &dyn Fn(usize) -> (&'a MeshModel, &'a ConvexPolyhedron),
+    rng: &mut ChaCha8Rng,
+) -> Vec<(usize, Pose)> {
+    let mut placed: Vec<(usize, Pose, f64)> = Vec::new();
+    for &k in picks {
+        let (m, h) = model(k);
+        let c = stable_pose(m, rng);
+        if placed.is_empty() {
+            let xy = Vector::new(rng.random_range(-0.05..0.05), rng.random_range(-0.04..0.04), 0.0);
+            if on_table(cfg, xy, c.radius) {
+                placed.push((k, moved(c.pose, xy), c.radius));
+            }
+            continue;
+        }
+        'tries: for _ in 0..200 {
+            let (ka, pa, ra) = placed[rng.random_range(0..placed.len())];
+            let theta = rng.random_range(0.0..std::f64::consts::TAU);
+            let dir = Vector::new(theta.cos(), theta.sin(), 0.0);
+            let anchor = pa.translation() * Vector::new(1.0, 1.0, 0.0);
+            let (_, ha) = model(ka);
+            // Slide in from beyond contact, 1 mm at a time, until the hulls touch.
+            let mut d = ra + c.radius + 0.01;
+            while d > 0.0 {
+                let xy = anchor + dir * d;
+                let pose = moved(c.pose, xy);
+                let gap = hull_distance(h, &pose, ha, &pa);
+                if gap <= TOUCH_M {
+                    if gap <= 0.0 || !on_table(cfg, xy, c.radius) {
+                        continue 'tries;
+                    }
+                    let clear = placed
+                        .iter()
+                        .all(|(kb, pb, _)| hull_distance(h, &pose, model(*kb).1, pb) > 0.0);
+                    if clear {
+                        placed.push((k, pose, c.radius));
+                        break 'tries;
+                    }
+                    continue 'tries;
+                }
+                d -= (gap - TOUCH_M / 2.0).clamp(2e-4, 1e-3);
+            }
+        }
+    }
+    placed.into_iter().map(|(k, p, _)| (k, p)).collect()
+}
+
+fn drop_pile<'a>(
+    cfg: &GenerateConfig,
+    picks: &[usize],
+    model: &dyn Fn(usize) -> (&'a MeshModel, &'a ConvexPolyhedron),
+    rng: &mut ChaCha8Rng,
+) -> Vec<(usize, Pose)> {
+    let mut shapes = std::collections::HashMap::new();
+    let mut spawn: Vec<(usize, Pose)> = Vec::new();
+    let mut z = 0.0;
+    for &k in picks {
+        let (m, _) = model(k);
+        let rotation: Quat = uniform_rotation(rng);
+        let r =
+            m.hull_vertices.iter().map(|v| (*v - m.center_of_mass).length()).fold(0.0, f64::max);
+        z += r + 0.002;
+        let (rho, phi) =
+            (0.07 * rng.random::<f64>().sqrt(), rng.random_range(0.0..std::f64::consts::TAU));
+        let com = Vector::new(rho * phi.cos(), rho * phi.sin(), z);
+        spawn.push((k, Pose::new(rotation, com - rotation * m.center_of_mass)));
+        z += r;
+        shapes.entry(k).or_insert_with(|| collision_shape(m, &cfg.physics));
+    }
+    let bodies: Vec<Body> = spawn
+        .iter()
+        .map(|(k, pose)| Body {
+            shape: &shapes[k],
+            pose: *pose,
+            mass_kg: volume(model(*k).0) * DEFAULT_DENSITY,
+        })
+        .collect();
+    let mut world = Physics::new(cfg.table, &bodies, &cfg.physics);
+    world.settle();
+    let off = world.off_table();
+    spawn
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !off.contains(i))
+        .filter_map(|(i, (k, _))| world.pose(i).map(|p| (*k, p)))
+        .collect()
 }

@@ -12,6 +12,7 @@
 //! Every draw derives from the scene's seed, so the same seed gives the same bytes.
 
 mod generate;
+pub mod physics;
 mod render;
 
 pub use generate::{GenerateConfig, Level, generate};

@@ -9,10 +9,12 @@ use suction_scene::{
 
 #[derive(clap::Subcommand)]
 pub enum Command {
-    /// A seeded scene at one of the paper's clutter levels (1: basic shapes, 4: YCB objects;
-    /// independent: stable poses, none touching). Same seed, same bytes.
+    /// A seeded scene at one of the paper's clutter levels (Table 2): 1–3 basic shapes, 4–6
+    /// YCB objects; 1 and 4 independent (stable poses, none touching), 2 and 5 single layer
+    /// (touching, none on another), 3 and 6 multi layer (dropped and settled by rigid-body
+    /// physics into a pile). Same seed, same bytes (on one build and platform).
     ///
-    /// Example: suction scene generate --level 1 --seed 1 --out s.json
+    /// Example: suction scene generate --level 6 --seed 1 --out s.json
     Generate(GenerateArgs),
     /// Render a scene file from a Kinect-v2-like camera 1 m above the table: depth.png (16-bit
     /// mm), intrinsics.json, extrinsics.json (camera to world) and cloud.ply (camera frame).
@@ -23,7 +25,7 @@ pub enum Command {
 
 #[derive(clap::Args)]
 pub struct GenerateArgs {
-    /// Clutter level 1–6 (the paper's Table 2); 1 and 4 are available.
+    /// Clutter level 1–6 (the paper's Table 2).
     #[arg(long)]
     level: u8,
     /// The seed.
@@ -32,9 +34,10 @@ pub struct GenerateArgs {
     /// `builtin` (basic shapes) or a mesh folder (typical: ../shared/meshes/ycb or meshes/ycb).
     #[arg(long)]
     meshes: Option<String>,
-    /// Objects per scene, `MIN-MAX`.
-    #[arg(long, default_value = "5-8")]
-    objects: String,
+    /// Objects per scene, `MIN-MAX` (default by level: 5-8 independent, 8-12 single layer,
+    /// 10-15 multi layer); fewer when they do not fit.
+    #[arg(long)]
+    objects: Option<String>,
     /// The scene file to write.
     #[arg(long)]
     out: PathBuf,
@@ -70,15 +73,17 @@ pub fn run(c: Command) -> Result<()> {
             let meshes = a.meshes.unwrap_or_else(|| {
                 if level.typical() { "../shared/meshes/ycb".into() } else { "builtin".into() }
             });
-            let Some((lo, hi)) = a.objects.split_once('-') else {
-                bail!("--objects {:?}: expected MIN-MAX, e.g. 5-8", a.objects)
-            };
-            let (lo, hi): (usize, usize) = (lo.trim().parse()?, hi.trim().parse()?);
-            if lo == 0 || lo > hi {
-                bail!("--objects {lo}-{hi}: need 1 ≤ MIN ≤ MAX");
-            }
             let mut cfg = GenerateConfig::new(level, a.seed, &meshes);
-            cfg.objects = [lo, hi];
+            if let Some(objects) = &a.objects {
+                let Some((lo, hi)) = objects.split_once('-') else {
+                    bail!("--objects {objects:?}: expected MIN-MAX, e.g. 5-8")
+                };
+                let (lo, hi): (usize, usize) = (lo.trim().parse()?, hi.trim().parse()?);
+                if lo == 0 || lo > hi {
+                    bail!("--objects {lo}-{hi}: need 1 ≤ MIN ≤ MAX");
+                }
+                cfg.objects = [lo, hi];
+            }
             let scene = generate(&cfg)?;
             scene.write(&a.out)?;
             writeln!(

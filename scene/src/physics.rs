@@ -1,0 +1,282 @@
+//! Rigid-body physics of a scene (rapier3d on the project's parry3d-f64): dropping objects into
+//! piles, re-settling after a pick, and pushing an object with the cup's approach force.
+//!
+//! Each object collides as its convex hull when the mesh is nearly convex (its volume is at
+//! least [`PhysicsConfig::solidity`] of its hull's) and otherwise as a V-HACD convex
+//! decomposition bounded to [`PhysicsConfig::max_hulls`] pieces. The table is a fixed box under
+//! z = 0 with a 30 cm rim around its rectangle (a bin's walls, which the camera does not
+//! render), so piles stay on it; [`Physics::off_table`] reports anything that still escapes.
+//!
+//! The simulation is single-threaded, so the same inputs give the same poses on one build and
+//! platform (rapier's `enhanced-determinism` would extend that across platforms, but it would
+//! switch parry's maths for the dataset generator too, changing label bytes).
+
+use crate::{Table, volume};
+use parry3d_f64::math::Vector;
+use parry3d_f64::transformation::vhacd::VHACDParameters;
+use rapier3d_f64::prelude::{
+    ColliderBuilder, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle, SharedShape,
+};
+use serde::{Deserialize, Serialize};
+use suction_grasp::{MeshModel, Pose};
+
+/// The physics settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PhysicsConfig {
+    /// Time step (s).
+    pub dt_s: f64,
+    /// Coulomb friction between objects and with the table.
+    pub friction: f64,
+    /// A mesh whose volume is at least this share of its hull's collides as its hull.
+    pub solidity: f64,
+    /// Most convex pieces per object (V-HACD).
+    pub max_hulls: u32,
+    /// V-HACD voxel resolution.
+    pub vhacd_resolution: u32,
+    /// Longest settling (s).
+    pub settle_max_s: f64,
+    /// Natural frequency of the contact springs (Hz; fixed-body contacts twice this).
+    pub contact_hz: f64,
+    /// Settled when every body moves slower than this (m/s, and rad/s for turning).
+    pub rest_speed: f64,
+}
+
+impl Default for PhysicsConfig {
+    fn default() -> Self {
+        Self {
+            dt_s: 1.0 / 120.0,
+            friction: 0.6,
+            solidity: 0.9,
+            max_hulls: 8,
+            vhacd_resolution: 32,
+            settle_max_s: 4.0,
+            contact_hz: 60.0,
+            rest_speed: 2e-3,
+        }
+    }
+}
+
+/// The collision shape of a mesh (see the module docs): its hull, or a bounded decomposition.
+pub fn collision_shape(model: &MeshModel, cfg: &PhysicsConfig) -> SharedShape {
+    let hull = SharedShape::round_convex_hull(&model.hull_vertices, 5e-4);
+    let (hv, ht) = parry3d_f64::transformation::convex_hull(&model.hull_vertices);
+    let hull_volume =
+        parry3d_f64::mass_properties::MassProperties::from_trimesh(1.0, &hv, &ht).mass();
+    let solid = model.mesh.is_closed() && volume(model) >= cfg.solidity * hull_volume;
+    match hull {
+        Some(h) if solid => h,
+        hull => {
+            let params = VHACDParameters {
+                resolution: cfg.vhacd_resolution,
+                max_convex_hulls: cfg.max_hulls,
+                ..Default::default()
+            };
+            let m = &model.mesh;
+            let shape =
+                SharedShape::convex_decomposition_with_params(&m.vertices, &m.triangles, &params);
+            // A decomposition that produced nothing usable falls back to the hull.
+            if shape.as_compound().is_some_and(|c| !c.shapes().is_empty()) {
+                shape
+            } else {
+                hull.unwrap_or(shape)
+            }
+        }
+    }
+}
+
+/// A body to simulate: its shape, pose and mass.
+pub struct Body<'a> {
+    /// Collision shape in the mesh frame ([`collision_shape`]).
+    pub shape: &'a SharedShape,
+    /// Its placement.
+    pub pose: Pose,
+    /// Its mass (kg).
+    pub mass_kg: f64,
+}
+
+/// A scene's objects as rigid bodies on a fixed table.
+pub struct Physics {
+    world: PhysicsWorld,
+    bodies: Vec<Option<RigidBodyHandle>>,
+    table: Table,
+    cfg: PhysicsConfig,
+}
+
+impl Physics {
+    /// A world with the table and `bodies` (index `k` is object `k`), gravity along −z.
+    pub fn new(table: Table, bodies: &[Body<'_>], cfg: &PhysicsConfig) -> Self {
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::new(0.0, 0.0, -9.81);
+        world.integration_parameters.dt = cfg.dt_s;
+        // Objects are centimetres across: rapier's tolerances scale with this unit.
+        world.integration_parameters.length_unit = 0.1;
+        // Stiff contacts: the cup presses a 50 g object with 10 N (20 g); rapier's default
+        // 30 Hz contact springs would let it sink millimetres into its support and tumble.
+        world.integration_parameters.contact_softness =
+            rapier3d_f64::dynamics::SpringCoefficients::new(cfg.contact_hz, 10.0);
+        world.integration_parameters.static_contact_softness =
+            rapier3d_f64::dynamics::SpringCoefficients::new(cfg.contact_hz * 2.0, 10.0);
+        world.integration_parameters.num_solver_iterations = 8;
+        // Recycled contacts go stale over the recycle distance (millimetres here), which is
+        // the whole motion a push probe measures.
+        world.integration_parameters.contact_recycling = false;
+        world.integration_parameters.contact_clustering = false;
+        let [sx, sy] = table.size_m;
+        let ground =
+            world.insert_body(RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -0.05)));
+        world.insert_collider(
+            ColliderBuilder::cuboid(sx * 2.0, sy * 2.0, 0.05).friction(cfg.friction),
+            Some(ground),
+        );
+        // A rim around the rectangle (a bin's walls, not rendered) keeps piles on the table.
+        let t = 0.01;
+        for (pos, half) in [
+            (Vector::new(sx / 2.0 + t, 0.0, 0.15), Vector::new(t, sy / 2.0 + 2.0 * t, 0.15)),
+            (Vector::new(-sx / 2.0 - t, 0.0, 0.15), Vector::new(t, sy / 2.0 + 2.0 * t, 0.15)),
+            (Vector::new(0.0, sy / 2.0 + t, 0.15), Vector::new(sx / 2.0 + 2.0 * t, t, 0.15)),
+            (Vector::new(0.0, -sy / 2.0 - t, 0.15), Vector::new(sx / 2.0 + 2.0 * t, t, 0.15)),
+        ] {
+            world.insert_collider(
+                ColliderBuilder::cuboid(half.x, half.y, half.z)
+                    .translation(pos)
+                    .friction(cfg.friction),
+                Some(ground),
+            );
+        }
+        let mut me = Self { world, bodies: Vec::new(), table, cfg: *cfg };
+        for b in bodies {
+            me.add(b);
+        }
+        me
+    }
+
+    /// Adds a body; returns its index.
+    pub fn add(&mut self, b: &Body<'_>) -> usize {
+        let handle = self.world.insert_body(RigidBodyBuilder::dynamic().pose(b.pose.to_parry()));
+        self.world.insert_collider(
+            ColliderBuilder::new(b.shape.clone())
+                .mass(b.mass_kg.max(1e-3))
+                .friction(self.cfg.friction),
+            Some(handle),
+        );
+        self.bodies.push(Some(handle));
+        self.bodies.len() - 1
+    }
+
+    /// Number of bodies ever added (removed ones included).
+    pub fn len(&self) -> usize {
+        self.bodies.len()
+    }
+
+    /// Whether no body was ever added.
+    pub fn is_empty(&self) -> bool {
+        self.bodies.is_empty()
+    }
+
+    /// Steps until every body rests or `settle_max_s` passes; returns the simulated seconds.
+    pub fn settle(&mut self) -> f64 {
+        let steps = (self.cfg.settle_max_s / self.cfg.dt_s).ceil() as usize;
+        let mut calm = 0;
+        for step in 0..steps {
+            self.world.step();
+            let moving = self.bodies.iter().flatten().any(|h| {
+                let b = &self.world.bodies[*h];
+                !b.is_sleeping()
+                    && (b.linvel().length() > self.cfg.rest_speed
+                        || b.angvel().length() > self.cfg.rest_speed * 10.0)
+            });
+            // A few calm steps in a row: one slow instant at a bounce's top is not rest.
+            calm = if moving { 0 } else { calm + 1 };
+            if calm >= 10 {
+                return (step + 1) as f64 * self.cfg.dt_s;
+            }
+        }
+        steps as f64 * self.cfg.dt_s
+    }
+
+    /// The pose of body `k`, `None` once removed.
+    pub fn pose(&self, k: usize) -> Option<Pose> {
+        let h = (*self.bodies.get(k)?)?;
+        let p = self.world.bodies[h].position();
+        Some(Pose::new(p.rotation, p.translation))
+    }
+
+    /// Removes body `k` (a picked object).
+    pub fn remove(&mut self, k: usize) {
+        if let Some(h) = self.bodies.get_mut(k).and_then(Option::take) {
+            self.world.remove_body_with_colliders(h, true);
+        }
+    }
+
+    /// Bodies whose centre of mass lies off the table's rectangle (they fell off).
+    pub fn off_table(&self) -> Vec<usize> {
+        let [hx, hy] = [self.table.size_m[0] / 2.0, self.table.size_m[1] / 2.0];
+        (0..self.bodies.len())
+            .filter(|&k| {
+                self.bodies[k].is_some_and(|h| {
+                    let c = self.world.bodies[h].center_of_mass();
+                    c.x.abs() > hx || c.y.abs() > hy || c.z < -0.01
+                })
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use suction_grasp::math::Quat;
+    use suction_mesh::procedural;
+
+    fn block(name: &str, size: [f64; 3]) -> MeshModel {
+        let h = Vector::new(size[0], size[1], size[2]) / 2.0;
+        MeshModel::new(procedural::cuboid(h, 2).into_mesh(name)).unwrap()
+    }
+
+    fn cube(side: f64) -> MeshModel {
+        block("cube", [side; 3])
+    }
+
+    #[test]
+    fn a_dropped_box_comes_to_rest_on_the_table() {
+        let m = cube(0.05);
+        let cfg = PhysicsConfig::default();
+        let shape = collision_shape(&m, &cfg);
+        let pose = Pose::new(Quat::IDENTITY, Vector::new(0.0, 0.0, 0.1) - m.center_of_mass);
+        let mut p =
+            Physics::new(Table::default(), &[Body { shape: &shape, pose, mass_kg: 0.1 }], &cfg);
+        let t = p.settle();
+        assert!(t < cfg.settle_max_s, "never settled");
+        let z = p.pose(0).unwrap().apply(m.center_of_mass).z;
+        assert!((z - 0.025).abs() < 2e-3, "resting centre at {z}");
+        assert!(p.off_table().is_empty());
+    }
+
+    #[test]
+    fn a_box_dropped_on_a_box_rests_on_it() {
+        let big = cube(0.06);
+        let small = cube(0.03);
+        let cfg = PhysicsConfig::default();
+        let (s_big, s_small) = (collision_shape(&big, &cfg), collision_shape(&small, &cfg));
+        let at = |m: &MeshModel, z: f64| {
+            Pose::new(Quat::IDENTITY, Vector::new(0.0, 0.0, z) - m.center_of_mass)
+        };
+        let bodies = [
+            Body { shape: &s_big, pose: at(&big, 0.03), mass_kg: 0.5 },
+            Body { shape: &s_small, pose: at(&small, 0.12), mass_kg: 0.1 },
+        ];
+        let mut p = Physics::new(Table::default(), &bodies, &cfg);
+        assert!(p.settle() < cfg.settle_max_s, "never settled");
+        let z = p.pose(1).unwrap().apply(small.center_of_mass).z;
+        assert!(
+            (z - 0.075).abs() < 2e-3,
+            "small cube's centre at {z}, expected 0.075 on the big one"
+        );
+        p.remove(0);
+        assert!(p.pose(0).is_none());
+        p.settle();
+        let z = p.pose(1).unwrap().apply(small.center_of_mass).z;
+        assert!((z - 0.015).abs() < 2e-3, "after removing its support the cube fell to {z}");
+    }
+}
