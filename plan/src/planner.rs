@@ -199,6 +199,7 @@ pub fn plan(
     }
 
     let step = Instant::now();
+    scorer.prepare(&pre, &candidates);
     let mut quality = Vec::with_capacity(candidates.len());
     for (p, tm) in patches.chunks(cfg.batch * PATCH_LEN).zip(table_mm.chunks(cfg.batch)) {
         let q = scorer.score(p, radius, tm)?;

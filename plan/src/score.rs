@@ -2,7 +2,9 @@
 //! newtons, lower is better (the dataset's label). The trained CNN implements it in the
 //! torch-linked `suction` build; the baselines here need no model.
 
+use crate::candidates::Candidate;
 use crate::error::PlanError;
+use crate::preprocess::Preprocessed;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -14,6 +16,12 @@ use suction_grasp::{MetricConfig, Radius};
 pub trait Scorer {
     /// A short name for reports (`model`, `plane-fit`, …).
     fn name(&self) -> String;
+
+    /// Called once per plan before the first [`Scorer::score`] batch, with the candidates in
+    /// the order their patches will come. Scorers that read the patch only ignore it; the
+    /// picking benchmark's geometric planners (nearest-centroid, the oracle) need where each
+    /// candidate lies.
+    fn prepare(&mut self, _pre: &Preprocessed, _candidates: &[Candidate]) {}
 
     /// Predicted quality (N, lower is better) of each patch; `patches` holds `n × 363` values
     /// in the dataset's layout, `table_mm[i]` the table's height relative to patch `i`'s centre.

@@ -15,7 +15,7 @@ mod generate;
 pub mod physics;
 mod render;
 
-pub use generate::{GenerateConfig, Level, generate};
+pub use generate::{Arrangement, GenerateConfig, Level, TOUCH_M, generate, in_class};
 pub use render::{Camera, RenderConfig, Rendered, render, write_render};
 
 use parry3d_f64::shape::TriMesh;

@@ -98,8 +98,17 @@ fn bad_input_is_named() {
     assert!(!success && out.contains("no-run"), "{out}");
     let (success, out) = run(&["plan", "--depth", &p(d, "d.png")]);
     assert!(!success && out.contains("--intrinsics"), "{out}");
-    let (success, out) = run(&["scene", "generate", "--level", "3", "--out", &p(d, "s.json")]);
-    assert!(!success && out.contains("level 3"), "{out}");
+    let (success, out) = run(&[
+        "scene",
+        "generate",
+        "--level",
+        "6",
+        "--meshes",
+        "builtin",
+        "--out",
+        &p(d, "s.json"),
+    ]);
+    assert!(!success && out.contains("level 6") && out.contains("YCB"), "{out}");
     let (success, out) = run(&["scene", "generate", "--level", "9", "--out", &p(d, "s.json")]);
     assert!(!success && out.contains("1–6"), "{out}");
 }

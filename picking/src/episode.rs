@@ -1,0 +1,256 @@
+//! One episode: plan → execute on the true scene until it is clear, `2 N` attempts pass, or
+//! five fail in a row. Every draw derives from the episode's seed and the attempt number.
+
+use crate::PickError;
+use crate::execute::{ExecConfig, Failure, execute};
+use crate::field::{SceneField, TrueObject};
+use crate::planners::{PlannerKind, rotation_at, scorer};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use suction_grasp::math::Vec2;
+use suction_plan::score::Scorer;
+use suction_plan::{FeedbackState, Outcome, PlanConfig, Planned, plan};
+use suction_scene::physics::{Body, Physics, PhysicsConfig, collision_shape};
+use suction_scene::{Camera, LoadedScene, RenderConfig, SceneFile, render};
+
+/// Everything an episode depends on besides the scene and the planner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EpisodeConfig {
+    /// The planner's settings (before [`PlannerKind::plan_config`]).
+    pub plan: PlanConfig,
+    /// The execution model.
+    pub exec: ExecConfig,
+    /// The sensor.
+    pub render: RenderConfig,
+    /// Camera height over the table (m).
+    pub camera_height_m: f64,
+    /// Re-settling after each pick.
+    pub physics: PhysicsConfig,
+    /// Attempts allowed per object in the scene.
+    pub attempts_per_object: usize,
+    /// Failures in a row that end the episode.
+    pub max_failure_streak: usize,
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        Self {
+            plan: PlanConfig::default(),
+            exec: ExecConfig::default(),
+            render: RenderConfig::default(),
+            camera_height_m: 1.0,
+            physics: PhysicsConfig::default(),
+            attempts_per_object: 2,
+            max_failure_streak: 5,
+        }
+    }
+}
+
+/// One attempt.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Attempt {
+    /// The strategy the plan used.
+    pub strategy: String,
+    /// Where the grasp was (world, m).
+    pub position: [f64; 3],
+    /// The object it landed on (scene index).
+    pub object: Option<usize>,
+    /// Whether it lifted the object.
+    pub success: bool,
+    /// Why not.
+    pub failure: Option<Failure>,
+    /// Predicted quality (N).
+    pub predicted: f32,
+    /// True quality at the executed rotation (N).
+    pub quality_true: f64,
+    /// Lift speed share (Eq. 4).
+    pub speed_scale: f64,
+    /// Planning time (ms).
+    pub plan_ms: f64,
+}
+
+/// Why an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Stop {
+    /// Every object was picked.
+    Cleared,
+    /// `attempts_per_object × N` attempts.
+    AttemptLimit,
+    /// `max_failure_streak` failures in a row.
+    FailureStreak,
+    /// The planner found no candidate (nothing it could see).
+    NoCandidates,
+}
+
+/// A finished episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    /// Clutter level.
+    pub level: u8,
+    /// The planner.
+    pub planner: PlannerKind,
+    /// Episode number within its (level, planner) cell.
+    pub episode: u64,
+    /// The scene's seed.
+    pub scene_seed: u64,
+    /// Objects at the start.
+    pub objects: usize,
+    /// Objects picked.
+    pub picked: usize,
+    /// Every attempt, in order.
+    pub attempts: Vec<Attempt>,
+    /// Why it ended.
+    pub stop: Stop,
+}
+
+/// Collision shapes by mesh name, computed once per process (V-HACD is the slow part).
+#[derive(Default)]
+pub struct ShapeCache(HashMap<String, rapier3d_f64::prelude::SharedShape>);
+
+impl ShapeCache {
+    fn bodies<'a>(&'a mut self, scene: &LoadedScene, cfg: &PhysicsConfig) -> Vec<Body<'a>> {
+        for o in &scene.objects {
+            self.0
+                .entry(o.model.mesh.name.clone())
+                .or_insert_with(|| collision_shape(&o.model, cfg));
+        }
+        scene
+            .objects
+            .iter()
+            .map(|o| Body { shape: &self.0[&o.model.mesh.name], pose: o.pose, mass_kg: o.mass_kg })
+            .collect()
+    }
+}
+
+/// What the episode produced besides its record: the first plan, for the report's picture.
+pub struct EpisodeOutput {
+    /// The record.
+    pub record: EpisodeRecord,
+    /// The first attempt's plan.
+    pub first_plan: Option<Planned>,
+}
+
+/// Runs one episode of `planner` on `scene`. `model` is the trained network for the CNN
+/// planners.
+pub fn run_episode(
+    scene: &SceneFile,
+    episode: u64,
+    kind: PlannerKind,
+    mut model: Option<&mut dyn Scorer>,
+    shapes: &mut ShapeCache,
+    cfg: &EpisodeConfig,
+) -> Result<EpisodeOutput, PickError> {
+    let mut loaded = scene.load(None)?;
+    let n = loaded.objects.len();
+    let mut ids: Vec<usize> = (0..n).collect();
+    let mut physics =
+        Physics::new(loaded.table, &shapes.bodies(&loaded, &cfg.physics), &cfg.physics);
+    let plan_cfg = kind.plan_config(&PlanConfig { seed: scene.seed ^ episode, ..cfg.plan.clone() });
+    let camera = Camera::overhead(cfg.camera_height_m);
+    let mut state = FeedbackState::new(plan_cfg.strategies.clone());
+    let mut attempts = Vec::new();
+    let mut streak = 0;
+    let mut first_plan = None;
+    let stop = loop {
+        if loaded.objects.is_empty() {
+            break Stop::Cleared;
+        }
+        if attempts.len() >= cfg.attempts_per_object * n {
+            break Stop::AttemptLimit;
+        }
+        if streak >= cfg.max_failure_streak {
+            break Stop::FailureStreak;
+        }
+        let a = attempts.len() as u64;
+        let render_cfg = RenderConfig {
+            seed: cfg.render.seed ^ scene.seed ^ (episode << 32) ^ (a << 16),
+            ..cfg.render
+        };
+        let rendered = render(&loaded, &camera, &render_cfg)?;
+        let objects: Vec<TrueObject> = loaded
+            .objects
+            .iter()
+            .zip(&ids)
+            .map(|(o, &k)| TrueObject::new(k, &o.model, o.pose, o.mass_kg))
+            .collect();
+        let field = SceneField { objects, table: loaded.table };
+        let (planned, trial) = {
+            let reborrow: Option<&mut dyn Scorer> = match model.as_mut() {
+                Some(m) => Some(&mut **m),
+                None => None,
+            };
+            let mut s = scorer(
+                kind,
+                &plan_cfg,
+                &cfg.exec.metric,
+                scene.seed ^ episode ^ a,
+                &field,
+                reborrow,
+            )?;
+            let planned = match plan(
+                &rendered.cloud,
+                Some(&camera.pose),
+                s.as_mut(),
+                &mut state,
+                &plan_cfg,
+            ) {
+                Ok(p) => p,
+                Err(suction_plan::PlanError::NoCandidates { .. }) => break Stop::NoCandidates,
+                Err(e) => return Err(e.into()),
+            };
+            let p = planned.plan.selected.position_world;
+            let rotation = rotation_at(scene.seed ^ episode, a, cfg.exec.metric.rotations);
+            let trial =
+                execute(&field, Vec2::new(p[0], p[1]), rotation, kind.feedback(), &cfg.exec);
+            (planned, trial)
+        };
+        let sel = &planned.plan.selected;
+        attempts.push(Attempt {
+            strategy: planned.plan.strategy.name().into(),
+            position: sel.position_world,
+            object: trial.object,
+            success: trial.success(),
+            failure: trial.failure.clone(),
+            predicted: sel.quality,
+            quality_true: trial.quality_true,
+            speed_scale: trial.speed_scale,
+            plan_ms: planned.plan.timings_ms.total,
+        });
+        if first_plan.is_none() {
+            first_plan = Some(planned);
+        }
+        state.record(if trial.success() { Outcome::Success } else { Outcome::Failed });
+        if trial.success() {
+            streak = 0;
+            let k = trial.object.expect("a success has an object");
+            let pos = ids.iter().position(|&i| i == k).expect("picked object is present");
+            ids.remove(pos);
+            loaded.objects.remove(pos);
+            physics.remove(k);
+            physics.settle();
+            for (o, &k) in loaded.objects.iter_mut().zip(&ids) {
+                if let Some(p) = physics.pose(k) {
+                    o.pose = p;
+                }
+            }
+        } else {
+            streak += 1;
+        }
+    };
+    let picked = n - loaded.objects.len();
+    Ok(EpisodeOutput {
+        record: EpisodeRecord {
+            level: scene.level,
+            planner: kind,
+            episode,
+            scene_seed: scene.seed,
+            objects: n,
+            picked,
+            attempts,
+            stop,
+        },
+        first_plan,
+    })
+}

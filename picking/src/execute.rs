@@ -1,0 +1,360 @@
+//! The execution model: what happens when the robot tries the planner's grasp on the **true**
+//! scene. Each rule is one function; [`execute`] applies them in the order a robot meets them.
+//! `docs/picking.md` explains the rules and their constants.
+//!
+//! 1. [`grasped_object`]: the cup's centre line must land on an object, not the table.
+//! 2. [`tool_collision`]: the tool (a cylinder around the cup, above its lip) must not hit
+//!    anything on the way down; the F/T sensor's force passes the abort threshold if it does.
+//! 3. [`seal`]: the metric's seal test and QP at the rotation the gripper happens to have, on
+//!    the whole scene's height field, so a neighbour or the table under the ring breaks it.
+//! 4. [`tips`]: the approach force, with the object's weight, must fall inside the object's
+//!    support polygon (its contacts with what lies below), or the object tips before the seal
+//!    forms.
+//! 5. [`holds`]: lifting, the cup must hold the object's weight plus the lift's inertial load,
+//!    applied at its centre of mass, within the metric's vacuum, friction, elastic-torque and
+//!    torsion limits, the vacuum derated by the QP's quality.
+//!
+//! Eq. 4 ([`suction_plan::speed`]) enters at step 5: with force–torque feedback the static
+//! reading after lift-off scales the lift speed, and so its acceleration, down.
+
+use crate::field::{Hit, SceneField};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+use suction_grasp::grasp::rotations;
+use suction_grasp::math::{Vec2, Vector};
+use suction_grasp::qp::{QpSolution, solve};
+use suction_grasp::raycast::HeightField;
+use suction_grasp::seal::{Interior, Ring, test_seal};
+use suction_grasp::wrench::WrenchProblem;
+use suction_grasp::{MetricConfig, Radius};
+use suction_plan::speed::{SpeedConfig, Wrench, speed_scale};
+
+/// Gravity (m/s²).
+pub const G: f64 = 9.81;
+
+/// The robot and gripper constants of the execution model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExecConfig {
+    /// The metric's constants (seal, forces, limits).
+    pub metric: MetricConfig,
+    /// Cup radius (mm).
+    pub radius_mm: f64,
+    /// Radius of the tool body above the cup (m).
+    pub tool_radius_m: f64,
+    /// Height of the cup from its lip to the tool body (m).
+    pub cup_height_m: f64,
+    /// Peak lift acceleration at full speed (m/s²).
+    pub lift_accel_max: f64,
+    /// Surfaces closer than this below an object support it (m).
+    pub support_gap_m: f64,
+    /// The load must fall at least this far inside the support polygon (m).
+    pub support_margin_m: f64,
+    /// Spacing of the rays that find support contacts (m).
+    pub support_step_m: f64,
+    /// Eq. 4.
+    pub speed: SpeedConfig,
+}
+
+impl Default for ExecConfig {
+    fn default() -> Self {
+        Self {
+            metric: MetricConfig::default(),
+            radius_mm: 20.0,
+            tool_radius_m: 0.025,
+            cup_height_m: 0.03,
+            lift_accel_max: 10.0,
+            support_gap_m: 0.002,
+            support_margin_m: 0.002,
+            support_step_m: 0.003,
+            speed: SpeedConfig::default(),
+        }
+    }
+}
+
+/// Why a trial failed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "failure", rename_all = "kebab-case")]
+pub enum Failure {
+    /// The centre line hit the table or nothing.
+    Missed,
+    /// The tool hit a surface above the cup: the F/T force passed the abort threshold.
+    Collision {
+        /// How far above the lip the obstacle rises (mm).
+        rise_mm: f64,
+    },
+    /// The cup did not seal (the check that failed).
+    NoSeal {
+        /// The seal check that failed (spec §4 numbering).
+        check: u8,
+    },
+    /// The object tipped under the approach force before the seal formed.
+    BadlySupported {
+        /// How far outside the support polygon (shrunk by the margin) the load fell (mm).
+        outside_mm: f64,
+    },
+    /// The object dropped during the lift.
+    Dropped {
+        /// The limit the load exceeded.
+        limit: String,
+    },
+}
+
+/// The outcome of one executed grasp.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Trial {
+    /// The object the cup landed on (scene index), if any.
+    pub object: Option<usize>,
+    /// `None` on success.
+    pub failure: Option<Failure>,
+    /// The octagon rotation the gripper had (radians).
+    pub phi: f64,
+    /// The true quality of the grasp at that rotation (N, `F_N` unsealed).
+    pub quality_true: f64,
+    /// The F/T reading after lift-off (static), when the lift started.
+    pub reading: Option<Wrench>,
+    /// The lift speed's share of the maximum (Eq. 4 with feedback, 1 without).
+    pub speed_scale: f64,
+}
+
+impl Trial {
+    /// Whether the object was lifted.
+    pub fn success(&self) -> bool {
+        self.failure.is_none()
+    }
+}
+
+/// Rule 1: the object under the grasp centre.
+pub fn grasped_object(field: &SceneField<'_>, xy: Vec2) -> Option<usize> {
+    match field.probe_hit(xy.x, xy.y) {
+        Some((_, Hit::Object(k))) => Some(k),
+        _ => None,
+    }
+}
+
+/// Rule 2: how far (m) the highest surface within the tool's radius rises above the cup's
+/// top (lip height + cup height) when the lip reaches `c_z`; `None` when it is clear.
+pub fn tool_collision(field: &SceneField<'_>, xy: Vec2, c_z: f64, cfg: &ExecConfig) -> Option<f64> {
+    let r = cfg.tool_radius_m;
+    let step = r / 8.0;
+    let mut highest = f64::NEG_INFINITY;
+    for i in -8i32..=8 {
+        for j in -8i32..=8 {
+            let d = Vec2::new(i as f64 * step, j as f64 * step);
+            if d.length() <= r
+                && let Some((h, _)) = field.probe_hit(xy.x + d.x, xy.y + d.y)
+            {
+                highest = highest.max(h.height);
+            }
+        }
+    }
+    let rise = highest - (c_z + cfg.cup_height_m);
+    (rise > 0.0).then_some(rise)
+}
+
+/// Rule 3: the seal test and QP of rotation `phi` on the true scene.
+pub fn seal(
+    field: &SceneField<'_>,
+    xy: Vec2,
+    phi: f64,
+    cfg: &ExecConfig,
+) -> Result<(Ring, QpSolution), u8> {
+    let r = Radius::from_mm(cfg.radius_mm).m();
+    let ring = test_seal(field, xy, r, phi, &cfg.metric, &mut Interior::default())
+        .map_err(|f| f.check())?;
+    let qp = solve(&WrenchProblem::new(&ring, r, &cfg.metric), cfg.metric.solver);
+    Ok((ring, qp))
+}
+
+/// The object's contacts with what lies under it (the table or other objects), top view: the
+/// points of its underside within `support_gap_m` of a surface below.
+pub fn support_points(field: &SceneField<'_>, k: usize, cfg: &ExecConfig) -> Vec<Vec2> {
+    let Some(obj) = field.object(k) else { return Vec::new() };
+    let (mut lo, mut hi) = (Vec2::splat(f64::INFINITY), Vec2::splat(f64::NEG_INFINITY));
+    for v in &obj.model.hull_vertices {
+        let p = obj.pose.apply(*v).truncate();
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    let step = cfg.support_step_m;
+    let (nx, ny) = (((hi.x - lo.x) / step).ceil() as usize, ((hi.y - lo.y) / step).ceil() as usize);
+    let mut out = Vec::new();
+    for i in 0..=nx {
+        for j in 0..=ny {
+            let (x, y) = (lo.x + i as f64 * step, lo.y + j as f64 * step);
+            let Some(bottom) = obj.bottom(x, y) else { continue };
+            // The highest other surface at or below this object's underside.
+            let mut below: f64 = if x.abs() <= field.table.size_m[0] / 2.0
+                && y.abs() <= field.table.size_m[1] / 2.0
+            {
+                0.0
+            } else {
+                f64::NEG_INFINITY
+            };
+            for o in field.objects.iter().filter(|o| o.index != k) {
+                if let Some(h) = o.top(x, y)
+                    && h.height <= bottom + cfg.support_gap_m
+                {
+                    below = below.max(h.height);
+                }
+            }
+            if bottom - below <= cfg.support_gap_m {
+                out.push(Vec2::new(x, y));
+            }
+        }
+    }
+    out
+}
+
+/// Convex hull of 2D points, counter-clockwise (Andrew's monotone chain).
+pub fn convex_hull_2d(points: &[Vec2]) -> Vec<Vec2> {
+    let mut p: Vec<Vec2> = points.to_vec();
+    p.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    p.dedup();
+    if p.len() < 3 {
+        return p;
+    }
+    let cross = |o: Vec2, a: Vec2, b: Vec2| (a - o).perp_dot(b - o);
+    let mut hull: Vec<Vec2> = Vec::with_capacity(2 * p.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &Vec2>> =
+            if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
+        for &q in iter {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(q);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// Signed distance (m) from `q` to the boundary of the convex polygon `hull` (positive
+/// inside); for fewer than three points, minus the distance to the point or segment.
+pub fn inside_distance(hull: &[Vec2], q: Vec2) -> f64 {
+    match hull.len() {
+        0 => f64::NEG_INFINITY,
+        1 => -(q - hull[0]).length(),
+        2 => {
+            let (a, b) = (hull[0], hull[1]);
+            let t = ((q - a).dot(b - a) / (b - a).length_squared()).clamp(0.0, 1.0);
+            -(q - (a + (b - a) * t)).length()
+        }
+        n => (0..n)
+            .map(|i| {
+                let (a, b) = (hull[i], hull[(i + 1) % n]);
+                (b - a).perp_dot(q - a) / (b - a).length()
+            })
+            .fold(f64::INFINITY, f64::min),
+    }
+}
+
+/// Rule 4: whether pressing object `k` at `xy` with the approach force tips it: the
+/// resultant of its weight (at the centre of mass) and the push falls less than the margin
+/// inside its support polygon. Returns how far outside (m) when it tips.
+pub fn tips(field: &SceneField<'_>, k: usize, xy: Vec2, cfg: &ExecConfig) -> Option<f64> {
+    let obj = field.object(k)?;
+    let hull = convex_hull_2d(&support_points(field, k, cfg));
+    let w = obj.mass_kg * G;
+    let f = cfg.metric.approach_force_n;
+    let com = obj.center_of_mass().truncate();
+    let resultant = (com * w + xy * f) / (w + f);
+    let inside = inside_distance(&hull, resultant);
+    (inside < cfg.support_margin_m).then_some(cfg.support_margin_m - inside)
+}
+
+/// The load on the cup when it holds a mass `m` with centre of mass `com` at the contact
+/// `contact`, accelerating upward at `accel`: the force (downward) and its torque about the
+/// contact, as the wrist's F/T sensor reads them (gripper frame = world axes, cup vertical).
+pub fn load(m: f64, com: Vector, contact: Vector, accel: f64) -> Wrench {
+    let force = Vector::new(0.0, 0.0, -m * (G + accel));
+    let torque = (com - contact).cross(force);
+    Wrench { force: force.to_array(), torque: torque.to_array() }
+}
+
+/// Rule 5: whether the sealed `ring` (with QP quality `q`) holds `load`. The vacuum force is
+/// derated to `F_V (1 − q/F_N)` (a worse seal geometry transmits less of it); in the ring's
+/// plane, the pull along its normal must not exceed that, the tangential force must stay
+/// within friction `μ N` of the remaining normal force `N`, the bending torque within the
+/// elastic limit `π r_mm k`, the twist within `μ r N`. Returns the first limit exceeded.
+pub fn holds(load: &Wrench, ring: &Ring, q: f64, cfg: &ExecConfig) -> Result<(), &'static str> {
+    let m = &cfg.metric;
+    let r = Radius::from_mm(cfg.radius_mm);
+    let n = ring.normals.iter().map(|v| Vector::from_array(*v)).sum::<Vector>().normalize();
+    let f = Vector::from_array(load.force);
+    let t = Vector::from_array(load.torque);
+    let capacity = m.vacuum_force_n * (1.0 - q / m.normal_force()).clamp(0.0, 1.0);
+    let pull = -f.dot(n);
+    if pull > capacity {
+        return Err("vacuum");
+    }
+    let normal = capacity - pull;
+    if (f - n * f.dot(n)).length() > m.friction * normal {
+        return Err("friction");
+    }
+    if (t - n * t.dot(n)).length() > PI * r.mm() * m.elastic_k {
+        return Err("elastic torque");
+    }
+    if t.dot(n).abs() > m.friction * r.m() * normal {
+        return Err("torsion");
+    }
+    Ok(())
+}
+
+/// Executes the grasp at `xy` with the gripper at rotation index `rotation` (of the metric's
+/// `M`), with or without force–torque speed scaling (Eq. 4).
+pub fn execute(
+    field: &SceneField<'_>,
+    xy: Vec2,
+    rotation: u32,
+    feedback: bool,
+    cfg: &ExecConfig,
+) -> Trial {
+    let phi = rotations(&cfg.metric)
+        .nth(rotation as usize % cfg.metric.rotations as usize)
+        .unwrap_or(0.0);
+    let f_n = cfg.metric.normal_force();
+    let mut trial = Trial {
+        object: None,
+        failure: None,
+        phi,
+        quality_true: f_n,
+        reading: None,
+        speed_scale: 1.0,
+    };
+    let fail = |mut t: Trial, f: Failure| {
+        t.failure = Some(f);
+        t
+    };
+    let Some(k) = grasped_object(field, xy) else { return fail(trial, Failure::Missed) };
+    trial.object = Some(k);
+    let c_z = field.probe(xy.x, xy.y).map_or(0.0, |h| h.height);
+    // The F/T force jumps past the abort threshold when the tool meets an obstacle.
+    if let Some(rise) = tool_collision(field, xy, c_z, cfg) {
+        return fail(trial, Failure::Collision { rise_mm: rise * 1000.0 });
+    }
+    let (ring, qp) = match seal(field, xy, phi, cfg) {
+        Ok(s) => s,
+        // No vacuum builds up: the F/T reading shows no pull when the lift starts.
+        Err(check) => return fail(trial, Failure::NoSeal { check }),
+    };
+    trial.quality_true = qp.quality.min(f_n);
+    if let Some(out) = tips(field, k, xy, cfg) {
+        return fail(trial, Failure::BadlySupported { outside_mm: out * 1000.0 });
+    }
+    let obj = field.object(k).expect("grasped object is in the field");
+    let contact = Vector::from_array(ring.center);
+    let com = obj.center_of_mass();
+    let reading = load(obj.mass_kg, com, contact, 0.0);
+    trial.reading = Some(reading);
+    trial.speed_scale = if feedback { speed_scale(&reading, &cfg.speed) } else { 1.0 };
+    let dynamic = load(obj.mass_kg, com, contact, cfg.lift_accel_max * trial.speed_scale);
+    if let Err(limit) = holds(&dynamic, &ring, trial.quality_true, cfg) {
+        return fail(trial, Failure::Dropped { limit: limit.into() });
+    }
+    trial
+}

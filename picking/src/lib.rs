@@ -1,0 +1,33 @@
+//! The simulated random-picking benchmark (the paper's Table 4 without a robot).
+//!
+//! Data flow: a scene ([`suction_scene`]) is rendered by the virtual camera, a planner
+//! ([`planners`], all through `suction_plan::plan`) picks a grasp from the noisy cloud, and
+//! the [`execute`] model tries it on the **true** scene ([`field`]): the metric's seal and QP
+//! on the whole scene's surface, the tool's clearance, the object's support, and the lift's
+//! wrench against the cup's limits, with force–torque feedback (Eq. 4). [`episode`] repeats
+//! that until the scene is clear; [`report`] turns episodes into Table 4's rows.
+//!
+//! The crate is torch-free: the trained network comes in as a `suction_plan::score::Scorer`
+//! from the torch-linked `suction-eval picking` command.
+
+pub mod episode;
+pub mod execute;
+pub mod field;
+pub mod planners;
+pub mod report;
+
+pub use episode::{EpisodeConfig, EpisodeRecord, ShapeCache, run_episode};
+pub use execute::{ExecConfig, Failure, Trial, execute};
+pub use field::{SceneField, TrueObject};
+pub use planners::PlannerKind;
+
+/// Why an episode could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum PickError {
+    /// The scene could not be loaded or rendered.
+    #[error(transparent)]
+    Scene(#[from] suction_scene::SceneError),
+    /// The planner failed.
+    #[error(transparent)]
+    Plan(#[from] suction_plan::PlanError),
+}
