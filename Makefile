@@ -15,15 +15,20 @@
 #   make build-torch        the `suction` binary with the trained-model scorer (suction plan --model)
 #   make plan-demo          a rendered level-1 scene planned with MODEL (or plane-fit) into plan-demo/
 #   make bench-plan         planning time per step, median of 20 runs, each scorer (MODEL if it exists)
+#   make bench-picking      simulated random picking, levels 1-6, every planner (Table 4), into reports/picking
+#   make bench-picking LEVELS=1-3 EPISODES=5 OUT=/tmp/picking
 #
 # Variables (all optional):
 #   PRESET   paper | default | tiny (default: default)
 #   DATA     the dataset a target reads: verify, stats, train, evaluate, sweep (default shards/<preset>)
 #   OUT      the folder a target writes: the dataset (dataset), the run (train), the report (sweep),
-#            the demo (plan-demo); defaults shards/<preset>, runs/<preset>, reports/<preset>, plan-demo
+#            the demo (plan-demo), the benchmark (bench-picking); defaults shards/<preset>,
+#            runs/<preset>, reports/<preset>, plan-demo, reports/picking
 #   MESHES   builtin or a mesh folder (dataset)      ROWS     number of examples (dataset)
 #   THREADS  worker threads (dataset, train)         QUICK=1  footers and hashes only (verify)
-#   MODEL    the run folder evaluate, plan-demo and bench-plan use (default runs/<preset>)
+#   MODEL    the run folder evaluate, plan-demo, bench-plan, bench-picking use (default runs/<preset>)
+#   LEVELS   clutter levels, e.g. 1-6 or 1,3,6 (bench-picking)   EPISODES  per level and planner (bench-picking)
+#   YCB      the YCB mesh folder of levels 4-6 (bench-picking, default ../shared/meshes/ycb)
 #   RESUME=1, DEVICE=cpu|cuda (train)                BENCH_DATASET_EXAMPLES (bench-dataset)
 #   LIBTORCH=/path/to/libtorch uses your own libtorch instead of the venv's torch.
 
@@ -52,7 +57,7 @@ endif
 GEN_ARGS := --preset $(PRESET) --out $(DATA_OUT) \
             $(if $(MESHES),--meshes $(MESHES)) $(if $(ROWS),--examples $(ROWS)) $(if $(THREADS),--threads $(THREADS))
 
-.PHONY: release build build-torch plan-demo bench-plan build-eval dataset verify stats meshes venv train evaluate sweep test lint bench bench-metric bench-dataset bench-train clean
+.PHONY: release build build-torch plan-demo bench-plan bench-picking build-eval dataset verify stats meshes venv train evaluate sweep test lint bench bench-metric bench-dataset bench-train clean
 
 build:
 	$(CARGO) build --release -p suction-cli
@@ -71,7 +76,7 @@ MODEL_RUN := $(or $(MODEL),runs/$(PRESET))
 PLAN_DIR  := $(or $(OUT),plan-demo)
 
 plan-demo: build-torch
-	$(TORCH_ENV) $(SUCTION) scene generate --level 1 --seed 1 --out $(PLAN_DIR)/scene.json
+	$(TORCH_ENV) $(SUCTION) scene generate --level 1 --seed 6 --out $(PLAN_DIR)/scene.json
 	$(TORCH_ENV) $(SUCTION) scene render $(PLAN_DIR)/scene.json --out $(PLAN_DIR)/scene
 	$(TORCH_ENV) $(SUCTION) plan --cloud $(PLAN_DIR)/scene/cloud.ply \
 	  $(if $(wildcard $(MODEL_RUN)/model.json),--model $(MODEL_RUN),--scorer plane-fit) \
@@ -79,7 +84,7 @@ plan-demo: build-torch
 
 # A level-1 scene (Kinect-like, about 26,000 points), 2,000 scored candidates, 20 runs per scorer.
 bench-plan: build-torch
-	$(TORCH_ENV) $(SUCTION) scene generate --level 1 --seed 1 --out target/bench-plan/scene.json
+	$(TORCH_ENV) $(SUCTION) scene generate --level 1 --seed 6 --out target/bench-plan/scene.json
 	$(TORCH_ENV) $(SUCTION) scene render target/bench-plan/scene.json --out target/bench-plan/scene
 	for s in random plane-fit patch-metric; do \
 	  $(TORCH_ENV) $(SUCTION) plan --cloud target/bench-plan/scene/cloud.ply --scorer $$s --repeat 20 || exit 1; done
@@ -89,6 +94,15 @@ bench-plan: build-torch
 
 build-eval: venv
 	$(TORCH_ENV) $(CARGO) build --release -p suction-eval
+
+# Resumable: finished episodes are kept, the same command continues. Without a model at MODEL
+# the CNN planners are left out (the report says so).
+PICK_OUT := $(or $(OUT),reports/picking)
+bench-picking: build-eval
+	$(TORCH_ENV) target/release/suction-eval picking --levels $(or $(LEVELS),1-6) \
+	  --episodes $(or $(EPISODES),20) --out $(PICK_OUT) --typical-meshes $(or $(YCB),../shared/meshes/ycb) \
+	  $$(if [ -f $(MODEL_RUN)/model.json ]; then echo --model $(MODEL_RUN); \
+	     else echo "no trained model at $(MODEL_RUN) (MODEL=...): CNN planners left out" >&2; fi)
 
 dataset: build
 	$(SUCTION) generate $(GEN_ARGS)

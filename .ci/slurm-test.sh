@@ -3,7 +3,7 @@
 # 127.0.0.1, as in ../shared/docs/slurm-local.md): a 3-task job array plus the dependent
 # finalize job, one task requeued mid-way, then checks the shards are byte-identical to a
 # local run; then a tiny evaluation sweep over that dataset as a job array (one task per
-# member) with the dependent report job. Needs root (it installs Debian's Slurm if missing). Usage: .ci/slurm-test.sh
+# member) with the dependent report job; then a two-cell picking benchmark the same way. Needs root (it installs Debian's Slurm if missing). Usage: .ci/slurm-test.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
@@ -119,4 +119,16 @@ done
 [ "$("$eval_bin" status --out "$sweep" | grep -c ' done$')" = 3 ] || { echo "members not done"; exit 1; }
 grep -q "What this data shows" "$sweep/index.md"
 echo "slurm: sweep of 3 members and its report written by the job array"
+
+picking="$work/picking"
+read -r pj prj < <("$eval_bin" picking --levels 1 --planners random,plane-fit --episodes 1 --out "$picking" --slurm --submit --time 00:10:00)
+echo "picking array job $pj, report job $prj"
+for _ in $(seq 600); do
+  [ -z "$(squeue -h -j "$pj,$prj" 2>/dev/null)" ] && break
+  sleep 0.5
+done
+[ -f "$picking/index.md" ] || { echo "no picking report"; cat "$picking"/slurm/*.log; exit 1; }
+[ "$(ls "$picking"/episodes/level-1/*/episode-000.json | wc -l)" = 2 ] || { echo "picking episodes missing"; exit 1; }
+grep -q "Success rate per attempt" "$picking/index.md"
+echo "slurm: picking benchmark of 2 cells and its report written by the job array"
 rm -rf "$work"

@@ -21,6 +21,7 @@ use suction_eval::{Sweep, SweepConfig, report};
 ///   suction-eval sweep --preset default --data shards/default --out reports/default
 ///   suction-eval status --out reports/default
 ///   suction-eval slurm --preset paper --data shards/paper --out reports/paper --submit
+///   suction-eval picking --levels 1-6 --episodes 3 --model runs/default --out reports/picking
 #[derive(Parser)]
 #[command(name = "suction-eval", version, max_term_width = 100, verbatim_doc_comment)]
 struct Cli {
@@ -101,6 +102,62 @@ enum Command {
         #[arg(long)]
         submit: bool,
     },
+    /// The simulated random-picking benchmark (the paper's Table 4): every planner at every
+    /// clutter level on the same seeded scenes, plan → execute on the true scene until each
+    /// scene is clear, then OUT/index.md, summary.csv and success.png. Resumable: finished
+    /// episodes are kept; the same command continues.
+    ///
+    /// Example: suction-eval picking --levels 1-6 --episodes 3 --model runs/default
+    Picking(PickingArgs),
+}
+
+#[derive(Args)]
+struct PickingArgs {
+    /// Clutter levels: 1-6, 3 or 1,3,6 (4–6 use the YCB meshes).
+    #[arg(long, default_value = "1-6")]
+    levels: String,
+    /// Planners, comma-separated, or all: random, highest, pickit, plane-fit, patch-metric,
+    /// cnn-no-feedback, cnnb-cl, oracle. With `all` and no --model the CNN planners are
+    /// left out.
+    #[arg(long, default_value = "all")]
+    planners: String,
+    /// Episodes per level and planner.
+    #[arg(long, default_value_t = 3)]
+    episodes: u64,
+    /// The benchmark folder.
+    #[arg(long, default_value = "reports/picking")]
+    out: PathBuf,
+    /// The trained model's run folder (for the CNN planners).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// The YCB mesh folder of the typical levels.
+    #[arg(long, default_value = "../shared/meshes/ycb")]
+    typical_meshes: PathBuf,
+    /// Seed of the scenes.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Where the model runs: cpu, cuda or auto.
+    #[arg(long, default_value = "cpu")]
+    device: suction_train::config::DeviceChoice,
+    /// Run only this cell (level × planner, see the log) of the folder's benchmark: what a
+    /// Slurm array task runs.
+    #[arg(long)]
+    cell: Option<usize>,
+    /// Only (re)write the report of the folder's benchmark.
+    #[arg(long)]
+    report_only: bool,
+    /// Write (with --submit, submit) a Slurm job array, one task per cell, and a report job.
+    #[arg(long)]
+    slurm: bool,
+    /// Submit the Slurm scripts with sbatch.
+    #[arg(long, requires = "slurm")]
+    submit: bool,
+    /// Wall-time limit per Slurm task.
+    #[arg(long, default_value = "04:00:00")]
+    time: String,
+    /// Extra #SBATCH lines.
+    #[arg(long)]
+    extra: Vec<String>,
 }
 
 fn main() -> ExitCode {
@@ -152,6 +209,7 @@ impl Which {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Picking(a) => picking(a),
         Command::Sweep { which, no_report } => {
             let sweep = which.open()?;
             let members = sweep.members();
@@ -237,5 +295,147 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
+    }
+}
+
+fn picking(a: PickingArgs) -> Result<()> {
+    use suction_picking::{Bench, BenchConfig, ShapeCache};
+    let bench = if a.cell.is_some() || a.report_only {
+        Bench::open(&a.out).with_context(|| {
+            format!(
+                "{}: --cell and --report-only need an existing benchmark folder",
+                a.out.display()
+            )
+        })?
+    } else {
+        let levels = suction_eval::picking::parse_levels(&a.levels)
+            .map_err(|e| anyhow::anyhow!("--levels {e}"))?;
+        let mut planners = suction_eval::picking::parse_planners(&a.planners)
+            .map_err(|e| anyhow::anyhow!("--planners: {e}"))?;
+        if a.model.is_none() && planners.iter().any(|p| p.needs_model()) {
+            if a.planners.trim() != "all" {
+                bail!(
+                    "the CNN planners need a trained model: pass --model RUN (make train writes runs/default)"
+                );
+            }
+            eprintln!("no --model: leaving the CNN planners (cnn-no-feedback, cnnb-cl) out");
+            planners.retain(|p| !p.needs_model());
+        }
+        if levels.iter().any(|&l| l >= 4) && !a.typical_meshes.is_dir() {
+            bail!(
+                "levels 4–6 use the YCB meshes at {}, which is absent: run `make meshes` and pass --typical-meshes meshes/ycb, or choose --levels 1-3",
+                a.typical_meshes.display()
+            );
+        }
+        let mut cfg = BenchConfig::new(levels, planners, a.episodes);
+        cfg.seed = a.seed;
+        cfg.typical_meshes = std::fs::canonicalize(&a.typical_meshes)
+            .unwrap_or(a.typical_meshes.clone())
+            .display()
+            .to_string();
+        cfg.model = match &a.model {
+            Some(m) => Some(
+                std::fs::canonicalize(m)
+                    .with_context(|| format!("--model {}: no such run folder", m.display()))?
+                    .display()
+                    .to_string(),
+            ),
+            None => None,
+        };
+        Bench::create(&a.out, cfg)?
+    };
+    let cells = bench.cells();
+    if a.slurm {
+        let out = std::fs::canonicalize(&bench.dir)?;
+        let exe = std::env::current_exe()?.canonicalize()?;
+        let job = SlurmJob {
+            name: "suction-picking".into(),
+            tasks: cells.len() as u64,
+            parallel: cells.len() as u64,
+            cpus_per_task: 2,
+            time: a.time,
+            extra: a.extra,
+        };
+        let dir = out.join("slurm");
+        let task = format!(
+            "exec {} picking --out {} --cell \"$SLURM_ARRAY_TASK_ID\" --device {}",
+            quote(&exe),
+            quote(&out),
+            a.device
+        );
+        let lines = [format!("exec {} picking --out {} --report-only", quote(&exe), quote(&out))];
+        let chain = suction_batch::write_chain(
+            &dir,
+            ("cells.sbatch", &job_array_script(&job, &dir, &task)),
+            ("report.sbatch", &follow_up_script(&job, "report", &dir, &lines)),
+            a.submit,
+        )?;
+        eprintln!(
+            "{} cells (level × planner), one array task each: {}",
+            cells.len(),
+            dir.display()
+        );
+        if let Some((jid, rid)) = chain.submitted {
+            writeln!(std::io::stdout(), "{jid} {rid}")?;
+        }
+        return Ok(());
+    }
+    let mut model = match &bench.config.model {
+        Some(run) if bench.config.planners.iter().any(|p| p.needs_model()) => {
+            let dev = suction_train::run::device(a.device)?;
+            Some(suction_train::Scorer::load(Path::new(run), dev).with_context(|| {
+                format!("{run}: cannot load the model (trained by an incompatible version?)")
+            })?)
+        }
+        _ => None,
+    };
+    if !a.report_only {
+        let mut shapes = ShapeCache::default();
+        let which: Vec<usize> = match a.cell {
+            Some(c) => vec![c],
+            None => (0..cells.len()).collect(),
+        };
+        for i in which {
+            if let Some((l, p)) = cells.get(i) {
+                log(&format!("[cell {i}/{}] level {l}, {}", cells.len(), p.name()));
+            }
+            let scorer = model.as_mut().map(|m| m as &mut dyn suction_plan::score::Scorer);
+            bench.run_cell(i, scorer, &mut shapes, &mut |line| log(line))?;
+        }
+        if a.cell.is_some() {
+            return Ok(());
+        }
+    }
+    let note = model_note(&bench.config, model.as_ref());
+    let cells = suction_picking::report::summarize(&bench.records());
+    let chart = bench.dir.join("success.png");
+    suction_eval::picking::write_chart(&chart, &cells)?;
+    let (path, _) = bench.write_report(Some("success.png"), Some(&note))?;
+    writeln!(std::io::stdout(), "{}", path.display())?;
+    Ok(())
+}
+
+/// What the report says about the model behind the CNN planners, under-training included.
+fn model_note(cfg: &suction_picking::BenchConfig, model: Option<&suction_train::Scorer>) -> String {
+    match (&cfg.model, model) {
+        (Some(run), Some(m)) => {
+            let c = &m.card;
+            format!(
+                "The CNN planners use the model in `{run}` ({} parameters, trained {} epochs on `{}`; {}). \
+                 Its held-out sealed Spearman is {:.3} and top-10-of-2,000 precision {:.3}: {}",
+                c.parameters,
+                c.epochs,
+                c.dataset,
+                c.convergence.reason,
+                c.metrics.spearman_sealed,
+                c.metrics.top10_precision,
+                if c.convergence.converged {
+                    "the training converged by its plateau test, but the network still ranks below the tree baseline of issue 9, so the CNN rows measure this model, not the method's ceiling."
+                } else {
+                    "**the model did not converge (under-trained)**, so the CNN rows understate the method."
+                }
+            )
+        }
+        _ => "The CNN planners did not run (no --model): train one with `make train` and pass MODEL=runs/default.".into(),
     }
 }

@@ -7,13 +7,17 @@ use crate::stats::PolyFit;
 use plotters::prelude::*;
 use std::path::Path;
 
-const COLORS: [RGBColor; 6] = [
+const COLORS: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
     RGBColor(214, 39, 40),
     RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
 ];
 
 fn register_font() {
@@ -29,6 +33,18 @@ fn register_font() {
 
 fn plot_err(path: &Path) -> impl Fn(String) -> EvalError + '_ {
     move |message| EvalError::Plot { path: path.into(), message }
+}
+
+/// Upper left when the first groups' bars are the lower ones, else upper right.
+fn legend_corner(series: &[(String, Vec<Option<f64>>)]) -> SeriesLabelPosition {
+    let max_at =
+        |g: usize| series.iter().filter_map(|s| s.1.get(g).copied().flatten()).fold(0.0, f64::max);
+    let n = series.iter().map(|s| s.1.len()).max().unwrap_or(0);
+    if n > 1 && max_at(n - 1) < max_at(0) {
+        SeriesLabelPosition::UpperRight
+    } else {
+        SeriesLabelPosition::UpperLeft
+    }
 }
 
 /// One panel of grouped bars.
@@ -107,7 +123,8 @@ pub fn grouped_bars(path: &Path, panels: &[BarPanel<'_>]) -> Result<(), EvalErro
                 .background_style(WHITE.mix(0.85))
                 .border_style(BLACK)
                 .label_font(("sans-serif", 13))
-                .position(SeriesLabelPosition::UpperLeft)
+                // The legend goes over the lower end of the bars.
+                .position(legend_corner(&panel.series))
                 .draw()
                 .map_err(|e| err(e.to_string()))?;
         }

@@ -31,6 +31,9 @@ pub struct EpisodeConfig {
     pub attempts_per_object: usize,
     /// Failures in a row that end the episode.
     pub max_failure_streak: usize,
+    /// A planner that predicts quality stops instead of trying a grasp it predicts at or above
+    /// this share of `F_N` (every candidate predicted unsealed).
+    pub give_up_share: f64,
 }
 
 impl Default for EpisodeConfig {
@@ -43,6 +46,7 @@ impl Default for EpisodeConfig {
             physics: PhysicsConfig::default(),
             attempts_per_object: 2,
             max_failure_streak: 5,
+            give_up_share: 0.98,
         }
     }
 }
@@ -82,6 +86,8 @@ pub enum Stop {
     FailureStreak,
     /// The planner found no candidate (nothing it could see).
     NoCandidates,
+    /// The planner's own best prediction says no grasp left seals (a quality planner only).
+    NothingGraspable,
 }
 
 /// A finished episode.
@@ -147,6 +153,8 @@ pub fn run_episode(
     let mut ids: Vec<usize> = (0..n).collect();
     let mut physics =
         Physics::new(loaded.table, &shapes.bodies(&loaded, &cfg.physics), &cfg.physics);
+    // Settling also finds the contacts the support rule reads.
+    resettle(&mut physics, &mut loaded, &ids);
     let plan_cfg = kind.plan_config(&PlanConfig { seed: scene.seed ^ episode, ..cfg.plan.clone() });
     let camera = Camera::overhead(cfg.camera_height_m);
     let mut state = FeedbackState::new(plan_cfg.strategies.clone());
@@ -200,10 +208,18 @@ pub fn run_episode(
                 Err(suction_plan::PlanError::NoCandidates { .. }) => break Stop::NoCandidates,
                 Err(e) => return Err(e.into()),
             };
+            // A classifier predicts a level, not newtons: it never gives up.
+            let in_newtons = kind.predicts_quality() && !s.name().contains("classifier");
+            if in_newtons
+                && f64::from(planned.plan.selected.quality) >= cfg.give_up_share * plan_cfg.f_n
+            {
+                break Stop::NothingGraspable;
+            }
             let p = planned.plan.selected.position_world;
             let rotation = rotation_at(scene.seed ^ episode, a, cfg.exec.metric.rotations);
-            let trial =
-                execute(&field, Vec2::new(p[0], p[1]), rotation, kind.feedback(), &cfg.exec);
+            let support = |k: usize| physics.support_points(k);
+            let xy = Vec2::new(p[0], p[1]);
+            let trial = execute(&field, &support, xy, rotation, kind.feedback(), &cfg.exec);
             (planned, trial)
         };
         let sel = &planned.plan.selected;
@@ -229,12 +245,7 @@ pub fn run_episode(
             ids.remove(pos);
             loaded.objects.remove(pos);
             physics.remove(k);
-            physics.settle();
-            for (o, &k) in loaded.objects.iter_mut().zip(&ids) {
-                if let Some(p) = physics.pose(k) {
-                    o.pose = p;
-                }
-            }
+            resettle(&mut physics, &mut loaded, &ids);
         } else {
             streak += 1;
         }
@@ -253,4 +264,14 @@ pub fn run_episode(
         },
         first_plan,
     })
+}
+
+/// Lets the physics settle and copies the poses back into the scene the camera renders.
+fn resettle(physics: &mut Physics, loaded: &mut LoadedScene, ids: &[usize]) {
+    physics.settle();
+    for (o, &k) in loaded.objects.iter_mut().zip(ids) {
+        if let Some(p) = physics.pose(k) {
+            o.pose = p;
+        }
+    }
 }

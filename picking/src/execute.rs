@@ -8,8 +8,8 @@
 //! 3. [`seal`]: the metric's seal test and QP at the rotation the gripper happens to have, on
 //!    the whole scene's height field, so a neighbour or the table under the ring breaks it.
 //! 4. [`tips`]: the approach force, with the object's weight, must fall inside the object's
-//!    support polygon (its contacts with what lies below), or the object tips before the seal
-//!    forms.
+//!    support polygon (its settled contacts with what lies below, from the rigid-body
+//!    simulation), or the object tips before the seal forms.
 //! 5. [`holds`]: lifting, the cup must hold the object's weight plus the lift's inertial load,
 //!    applied at its centre of mass, within the metric's vacuum, friction, elastic-torque and
 //!    torsion limits, the vacuum derated by the QP's quality.
@@ -46,12 +46,8 @@ pub struct ExecConfig {
     pub cup_height_m: f64,
     /// Peak lift acceleration at full speed (m/s²).
     pub lift_accel_max: f64,
-    /// Surfaces closer than this below an object support it (m).
-    pub support_gap_m: f64,
     /// The load must fall at least this far inside the support polygon (m).
     pub support_margin_m: f64,
-    /// Spacing of the rays that find support contacts (m).
-    pub support_step_m: f64,
     /// Eq. 4.
     pub speed: SpeedConfig,
 }
@@ -64,9 +60,7 @@ impl Default for ExecConfig {
             tool_radius_m: 0.025,
             cup_height_m: 0.03,
             lift_accel_max: 10.0,
-            support_gap_m: 0.002,
             support_margin_m: 0.002,
-            support_step_m: 0.003,
             speed: SpeedConfig::default(),
         }
     }
@@ -90,8 +84,9 @@ pub enum Failure {
     },
     /// The object tipped under the approach force before the seal formed.
     BadlySupported {
-        /// How far outside the support polygon (shrunk by the margin) the load fell (mm).
-        outside_mm: f64,
+        /// How far outside the support polygon (shrunk by the margin) the load fell (mm);
+        /// `None` when nothing holds the object from below.
+        outside_mm: Option<f64>,
     },
     /// The object dropped during the lift.
     Dropped {
@@ -166,46 +161,6 @@ pub fn seal(
     Ok((ring, qp))
 }
 
-/// The object's contacts with what lies under it (the table or other objects), top view: the
-/// points of its underside within `support_gap_m` of a surface below.
-pub fn support_points(field: &SceneField<'_>, k: usize, cfg: &ExecConfig) -> Vec<Vec2> {
-    let Some(obj) = field.object(k) else { return Vec::new() };
-    let (mut lo, mut hi) = (Vec2::splat(f64::INFINITY), Vec2::splat(f64::NEG_INFINITY));
-    for v in &obj.model.hull_vertices {
-        let p = obj.pose.apply(*v).truncate();
-        lo = lo.min(p);
-        hi = hi.max(p);
-    }
-    let step = cfg.support_step_m;
-    let (nx, ny) = (((hi.x - lo.x) / step).ceil() as usize, ((hi.y - lo.y) / step).ceil() as usize);
-    let mut out = Vec::new();
-    for i in 0..=nx {
-        for j in 0..=ny {
-            let (x, y) = (lo.x + i as f64 * step, lo.y + j as f64 * step);
-            let Some(bottom) = obj.bottom(x, y) else { continue };
-            // The highest other surface at or below this object's underside.
-            let mut below: f64 = if x.abs() <= field.table.size_m[0] / 2.0
-                && y.abs() <= field.table.size_m[1] / 2.0
-            {
-                0.0
-            } else {
-                f64::NEG_INFINITY
-            };
-            for o in field.objects.iter().filter(|o| o.index != k) {
-                if let Some(h) = o.top(x, y)
-                    && h.height <= bottom + cfg.support_gap_m
-                {
-                    below = below.max(h.height);
-                }
-            }
-            if bottom - below <= cfg.support_gap_m {
-                out.push(Vec2::new(x, y));
-            }
-        }
-    }
-    out
-}
-
 /// Convex hull of 2D points, counter-clockwise (Andrew's monotone chain).
 pub fn convex_hull_2d(points: &[Vec2]) -> Vec<Vec2> {
     let mut p: Vec<Vec2> = points.to_vec();
@@ -255,10 +210,18 @@ pub fn inside_distance(hull: &[Vec2], q: Vec2) -> f64 {
 
 /// Rule 4: whether pressing object `k` at `xy` with the approach force tips it: the
 /// resultant of its weight (at the centre of mass) and the push falls less than the margin
-/// inside its support polygon. Returns how far outside (m) when it tips.
-pub fn tips(field: &SceneField<'_>, k: usize, xy: Vec2, cfg: &ExecConfig) -> Option<f64> {
+/// inside its support polygon, the convex hull of `support` (where the physics holds it from
+/// below: `suction_scene::physics::Physics::support_points`). Returns how far outside (m)
+/// when it tips (infinite when nothing supports it).
+pub fn tips(
+    field: &SceneField<'_>,
+    k: usize,
+    support: &[Vec2],
+    xy: Vec2,
+    cfg: &ExecConfig,
+) -> Option<f64> {
     let obj = field.object(k)?;
-    let hull = convex_hull_2d(&support_points(field, k, cfg));
+    let hull = convex_hull_2d(support);
     let w = obj.mass_kg * G;
     let f = cfg.metric.approach_force_n;
     let com = obj.center_of_mass().truncate();
@@ -306,9 +269,11 @@ pub fn holds(load: &Wrench, ring: &Ring, q: f64, cfg: &ExecConfig) -> Result<(),
 }
 
 /// Executes the grasp at `xy` with the gripper at rotation index `rotation` (of the metric's
-/// `M`), with or without force–torque speed scaling (Eq. 4).
+/// `M`), with or without force–torque speed scaling (Eq. 4); `support(k)` gives object `k`'s
+/// support contacts (rule 4).
 pub fn execute(
     field: &SceneField<'_>,
+    support: &dyn Fn(usize) -> Vec<Vec2>,
     xy: Vec2,
     rotation: u32,
     feedback: bool,
@@ -343,8 +308,9 @@ pub fn execute(
         Err(check) => return fail(trial, Failure::NoSeal { check }),
     };
     trial.quality_true = qp.quality.min(f_n);
-    if let Some(out) = tips(field, k, xy, cfg) {
-        return fail(trial, Failure::BadlySupported { outside_mm: out * 1000.0 });
+    if let Some(out) = tips(field, k, &support(k), xy, cfg) {
+        let outside_mm = out.is_finite().then_some(out * 1000.0);
+        return fail(trial, Failure::BadlySupported { outside_mm });
     }
     let obj = field.object(k).expect("grasped object is in the field");
     let contact = Vector::from_array(ring.center);

@@ -1,7 +1,6 @@
 //! The true scene seen from above: every object's surface and the table, as the metric's
 //! height field, with which object each vertical line hits first.
 
-use parry3d_f64::query::{Ray, RayCast};
 use suction_grasp::math::Vector;
 use suction_grasp::raycast::{HeightField, SurfaceHit, VerticalGrid};
 use suction_grasp::{MeshModel, Pose};
@@ -44,12 +43,6 @@ impl<'a> TrueObject<'a> {
     /// The highest point of this object over `(x, y)`.
     pub fn top(&self, x: f64, y: f64) -> Option<SurfaceHit> {
         self.grid.probe(x, y)
-    }
-
-    /// The lowest point of this object over `(x, y)` (a ray cast up from below the table).
-    pub fn bottom(&self, x: f64, y: f64) -> Option<f64> {
-        let ray = Ray::new(Vector::new(x, y, -1.0), Vector::Z);
-        self.model.trimesh.cast_ray(&self.pose.to_parry(), &ray, 10.0, false).map(|t| -1.0 + t)
     }
 }
 

@@ -10,12 +10,14 @@
 //! The crate is torch-free: the trained network comes in as a `suction_plan::score::Scorer`
 //! from the torch-linked `suction-eval picking` command.
 
+pub mod bench;
 pub mod episode;
 pub mod execute;
 pub mod field;
 pub mod planners;
 pub mod report;
 
+pub use bench::{Bench, BenchConfig, BenchError};
 pub use episode::{EpisodeConfig, EpisodeRecord, ShapeCache, run_episode};
 pub use execute::{ExecConfig, Failure, Trial, execute};
 pub use field::{SceneField, TrueObject};

@@ -77,6 +77,12 @@ impl PlannerKind {
         matches!(self, PlannerKind::CnnNoFeedback | PlannerKind::CnnbCl)
     }
 
+    /// Whether its scores are predicted grasp quality (N), so that "every candidate predicted
+    /// unsealed" means something: not for random, highest and Pickit-like.
+    pub fn predicts_quality(self) -> bool {
+        !matches!(self, PlannerKind::Random | PlannerKind::Highest | PlannerKind::Pickit)
+    }
+
     /// Whether the lift speed follows the F/T reading (Eq. 4) and failures switch strategy.
     pub fn feedback(self) -> bool {
         self == PlannerKind::CnnbCl

@@ -8,6 +8,7 @@ use suction_picking::{
     EpisodeConfig, PlannerKind, SceneField, ShapeCache, TrueObject, run_episode,
 };
 use suction_plan::speed::speed_scale;
+use suction_scene::physics::{Body, Physics, PhysicsConfig, collision_shape};
 use suction_scene::{SCENE_FORMAT, SceneFile, SceneObject, Table};
 
 fn block(name: &str, size: [f64; 3]) -> MeshModel {
@@ -24,38 +25,63 @@ fn field<'a>(objects: Vec<TrueObject<'a>>) -> SceneField<'a> {
     SceneField { objects, table: Table::default() }
 }
 
+/// The objects settled by the physics (which also says what supports what), and the field of
+/// the settled scene.
+fn settled<'a>(objects: &[(&'a MeshModel, Pose, f64)]) -> (Physics, SceneField<'a>) {
+    let cfg = PhysicsConfig::default();
+    let shapes: Vec<_> = objects.iter().map(|(m, _, _)| collision_shape(m, &cfg)).collect();
+    let bodies: Vec<Body> = objects
+        .iter()
+        .zip(&shapes)
+        .map(|((_, pose, mass), shape)| Body { shape, pose: *pose, mass_kg: *mass })
+        .collect();
+    let mut p = Physics::new(Table::default(), &bodies, &cfg);
+    p.settle();
+    let f = field(
+        objects
+            .iter()
+            .enumerate()
+            .map(|(k, (m, _, mass))| TrueObject::new(k, m, p.pose(k).unwrap(), *mass))
+            .collect(),
+    );
+    (p, f)
+}
+
+fn run(p: &Physics, f: &SceneField<'_>, xy: Vec2, feedback: bool) -> suction_picking::Trial {
+    execute(f, &|k| p.support_points(k), xy, 0, feedback, &ExecConfig::default())
+}
+
 #[test]
 fn a_neighbour_under_the_ring_breaks_a_seal_that_holds_alone() {
     let cfg = ExecConfig::default();
     let base = block("base", [0.12, 0.12, 0.04]);
     let chip = block("chip", [0.03, 0.03, 0.006]);
     let xy = Vec2::new(0.0, 0.0);
-    let alone = field(vec![TrueObject::new(0, &base, at(&base, [0.0, 0.0, 0.02]), 0.2)]);
+    let (p, alone) = settled(&[(&base, at(&base, [0.0, 0.0, 0.02]), 0.2)]);
     assert!(seal(&alone, xy, 0.0, &cfg).is_ok(), "a flat top must seal");
-    assert!(execute(&alone, xy, 0, false, &cfg).success());
+    assert!(run(&p, &alone, xy, false).success());
     // A thin object lying on the base, under one side of the ring but not under the centre.
-    let cluttered = field(vec![
-        TrueObject::new(0, &base, at(&base, [0.0, 0.0, 0.02]), 0.2),
-        TrueObject::new(1, &chip, at(&chip, [0.03, 0.0, 0.043]), 0.01),
+    let (p, cluttered) = settled(&[
+        (&base, at(&base, [0.0, 0.0, 0.02]), 0.2),
+        (&chip, at(&chip, [0.03, 0.0, 0.043]), 0.01),
     ]);
     assert!(seal(&cluttered, xy, 0.0, &cfg).is_err(), "the neighbour must break the seal");
-    let t = execute(&cluttered, xy, 0, false, &cfg);
+    let t = run(&p, &cluttered, xy, false);
     assert!(matches!(t.failure, Some(Failure::NoSeal { .. })), "{t:?}");
     assert_eq!(t.object, Some(0));
 }
 
 #[test]
 fn a_heavy_object_held_far_from_its_centre_of_mass_drops() {
-    let cfg = ExecConfig::default();
     let bar = block("bar", [0.24, 0.05, 0.04]);
-    let f = field(vec![TrueObject::new(0, &bar, at(&bar, [0.0, 0.0, 0.02]), 1.0)]);
-    let centre = execute(&f, Vec2::new(0.0, 0.0), 0, false, &cfg);
+    let (p, f) = settled(&[(&bar, at(&bar, [0.0, 0.0, 0.02]), 1.0)]);
+    let centre = run(&p, &f, Vec2::new(0.0, 0.0), false);
     assert!(centre.success(), "{centre:?}");
-    let end = execute(&f, Vec2::new(0.09, 0.0), 0, false, &cfg);
+    let end = run(&p, &f, Vec2::new(0.09, 0.0), false);
     assert_eq!(end.failure, Some(Failure::Dropped { limit: "elastic torque".into() }), "{end:?}");
     // The same grasp on a light bar holds.
-    let light = field(vec![TrueObject::new(0, &bar, at(&bar, [0.0, 0.0, 0.02]), 0.1)]);
-    assert!(execute(&light, Vec2::new(0.09, 0.0), 0, false, &cfg).success());
+    let (p, light) = settled(&[(&bar, at(&bar, [0.0, 0.0, 0.02]), 0.1)]);
+    assert!(run(&p, &light, Vec2::new(0.09, 0.0), false).success());
 }
 
 #[test]
@@ -64,17 +90,19 @@ fn a_badly_supported_object_tips_when_pressed_off_its_support() {
     let cube = block("cube", [0.06, 0.06, 0.06]);
     let plank = block("plank", [0.2, 0.05, 0.01]);
     // A plank balanced on a cube, overhanging 7 cm on each side.
-    let f = field(vec![
-        TrueObject::new(0, &cube, at(&cube, [0.0, 0.0, 0.03]), 0.5),
-        TrueObject::new(1, &plank, at(&plank, [0.0, 0.0, 0.065]), 0.05),
+    let (p, f) = settled(&[
+        (&cube, at(&cube, [0.0, 0.0, 0.03]), 0.5),
+        (&plank, at(&plank, [0.0, 0.0, 0.0655]), 0.05),
     ]);
-    assert_eq!(tips(&f, 1, Vec2::new(0.0, 0.0), &cfg), None, "pressed over its support");
-    let out = tips(&f, 1, Vec2::new(0.06, 0.0), &cfg).expect("pressed on the overhang it tips");
+    let on_plank = p.support_points(1);
+    assert_eq!(tips(&f, 1, &on_plank, Vec2::new(0.0, 0.0), &cfg), None, "pressed over its support");
+    let out = tips(&f, 1, &on_plank, Vec2::new(0.06, 0.0), &cfg)
+        .expect("pressed on the overhang it tips");
     assert!(out > 0.01, "{out}");
-    let t = execute(&f, Vec2::new(0.06, 0.0), 0, false, &cfg);
+    let t = run(&p, &f, Vec2::new(0.06, 0.0), false);
     assert!(matches!(t.failure, Some(Failure::BadlySupported { .. })), "{t:?}");
     // On the table the cube is supported everywhere under its top.
-    assert_eq!(tips(&f, 0, Vec2::new(0.02, 0.02), &cfg), None);
+    assert_eq!(tips(&f, 0, &p.support_points(0), Vec2::new(0.02, 0.02), &cfg), None);
 }
 
 #[test]
@@ -82,7 +110,7 @@ fn eq4_lowers_the_lift_wrench_and_saves_a_marginal_grasp() {
     let cfg = ExecConfig::default();
     let bx = block("box", [0.12, 0.12, 0.04]);
     let m = 0.5;
-    let f = field(vec![TrueObject::new(0, &bx, at(&bx, [0.0, 0.0, 0.02]), m)]);
+    let (p, f) = settled(&[(&bx, at(&bx, [0.0, 0.0, 0.02]), m)]);
     // 19.6 mm from the centre of mass: the bending torque is over the limit at full speed and
     // under it at the speed Eq. 4 picks from the static reading.
     let xy = Vec2::new(0.0196, 0.0);
@@ -98,8 +126,8 @@ fn eq4_lowers_the_lift_wrench_and_saves_a_marginal_grasp() {
     assert!(norm(&slow) < norm(&full) && slow.force[2].abs() < full.force[2].abs());
     assert!(holds(&full, &ring, qp.quality, &cfg).is_err());
     assert!(holds(&slow, &ring, qp.quality, &cfg).is_ok());
-    assert!(!execute(&f, xy, 0, false, &cfg).success());
-    let with = execute(&f, xy, 0, true, &cfg);
+    assert!(!run(&p, &f, xy, false).success());
+    let with = run(&p, &f, xy, true);
     assert!(with.success() && with.speed_scale < 1.0, "{with:?}");
 }
 

@@ -1,5 +1,10 @@
 //! Rigid-body physics of a scene (rapier3d on the project's parry3d-f64): dropping objects into
-//! piles, re-settling after a pick, and pushing an object with the cup's approach force.
+//! piles, and re-settling the rest after a pick.
+//!
+//! Not used for the cup's push on an object: with rapier 3d-f64 0.36.1 a resting light body
+//! given an external torque (the approach force off its centre) gains hundreds of rad/s in a
+//! few steps even where statics says the contact holds it, so the picking benchmark judges
+//! support quasi-statically instead (`suction_picking::execute::tips`).
 //!
 //! Each object collides as its convex hull when the mesh is nearly convex (its volume is at
 //! least [`PhysicsConfig::solidity`] of its hull's) and otherwise as a V-HACD convex
@@ -15,7 +20,7 @@ use crate::{Table, volume};
 use parry3d_f64::math::Vector;
 use parry3d_f64::transformation::vhacd::VHACDParameters;
 use rapier3d_f64::prelude::{
-    ColliderBuilder, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle, SharedShape,
+    ColliderBuilder, ColliderHandle, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle, SharedShape,
 };
 use serde::{Deserialize, Serialize};
 use suction_grasp::{MeshModel, Pose};
@@ -57,9 +62,34 @@ impl Default for PhysicsConfig {
     }
 }
 
+/// A vertex this close to a supporting body counts as a support contact (m).
+pub const SUPPORT_GAP_M: f64 = 2e-3;
+
+/// The vertices of a hull or of a decomposition's hulls, in the shape's frame.
+fn shape_vertices(shape: &dyn parry3d_f64::shape::Shape) -> Vec<Vector> {
+    if let Some(c) = shape.as_convex_polyhedron() {
+        return c.points().to_vec();
+    }
+    let mut out = Vec::new();
+    if let Some(compound) = shape.as_compound() {
+        for (pose, part) in compound.shapes() {
+            if let Some(c) = part.as_convex_polyhedron() {
+                out.extend(c.points().iter().map(|p| pose.transform_point(*p)));
+            }
+        }
+    } else if let Some(b) = shape.as_cuboid() {
+        let h = b.half_extents;
+        for i in 0..8 {
+            let s = |bit: i32, v: f64| if i & bit == 0 { -v } else { v };
+            out.push(Vector::new(s(1, h.x), s(2, h.y), s(4, h.z)));
+        }
+    }
+    out
+}
+
 /// The collision shape of a mesh (see the module docs): its hull, or a bounded decomposition.
 pub fn collision_shape(model: &MeshModel, cfg: &PhysicsConfig) -> SharedShape {
-    let hull = SharedShape::round_convex_hull(&model.hull_vertices, 5e-4);
+    let hull = SharedShape::convex_hull(&model.hull_vertices);
     let (hv, ht) = parry3d_f64::transformation::convex_hull(&model.hull_vertices);
     let hull_volume =
         parry3d_f64::mass_properties::MassProperties::from_trimesh(1.0, &hv, &ht).mass();
@@ -98,7 +128,7 @@ pub struct Body<'a> {
 /// A scene's objects as rigid bodies on a fixed table.
 pub struct Physics {
     world: PhysicsWorld,
-    bodies: Vec<Option<RigidBodyHandle>>,
+    bodies: Vec<Option<(RigidBodyHandle, ColliderHandle)>>,
     table: Table,
     cfg: PhysicsConfig,
 }
@@ -111,8 +141,8 @@ impl Physics {
         world.integration_parameters.dt = cfg.dt_s;
         // Objects are centimetres across: rapier's tolerances scale with this unit.
         world.integration_parameters.length_unit = 0.1;
-        // Stiff contacts: the cup presses a 50 g object with 10 N (20 g); rapier's default
-        // 30 Hz contact springs would let it sink millimetres into its support and tumble.
+        // Stiffer contacts than rapier's 30 Hz default, so that objects under a pile do not
+        // sink millimetres into each other (the renderer and the support rule see the meshes).
         world.integration_parameters.contact_softness =
             rapier3d_f64::dynamics::SpringCoefficients::new(cfg.contact_hz, 10.0);
         world.integration_parameters.static_contact_softness =
@@ -154,13 +184,13 @@ impl Physics {
     /// Adds a body; returns its index.
     pub fn add(&mut self, b: &Body<'_>) -> usize {
         let handle = self.world.insert_body(RigidBodyBuilder::dynamic().pose(b.pose.to_parry()));
-        self.world.insert_collider(
+        let collider = self.world.insert_collider(
             ColliderBuilder::new(b.shape.clone())
                 .mass(b.mass_kg.max(1e-3))
                 .friction(self.cfg.friction),
             Some(handle),
         );
-        self.bodies.push(Some(handle));
+        self.bodies.push(Some((handle, collider)));
         self.bodies.len() - 1
     }
 
@@ -180,7 +210,7 @@ impl Physics {
         let mut calm = 0;
         for step in 0..steps {
             self.world.step();
-            let moving = self.bodies.iter().flatten().any(|h| {
+            let moving = self.bodies.iter().flatten().any(|(h, _)| {
                 let b = &self.world.bodies[*h];
                 !b.is_sleeping()
                     && (b.linvel().length() > self.cfg.rest_speed
@@ -197,16 +227,66 @@ impl Physics {
 
     /// The pose of body `k`, `None` once removed.
     pub fn pose(&self, k: usize) -> Option<Pose> {
-        let h = (*self.bodies.get(k)?)?;
+        let (h, _) = (*self.bodies.get(k)?)?;
         let p = self.world.bodies[h].position();
         Some(Pose::new(p.rotation, p.translation))
     }
 
     /// Removes body `k` (a picked object).
     pub fn remove(&mut self, k: usize) {
-        if let Some(h) = self.bodies.get_mut(k).and_then(Option::take) {
+        if let Some((h, _)) = self.bodies.get_mut(k).and_then(Option::take) {
             self.world.remove_body_with_colliders(h, true);
         }
+    }
+
+    /// Where body `k` is held from below, top view (world xy): the vertices of its collision
+    /// shape within [`SUPPORT_GAP_M`] of a body (or the table) it rests on, plus the settled
+    /// contact points. A body rests on another when their contact normal is within 72° of
+    /// vertical (a slope friction can still bear on). The support polygon is their convex
+    /// hull. (Contact manifolds alone hold at most a few points per pair, which would shrink
+    /// a cylinder's round base to a sliver.)
+    pub fn support_points(&self, k: usize) -> Vec<parry3d_f64::math::Vec2> {
+        let Some(Some((_, me))) = self.bodies.get(k).copied() else { return Vec::new() };
+        let mut out = Vec::new();
+        let mut supporters = Vec::new();
+        for pair in self.world.narrow_phase.contact_pairs_with(me) {
+            let first = pair.collider1 == me;
+            let (Some(mine), other) =
+                (self.world.colliders.get(me), if first { pair.collider2 } else { pair.collider1 })
+            else {
+                continue;
+            };
+            let pose = *mine.position();
+            for m in pair.manifolds() {
+                // The normal points from collider 1 to collider 2: down, when 2 holds 1 up.
+                let up = if first { -m.data.normal.z } else { m.data.normal.z };
+                if up < 0.3 {
+                    continue;
+                }
+                if !supporters.contains(&other) {
+                    supporters.push(other);
+                }
+                for pt in &m.points {
+                    if pt.dist <= SUPPORT_GAP_M {
+                        let local = if first { pt.local_p1 } else { pt.local_p2 };
+                        out.push(pose.transform_point(local).truncate());
+                    }
+                }
+            }
+        }
+        let Some(mine) = self.world.colliders.get(me) else { return out };
+        let pose = *mine.position();
+        for v in shape_vertices(mine.shape()) {
+            let w = pose.transform_point(v);
+            let touching = supporters
+                .iter()
+                .filter_map(|h| self.world.colliders.get(*h))
+                .any(|c| c.shape().distance_to_point(c.position(), w, true) <= SUPPORT_GAP_M);
+            if touching {
+                out.push(w.truncate());
+            }
+        }
+        out
     }
 
     /// Bodies whose centre of mass lies off the table's rectangle (they fell off).
@@ -214,7 +294,7 @@ impl Physics {
         let [hx, hy] = [self.table.size_m[0] / 2.0, self.table.size_m[1] / 2.0];
         (0..self.bodies.len())
             .filter(|&k| {
-                self.bodies[k].is_some_and(|h| {
+                self.bodies[k].is_some_and(|(h, _)| {
                     let c = self.world.bodies[h].center_of_mass();
                     c.x.abs() > hx || c.y.abs() > hy || c.z < -0.01
                 })

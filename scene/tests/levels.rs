@@ -61,8 +61,8 @@ fn independent_objects_rest_on_the_table_and_never_touch() {
     let g = gaps(&h);
     for i in 0..h.len() {
         assert!(h[i].2.abs() < 1e-6, "object {i} does not rest on the table: lowest z {}", h[i].2);
-        for j in 0..i {
-            assert!(g[i][j] > 1e-3, "objects {i} and {j} are {} m apart", g[i][j]);
+        for (j, gap) in g[i].iter().enumerate().take(i) {
+            assert!(*gap > 1e-3, "objects {i} and {j} are {gap} m apart");
         }
     }
 }

@@ -42,3 +42,26 @@ impl Scorer {
         self.net.is_classifier()
     }
 }
+
+/// The planner's view of a trained model: `suction plan --scorer model` and the picking
+/// benchmark's CNN planners score through this.
+impl suction_plan::score::Scorer for Scorer {
+    fn name(&self) -> String {
+        if self.is_classifier() {
+            "model (classifier: predicted level)".into()
+        } else {
+            "model".into()
+        }
+    }
+
+    fn score(
+        &mut self,
+        patches: &[f32],
+        _: suction_grasp::Radius,
+        _: &[f32],
+    ) -> Result<Vec<f32>, suction_plan::PlanError> {
+        // The model reads the radius and the table from the patch itself (its x channel and
+        // its cells), exactly as in training.
+        Ok(Scorer::score(self, patches))
+    }
+}

@@ -394,7 +394,7 @@ fn load_model(run: &Path, device: DeviceArg) -> Result<(Box<dyn Scorer>, ModelRe
     let scorer = suction_train::Scorer::load(run, dev).with_context(|| {
         format!("{}: cannot load the model (trained by an incompatible version?)", run.display())
     })?;
-    Ok((Box::new(ModelScorer { inner: scorer }), model_ref(run, &weights)?))
+    Ok((Box::new(scorer), model_ref(run, &weights)?))
 }
 
 #[cfg(not(feature = "torch"))]
@@ -405,33 +405,6 @@ fn load_model(run: &Path, _device: DeviceArg) -> Result<(Box<dyn Scorer>, ModelR
          (cargo build --release -p suction-cli --features torch), or plan with --scorer plane-fit|patch-metric",
         run.display()
     )
-}
-
-#[cfg(feature = "torch")]
-struct ModelScorer {
-    inner: suction_train::Scorer,
-}
-
-#[cfg(feature = "torch")]
-impl Scorer for ModelScorer {
-    fn name(&self) -> String {
-        if self.inner.is_classifier() {
-            "model (classifier: predicted level)".into()
-        } else {
-            "model".into()
-        }
-    }
-
-    fn score(
-        &mut self,
-        patches: &[f32],
-        _: suction_grasp::Radius,
-        _: &[f32],
-    ) -> Result<Vec<f32>, suction_plan::PlanError> {
-        // The model reads the radius and the table from the patch itself (its x channel and
-        // its cells), exactly as in training.
-        Ok(self.inner.score(patches))
-    }
 }
 
 #[cfg(all(test, not(feature = "torch")))]

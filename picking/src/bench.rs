@@ -1,0 +1,429 @@
+//! The benchmark on disk: a folder holding its config, the scenes, one JSON per finished
+//! episode and the report. Every (level, planner) cell is independent (one Slurm array task
+//! each); a cell interrupted mid-way resumes at its first missing episode, and every planner
+//! of a level plays the same scenes, so the comparison is paired.
+//!
+//! ```text
+//! OUT/bench.toml                                  the exact config (refused if it changes)
+//! OUT/scenes/level-3/scene-002.json               scene of level 3, episode 2
+//! OUT/episodes/level-3/cnnb-cl/episode-002.json   an EpisodeRecord
+//! OUT/level-3.png                                 a scene of the level with the chosen grasps
+//! OUT/summary.csv, OUT/index.md                   the report (the bar chart comes from eval)
+//! ```
+
+use crate::PickError;
+use crate::episode::{EpisodeConfig, EpisodeRecord, ShapeCache, run_episode};
+use crate::planners::PlannerKind;
+use crate::report::{Cell, csv, markdown, summarize};
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use suction_plan::score::Scorer;
+use suction_scene::{GenerateConfig, Level, SceneFile, generate};
+
+/// The config file inside a benchmark folder.
+pub const CONFIG_FILE: &str = "bench.toml";
+
+/// What a benchmark runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BenchConfig {
+    /// Clutter levels (1–6).
+    pub levels: Vec<u8>,
+    /// Planners.
+    pub planners: Vec<PlannerKind>,
+    /// Episodes per (level, planner).
+    pub episodes: u64,
+    /// Seed of the scenes (and so of everything).
+    pub seed: u64,
+    /// Mesh set of the basic levels.
+    pub basic_meshes: String,
+    /// Mesh set of the typical levels.
+    pub typical_meshes: String,
+    /// The trained model's run folder, for the CNN planners.
+    pub model: Option<String>,
+    /// Per-episode settings.
+    pub episode: EpisodeConfig,
+}
+
+impl BenchConfig {
+    /// The default budget: every level and planner, `episodes` each.
+    pub fn new(levels: Vec<u8>, planners: Vec<PlannerKind>, episodes: u64) -> Self {
+        Self {
+            levels,
+            planners,
+            episodes,
+            seed: 1,
+            basic_meshes: "builtin".into(),
+            typical_meshes: "../shared/meshes/ycb".into(),
+            model: None,
+            episode: EpisodeConfig::default(),
+        }
+    }
+}
+
+/// Why the benchmark folder cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// A file could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The reason.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file that does not parse or does not fit.
+    #[error("{}: {problem}", path.display())]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        problem: String,
+    },
+    /// An episode failed.
+    #[error("level {level}, {planner}, episode {episode}: {source}")]
+    Episode {
+        /// Its level.
+        level: u8,
+        /// Its planner.
+        planner: &'static str,
+        /// Its number.
+        episode: u64,
+        /// Why.
+        #[source]
+        source: PickError,
+    },
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> BenchError + '_ {
+    move |source| BenchError::Io { path: path.into(), source }
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), BenchError> {
+    if let Some(d) = path.parent() {
+        std::fs::create_dir_all(d).map_err(io(d))?;
+    }
+    suction_schema::write_atomic(path, bytes).map_err(io(path))
+}
+
+/// An open benchmark folder.
+pub struct Bench {
+    /// The folder.
+    pub dir: PathBuf,
+    /// Its config.
+    pub config: BenchConfig,
+}
+
+impl Bench {
+    /// Creates the folder with `config`, or opens it when it already holds the same config;
+    /// a different config is refused (results of two configs never mix).
+    pub fn create(dir: &Path, config: BenchConfig) -> Result<Self, BenchError> {
+        for &l in &config.levels {
+            if Level::from_number(l).is_none() {
+                return Err(BenchError::Format {
+                    path: dir.join(CONFIG_FILE),
+                    problem: format!("level {l}: levels are 1–6"),
+                });
+            }
+        }
+        let text = toml::to_string(&config).expect("serializable");
+        let path = dir.join(CONFIG_FILE);
+        if path.exists() {
+            let old = std::fs::read_to_string(&path).map_err(io(&path))?;
+            if old != text {
+                return Err(BenchError::Format {
+                    path,
+                    problem: "holds a benchmark with other settings; use another --out, or the same settings to resume".into(),
+                });
+            }
+        } else {
+            write(&path, text.as_bytes())?;
+        }
+        Ok(Self { dir: dir.into(), config })
+    }
+
+    /// Opens an existing benchmark folder.
+    pub fn open(dir: &Path) -> Result<Self, BenchError> {
+        let path = dir.join(CONFIG_FILE);
+        let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+        let config = toml::from_str(&text)
+            .map_err(|e| BenchError::Format { path: path.clone(), problem: e.to_string() })?;
+        Ok(Self { dir: dir.into(), config })
+    }
+
+    /// The (level, planner) cells, levels outer: a Slurm array task's index is a cell's.
+    pub fn cells(&self) -> Vec<(u8, PlannerKind)> {
+        let c = &self.config;
+        c.levels.iter().flat_map(|&l| c.planners.iter().map(move |&p| (l, p))).collect()
+    }
+
+    /// Where an episode's record lives.
+    pub fn episode_path(&self, level: u8, planner: PlannerKind, episode: u64) -> PathBuf {
+        self.dir
+            .join("episodes")
+            .join(format!("level-{level}"))
+            .join(planner.name())
+            .join(format!("episode-{episode:03}.json"))
+    }
+
+    /// The scene of (level, episode), generated on first use and shared by every planner.
+    pub fn scene(&self, level: u8, episode: u64) -> Result<SceneFile, BenchError> {
+        let path = self
+            .dir
+            .join("scenes")
+            .join(format!("level-{level}"))
+            .join(format!("scene-{episode:03}.json"));
+        if path.exists() {
+            return SceneFile::read(&path)
+                .map_err(|e| BenchError::Format { path, problem: e.to_string() });
+        }
+        let lv = Level::from_number(level).expect("checked in create");
+        let meshes =
+            if lv.typical() { &self.config.typical_meshes } else { &self.config.basic_meshes };
+        let seed = self.config.seed.wrapping_mul(1_000_003) ^ ((level as u64) << 40) ^ episode;
+        let scene = generate(&GenerateConfig::new(lv, seed, meshes))
+            .map_err(|e| BenchError::Format { path: path.clone(), problem: e.to_string() })?;
+        scene
+            .write(&path)
+            .map_err(|e| BenchError::Format { path: path.clone(), problem: e.to_string() })?;
+        Ok(scene)
+    }
+
+    /// A finished episode's record, if it is on disk and reads back.
+    pub fn record(&self, level: u8, planner: PlannerKind, episode: u64) -> Option<EpisodeRecord> {
+        let bytes = std::fs::read(self.episode_path(level, planner, episode)).ok()?;
+        serde_json::from_slice::<EpisodeRecord>(&bytes)
+            .ok()
+            .filter(|r| r.level == level && r.planner == planner && r.episode == episode)
+    }
+
+    /// Runs the missing episodes of cell `index`; `model` scores for the CNN planners.
+    pub fn run_cell(
+        &self,
+        index: usize,
+        mut model: Option<&mut dyn Scorer>,
+        shapes: &mut ShapeCache,
+        log: &mut dyn FnMut(&str),
+    ) -> Result<(), BenchError> {
+        let cells = self.cells();
+        let Some(&(level, planner)) = cells.get(index) else {
+            return Err(BenchError::Format {
+                path: self.dir.join(CONFIG_FILE),
+                problem: format!("cell {index}: the benchmark has {} cells", cells.len()),
+            });
+        };
+        for e in 0..self.config.episodes {
+            if self.record(level, planner, e).is_some() {
+                continue;
+            }
+            let path = self.episode_path(level, planner, e);
+            if path.exists() {
+                log(&format!(
+                    "{}: unreadable or not this episode's record; running it again",
+                    path.display()
+                ));
+            }
+            let scene = self.scene(level, e)?;
+            let reborrow: Option<&mut dyn Scorer> = match model.as_mut() {
+                Some(m) => Some(&mut **m),
+                None => None,
+            };
+            let out = run_episode(&scene, e, planner, reborrow, shapes, &self.config.episode)
+                .map_err(|source| BenchError::Episode {
+                    level,
+                    planner: planner.name(),
+                    episode: e,
+                    source,
+                })?;
+            let r = &out.record;
+            log(&format!(
+                "level {level} {:<16} episode {e}: picked {}/{} in {} attempts ({:?})",
+                planner.name(),
+                r.picked,
+                r.objects,
+                r.attempts.len(),
+                r.stop
+            ));
+            if e == 0
+                && let Some(p) = &out.first_plan
+                && self.picture_planner() == Some(planner)
+            {
+                let path = self.dir.join(format!("level-{level}.png"));
+                let plan = &self.config.episode.plan;
+                suction_plan::draw::write_top_view(p, plan.radius_mm, plan.f_n, &path).map_err(
+                    |e| BenchError::Format { path: path.clone(), problem: e.to_string() },
+                )?;
+            }
+            let json = serde_json::to_string_pretty(r).expect("serializable") + "\n";
+            write(&self.episode_path(level, planner, e), json.as_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// The planner whose first plan of each level is drawn: CNNB-CL when it runs, else the
+    /// last one listed.
+    fn picture_planner(&self) -> Option<PlannerKind> {
+        let p = &self.config.planners;
+        if p.contains(&PlannerKind::CnnbCl) { Some(PlannerKind::CnnbCl) } else { p.last().copied() }
+    }
+
+    /// Every finished episode.
+    pub fn records(&self) -> Vec<EpisodeRecord> {
+        let mut out = Vec::new();
+        for (level, planner) in self.cells() {
+            for e in 0..self.config.episodes {
+                if let Some(r) = self.record(level, planner, e) {
+                    out.push(r);
+                }
+            }
+        }
+        out
+    }
+
+    /// Writes `summary.csv` and `index.md` from the finished episodes; `chart` is the PNG the
+    /// caller drew (linked when given), `model_note` what the report says about the model.
+    pub fn write_report(
+        &self,
+        chart: Option<&str>,
+        model_note: Option<&str>,
+    ) -> Result<(PathBuf, Vec<Cell>), BenchError> {
+        let records = self.records();
+        let cells = summarize(&records);
+        write(&self.dir.join("summary.csv"), csv(&cells).as_bytes())?;
+        let c = &self.config;
+        let expected = self.cells().len() as u64 * c.episodes;
+        let mut s = String::new();
+        let _ = writeln!(s, "# Simulated random picking, clutter levels {:?}\n", c.levels);
+        let _ = writeln!(
+            s,
+            "{} of {expected} episodes finished ({} per level and planner, scenes seeded from {}); \
+             every planner of a level plays the same scenes. The execution model is in \
+             `docs/picking.md`; the settings are in `{CONFIG_FILE}`.\n",
+            records.len(),
+            c.episodes,
+            c.seed
+        );
+        if (records.len() as u64) < expected {
+            let _ = writeln!(
+                s,
+                "**Incomplete**: run the same command again to finish the missing episodes.\n"
+            );
+        }
+        if let Some(note) = model_note {
+            let _ = writeln!(s, "{note}\n");
+        }
+        s.push_str(&markdown(&cells));
+        if let Some(chart) = chart {
+            let _ = writeln!(s, "![success rate per attempt]({chart})\n");
+        }
+        let _ = writeln!(
+            s,
+            "Reading the table: *oracle* ranks candidates by the true label (the metric's seal and QP on \
+             the true scene, averaged over the cup's rotations); it knows nothing of the rotation the wrist \
+             happens to have, the object's support or the lift's load, so it bounds what a perfect \
+             grasp-quality network could do, not what any planner could.\n"
+        );
+        let _ = writeln!(s, "## Does feedback help most at Levels 3 and 6?\n");
+        s.push_str(&feedback_verdict(&cells));
+        let _ = writeln!(s, "\n## The scenes\n");
+        for &l in &c.levels {
+            if self.dir.join(format!("level-{l}.png")).exists() {
+                let _ = writeln!(
+                    s,
+                    "Level {l} (first plan of episode 0; cyan: the chosen grasp, rings: the top 10):\n\n![level {l}](level-{l}.png)\n"
+                );
+            }
+        }
+        let _ = writeln!(s, "## Failures\n");
+        s.push_str(&failure_table(&records));
+        let path = self.dir.join("index.md");
+        write(&path, s.as_bytes())?;
+        Ok((path, cells))
+    }
+}
+
+/// What the data say about the paper's claim that feedback (CNNB-CL over the CNN without
+/// it) helps most at Levels 3 and 6, with the intervals' overlap stated.
+pub fn feedback_verdict(cells: &[Cell]) -> String {
+    let find = |l: u8, p: PlannerKind| cells.iter().find(|c| c.level == l && c.planner == p);
+    let mut gains: Vec<(u8, f64, bool)> = Vec::new();
+    for l in 1..=6 {
+        if let (Some(a), Some(b)) =
+            (find(l, PlannerKind::CnnbCl), find(l, PlannerKind::CnnNoFeedback))
+        {
+            let overlap = a.ci_pct[0] <= b.ci_pct[1] && b.ci_pct[0] <= a.ci_pct[1];
+            gains.push((l, a.success_pct - b.success_pct, overlap));
+        }
+    }
+    if gains.is_empty() {
+        return "Not measured: it needs both cnnb-cl and cnn-no-feedback, which need --model.\n"
+            .into();
+    }
+    let mut s = String::new();
+    for (l, g, overlap) in &gains {
+        let _ = writeln!(
+            s,
+            "- Level {l}: CNNB-CL − CNN without feedback = {g:+.1} points{}",
+            if *overlap {
+                " (the 95 % intervals overlap: not resolved by this many attempts)"
+            } else {
+                ""
+            }
+        );
+    }
+    let mut by_gain = gains.clone();
+    by_gain.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let top: Vec<u8> = by_gain.iter().take(2).map(|g| g.0).collect();
+    let reproduces = gains.len() >= 3 && top.contains(&3) && top.contains(&6);
+    let _ = writeln!(
+        s,
+        "\nThe largest gains are at levels {top:?}: this data {} the paper's ordering.",
+        if reproduces { "reproduces" } else { "does not reproduce" }
+    );
+    s
+}
+
+fn failure_table(records: &[EpisodeRecord]) -> String {
+    use std::collections::BTreeMap;
+    let mut counts: BTreeMap<(u8, &'static str), BTreeMap<String, usize>> = BTreeMap::new();
+    let mut stops: BTreeMap<(u8, &'static str), BTreeMap<String, usize>> = BTreeMap::new();
+    for r in records {
+        let stop = serde_json::to_value(r.stop).ok().and_then(|v| v.as_str().map(String::from));
+        *stops
+            .entry((r.level, r.planner.name()))
+            .or_default()
+            .entry(stop.unwrap_or_default())
+            .or_default() += 1;
+        let e = counts.entry((r.level, r.planner.name())).or_default();
+        for a in &r.attempts {
+            let key = match &a.failure {
+                None => continue,
+                Some(f) => match f {
+                    crate::Failure::Missed => "missed".to_string(),
+                    crate::Failure::Collision { .. } => "collision".into(),
+                    crate::Failure::NoSeal { check } => format!("no seal (check {check})"),
+                    crate::Failure::BadlySupported { .. } => "tipped".into(),
+                    crate::Failure::Dropped { limit } => format!("dropped ({limit})"),
+                },
+            };
+            *e.entry(key).or_default() += 1;
+        }
+    }
+    let mut s = String::from(
+        "Episodes end when the scene is clear, after 2 attempts per object, after 5 failures in a \
+         row, or (planners that predict quality) when the planner predicts that no grasp left \
+         seals.\n\n| level | planner | failed attempts by cause | episodes by how they ended |\n\
+         |---:|---|---|---|\n",
+    );
+    let join = |m: Option<&BTreeMap<String, usize>>| {
+        let list: Vec<String> = m.into_iter().flatten().map(|(k, v)| format!("{k}: {v}")).collect();
+        if list.is_empty() { "none".to_string() } else { list.join(", ") }
+    };
+    for (key, m) in &counts {
+        let _ =
+            writeln!(s, "| {} | {} | {} | {} |", key.0, key.1, join(Some(m)), join(stops.get(key)));
+    }
+    s
+}
