@@ -22,6 +22,7 @@
 
 pub mod config;
 pub mod noise;
+pub mod noise_study;
 pub mod picking;
 pub mod plot;
 pub mod report;
