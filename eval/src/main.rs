@@ -382,7 +382,7 @@ fn picking(a: PickingArgs) -> Result<()> {
     }
     let mut model = match &bench.config.model {
         Some(run) if bench.config.planners.iter().any(|p| p.needs_model()) => {
-            let dev = suction_train::run::device(a.device)?;
+            let dev = suction_train::infer::device(a.device)?;
             Some(suction_train::Scorer::load(Path::new(run), dev).with_context(|| {
                 format!("{run}: cannot load the model (trained by an incompatible version?)")
             })?)

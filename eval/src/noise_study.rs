@@ -96,7 +96,7 @@ pub fn noise_study(sweep: &Sweep) -> Result<NoiseStudy, EvalError> {
     let reg_id = Member::id_of(&cfg.reference, false);
     let cls_id = Member::id_of(&cfg.classifier.model, true);
     let (reg, cls) = (find(&members, &reg_id), find(&members, &cls_id));
-    let device = suction_train::run::device(cfg.train.device)?;
+    let device = suction_train::infer::device(cfg.train.device)?;
     if cfg.train.threads > 0 {
         tch::set_num_threads(cfg.train.threads);
     }

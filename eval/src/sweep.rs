@@ -286,7 +286,7 @@ impl Sweep {
 
     /// Scores member `m` on the common held-out rows and times it.
     fn evaluate_member(&self, m: &Member, dir: &Path) -> Result<MemberResult, EvalError> {
-        let device = suction_train::run::device(m.train.device)?;
+        let device = suction_train::infer::device(m.train.device)?;
         if m.train.threads > 0 {
             tch::set_num_threads(m.train.threads);
         }

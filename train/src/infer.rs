@@ -1,12 +1,56 @@
-//! Inference: a saved model scoring batches of patches.
+//! Inference: the device a config asks for, the network's predictions on raw patches, and a
+//! saved model scoring batches of patches.
 
 use crate::TrainError;
+use crate::card::ModelCard;
+use crate::config::DeviceChoice;
 use crate::data::Normalization;
 use crate::model::GraspNet;
-use crate::run::{ModelCard, predict};
 use std::path::Path;
-use tch::Device;
-use tch::nn::VarStore;
+use tch::nn::{Module, VarStore};
+use tch::{Device, Kind, Tensor};
+
+/// The device a config asks for.
+pub fn device(choice: DeviceChoice) -> Result<Device, TrainError> {
+    match choice {
+        DeviceChoice::Cpu => Ok(Device::Cpu),
+        DeviceChoice::Auto => Ok(Device::cuda_if_available()),
+        DeviceChoice::Cuda if tch::Cuda::is_available() => Ok(Device::Cuda(0)),
+        DeviceChoice::Cuda => {
+            Err(TrainError::Config("device = \"cuda\" but libtorch sees no GPU".into()))
+        }
+    }
+}
+
+/// The network's raw outputs for network-ready inputs `x` (`b × 363`): `[b, outputs]`.
+fn outputs(net: &GraspNet, x: &[f32], device: Device) -> Vec<f32> {
+    let b = (x.len() / suction_schema::PATCH_LEN) as i64;
+    let t = Tensor::from_slice(x).reshape(suction_schema::patch_shape(b)).to_device(device);
+    let y = net.forward(&t).reshape([-1]);
+    Vec::<f32>::try_from(y.to_device(Device::Cpu).to_kind(Kind::Float)).unwrap_or_default()
+}
+
+/// Predicts qualities (N) for flattened raw patches; for a classifier, the arg-max level.
+pub fn predict(net: &GraspNet, norm: &Normalization, patches: &[f32], device: Device) -> Vec<f32> {
+    let n = patches.len() / suction_schema::PATCH_LEN;
+    let k = net.outputs() as usize;
+    let mut out = Vec::with_capacity(n);
+    tch::no_grad(|| {
+        for chunk in patches.chunks(4096 * suction_schema::PATCH_LEN) {
+            let mut x = chunk.to_vec();
+            norm.patches(&mut x);
+            let y = outputs(net, &x, device);
+            if net.is_classifier() {
+                out.extend(y.chunks_exact(k).map(|r| {
+                    r.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |m| m.0) as f32
+                }));
+            } else {
+                out.extend(y.chunks_exact(k).map(|r| norm.predict(r)));
+            }
+        }
+    });
+    out
+}
 
 /// A trained model, ready to score patches.
 pub struct Scorer {

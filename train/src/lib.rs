@@ -18,6 +18,7 @@
 pub mod adam;
 pub mod baselines;
 pub mod bench;
+pub mod card;
 pub mod config;
 pub mod data;
 pub mod evaluation;
@@ -27,9 +28,10 @@ pub mod metrics;
 pub mod model;
 pub mod run;
 
+pub use card::{EpochLog, ModelCard};
 pub use config::{ModelConfig, TrainConfig};
 pub use infer::Scorer;
-pub use run::{EpochLog, ModelCard, TrainOptions, train};
+pub use run::{TrainOptions, train};
 
 use std::path::{Path, PathBuf};
 

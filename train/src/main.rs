@@ -151,7 +151,7 @@ fn run(cli: Cli) -> Result<()> {
                 cfg.model.units,
                 data.display(),
                 out.display(),
-                suction_train::run::device(cfg.device)?
+                suction_train::infer::device(cfg.device)?
             );
             let opts = suction_train::TrainOptions {
                 resume,

@@ -4,128 +4,23 @@
 //!
 //! Run folder: `config.toml`, `metrics.jsonl` and `metrics.csv` (one line per epoch),
 //! `checkpoint/` (weights, Adam state, epoch, normalisation), and at the end
-//! `model.safetensors` with `model.json` (the model card).
+//! `model.safetensors` with `model.json` (the model card). The records' formats are in
+//! [`crate::card`]; the device and the predictions on raw patches in [`crate::infer`].
 
 use crate::TrainError;
 use crate::adam::{Adam, clip_grad_norm};
-use crate::baselines::{BaselineResult, run_baselines};
-use crate::config::{DeviceChoice, Head, ModelConfig, TrainConfig, level};
+use crate::baselines::run_baselines;
+use crate::card::{EpochLog, ModelCard, append_logs, convergence};
+use crate::config::{Head, TrainConfig, level};
 use crate::data::{Examples, Normalization, Rows, ShardSet, Stream, read_rows, train_batches};
+use crate::infer::{device, predict};
 use crate::metrics::{EvalOptions, Metrics, evaluate, evaluate_levels};
 use crate::model::{GraspNet, parameter_count};
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 use tch::nn::{Module, VarStore};
 use tch::{Device, Kind, Tensor};
-
-/// The model card written beside the final model.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct ModelCard {
-    /// Architecture.
-    pub model: ModelConfig,
-    /// Trainable parameters.
-    pub parameters: i64,
-    /// Input and target normalisation.
-    pub normalization: Normalization,
-    /// The dataset folder trained on.
-    pub dataset: String,
-    /// SHA-256 of its manifest.
-    pub dataset_manifest_sha256: String,
-    /// The training config.
-    pub config: TrainConfig,
-    /// Epochs trained.
-    pub epochs: u32,
-    /// The epoch whose weights are the model (the best validation loss).
-    #[serde(default)]
-    pub best_epoch: u32,
-    /// Whether training reached a plateau, and why it is judged so.
-    #[serde(default)]
-    pub convergence: Convergence,
-    /// Metrics of the model on the held-out (test) split.
-    pub metrics: Metrics,
-    /// Metrics of the model on the validation split (carved from the training rows).
-    #[serde(default)]
-    pub validation: Option<Metrics>,
-    /// The baselines on the same held-out rows.
-    #[serde(default)]
-    pub baselines: Vec<BaselineResult>,
-    /// Input layout.
-    pub input: String,
-    /// Output meaning.
-    pub output: String,
-}
-
-/// Whether a run converged: its validation loss stopped improving.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Convergence {
-    /// Reached a plateau (last epoch improved the validation loss by less than the recipe's
-    /// `plateau_tolerance`) or stopped early.
-    pub converged: bool,
-    /// Stopped by early stopping.
-    pub stopped_early: bool,
-    /// Relative improvement of the validation loss in the last epoch (positive: better).
-    pub last_improvement: f64,
-    /// A sentence saying which.
-    pub reason: String,
-}
-
-/// Judges convergence from the validation losses, one per epoch.
-pub fn convergence(val_losses: &[f64], tolerance: f64, stopped_early: bool) -> Convergence {
-    let last_improvement = match val_losses {
-        [.., a, b] if *a > 0.0 => (a - b) / a,
-        _ => f64::INFINITY,
-    };
-    let plateau = last_improvement < tolerance;
-    let reason = if stopped_early {
-        "stopped early: the validation loss stopped improving".to_string()
-    } else if val_losses.len() < 2 {
-        "not converged: fewer than 2 epochs, no plateau can be judged".to_string()
-    } else if plateau {
-        format!(
-            "converged: the last epoch improved the validation loss by {:.1} % (< {:.0} %)",
-            100.0 * last_improvement,
-            100.0 * tolerance
-        )
-    } else {
-        format!(
-            "not converged: the last epoch still improved the validation loss by {:.1} % (>= {:.0} %); train longer",
-            100.0 * last_improvement,
-            100.0 * tolerance
-        )
-    };
-    Convergence {
-        converged: stopped_early || (val_losses.len() >= 2 && plateau),
-        stopped_early,
-        last_improvement: if last_improvement.is_finite() { last_improvement } else { 0.0 },
-        reason,
-    }
-}
-
-/// One epoch's log line.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct EpochLog {
-    /// Epoch (1-based).
-    pub epoch: u32,
-    /// Learning rate used.
-    pub lr: f64,
-    /// Mean training loss (MSE on normalised targets).
-    pub train_loss: f64,
-    /// Training examples seen.
-    pub examples: u64,
-    /// Training throughput.
-    pub examples_per_s: f64,
-    /// The training loss on the validation split.
-    #[serde(default)]
-    pub validation_loss: f64,
-    /// Validation metrics.
-    #[serde(default)]
-    pub validation: Option<Metrics>,
-    /// Held-out (test) metrics.
-    #[serde(flatten)]
-    pub metrics: Metrics,
-}
 
 #[derive(Debug, Serialize, Deserialize)]
 struct CheckpointState {
@@ -140,53 +35,11 @@ struct CheckpointState {
     stopped_early: bool,
 }
 
-/// The device a config asks for.
-pub fn device(choice: DeviceChoice) -> Result<Device, TrainError> {
-    match choice {
-        DeviceChoice::Cpu => Ok(Device::Cpu),
-        DeviceChoice::Auto => Ok(Device::cuda_if_available()),
-        DeviceChoice::Cuda if tch::Cuda::is_available() => Ok(Device::Cuda(0)),
-        DeviceChoice::Cuda => {
-            Err(TrainError::Config("device = \"cuda\" but libtorch sees no GPU".into()))
-        }
-    }
-}
-
 /// Parameters in a fixed order (by name), so optimiser state lines up across runs.
 fn named_parameters(vs: &VarStore) -> Vec<(String, Tensor)> {
     let mut v: Vec<_> = vs.variables().into_iter().collect();
     v.sort_by(|a, b| a.0.cmp(&b.0));
     v
-}
-
-/// The network's raw outputs for network-ready inputs `x` (`b × 363`): `[b, outputs]`.
-fn outputs(net: &GraspNet, x: &[f32], device: Device) -> Vec<f32> {
-    let b = (x.len() / suction_schema::PATCH_LEN) as i64;
-    let t = Tensor::from_slice(x).reshape(suction_schema::patch_shape(b)).to_device(device);
-    let y = net.forward(&t).reshape([-1]);
-    Vec::<f32>::try_from(y.to_device(Device::Cpu).to_kind(Kind::Float)).unwrap_or_default()
-}
-
-/// Predicts qualities (N) for flattened raw patches; for a classifier, the arg-max level.
-pub fn predict(net: &GraspNet, norm: &Normalization, patches: &[f32], device: Device) -> Vec<f32> {
-    let n = patches.len() / suction_schema::PATCH_LEN;
-    let k = net.outputs() as usize;
-    let mut out = Vec::with_capacity(n);
-    tch::no_grad(|| {
-        for chunk in patches.chunks(4096 * suction_schema::PATCH_LEN) {
-            let mut x = chunk.to_vec();
-            norm.patches(&mut x);
-            let y = outputs(net, &x, device);
-            if net.is_classifier() {
-                out.extend(y.chunks_exact(k).map(|r| {
-                    r.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |m| m.0) as f32
-                }));
-            } else {
-                out.extend(y.chunks_exact(k).map(|r| norm.predict(r)));
-            }
-        }
-    });
-    out
 }
 
 /// Weight of the seal logit's L2 penalty (see [`loss`]).
@@ -581,66 +434,4 @@ fn progress_bar(on: bool, len: u64, epoch: u32, epochs: u32) -> indicatif::Progr
     bar.set_style(style);
     bar.set_message(format!("{epoch}/{epochs}"));
     bar
-}
-
-fn append_logs(out: &Path, e: &EpochLog) -> Result<(), TrainError> {
-    let open = |name: &str| {
-        let p = out.join(name);
-        std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&p)
-            .map_err(|e| TrainError::io(&p, e))
-    };
-    let mut j = open("metrics.jsonl")?;
-    writeln!(j, "{}", serde_json::to_string(e).expect("serializable"))
-        .map_err(|err| TrainError::io(out, err))?;
-    let csv_path = out.join("metrics.csv");
-    let new = !csv_path.exists();
-    let mut c = open("metrics.csv")?;
-    if new {
-        writeln!(c, "epoch,lr,train_loss,validation_loss,examples,examples_per_s,mse,abs_error,rel_error,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,regret_at_1,regret_at_1_p90,seal_auc,mse_of_mean")
-            .map_err(|err| TrainError::io(out, err))?;
-    }
-    let m = &e.metrics;
-    writeln!(
-        c,
-        "{},{},{},{},{},{:.1},{},{},{},{},{},{},{},{},{},{},{}",
-        e.epoch,
-        e.lr,
-        e.train_loss,
-        e.validation_loss,
-        e.examples,
-        e.examples_per_s,
-        m.mse,
-        m.abs_error,
-        m.rel_error,
-        m.spearman,
-        m.spearman_sealed,
-        m.spearman_fully_sealed,
-        m.top10_precision,
-        m.regret_at_1,
-        m.regret_at_1_p90,
-        m.seal_auc,
-        m.mse_of_mean
-    )
-    .map_err(|err| TrainError::io(out, err))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn convergence_is_a_plateau_of_the_validation_loss() {
-        let c = convergence(&[1.0, 0.5, 0.45], 0.02, false);
-        assert!(!c.converged, "10 % better in the last epoch");
-        assert!(c.reason.contains("not converged"));
-        assert!((c.last_improvement - 0.1).abs() < 1e-12);
-        let c = convergence(&[1.0, 0.5, 0.495], 0.02, false);
-        assert!(c.converged, "1 % better: a plateau");
-        assert!(convergence(&[1.0, 0.5, 0.6], 0.02, false).converged, "worse: a plateau");
-        assert!(!convergence(&[1.0], 0.02, false).converged, "one epoch says nothing");
-        assert!(convergence(&[1.0, 0.5, 0.3], 0.02, true).converged, "stopped early");
-    }
 }

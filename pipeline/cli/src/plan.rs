@@ -390,7 +390,7 @@ fn load_model(run: &Path, device: DeviceArg) -> Result<(Box<dyn Scorer>, ModelRe
         DeviceArg::Cpu => DeviceChoice::Cpu,
         DeviceArg::Cuda => DeviceChoice::Cuda,
     };
-    let dev = suction_train::run::device(choice)?;
+    let dev = suction_train::infer::device(choice)?;
     let scorer = suction_train::Scorer::load(run, dev).with_context(|| {
         format!("{}: cannot load the model (trained by an incompatible version?)", run.display())
     })?;

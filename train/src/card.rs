@@ -1,0 +1,182 @@
+//! The run folder's records, defined once for the trainer and every reader (`suction plan`,
+//! the sweeps, the picking benchmark): the model card (`model.json`), the convergence verdict
+//! in it, and the per-epoch metrics log (`metrics.jsonl`, `metrics.csv`).
+
+use crate::TrainError;
+use crate::baselines::BaselineResult;
+use crate::config::{ModelConfig, TrainConfig};
+use crate::data::Normalization;
+use crate::metrics::Metrics;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::Path;
+
+/// The model card written beside the final model.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ModelCard {
+    /// Architecture.
+    pub model: ModelConfig,
+    /// Trainable parameters.
+    pub parameters: i64,
+    /// Input and target normalisation.
+    pub normalization: Normalization,
+    /// The dataset folder trained on.
+    pub dataset: String,
+    /// SHA-256 of its manifest.
+    pub dataset_manifest_sha256: String,
+    /// The training config.
+    pub config: TrainConfig,
+    /// Epochs trained.
+    pub epochs: u32,
+    /// The epoch whose weights are the model (the best validation loss).
+    #[serde(default)]
+    pub best_epoch: u32,
+    /// Whether training reached a plateau, and why it is judged so.
+    #[serde(default)]
+    pub convergence: Convergence,
+    /// Metrics of the model on the held-out (test) split.
+    pub metrics: Metrics,
+    /// Metrics of the model on the validation split (carved from the training rows).
+    #[serde(default)]
+    pub validation: Option<Metrics>,
+    /// The baselines on the same held-out rows.
+    #[serde(default)]
+    pub baselines: Vec<BaselineResult>,
+    /// Input layout.
+    pub input: String,
+    /// Output meaning.
+    pub output: String,
+}
+
+/// Whether a run converged: its validation loss stopped improving.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Convergence {
+    /// Reached a plateau (last epoch improved the validation loss by less than the recipe's
+    /// `plateau_tolerance`) or stopped early.
+    pub converged: bool,
+    /// Stopped by early stopping.
+    pub stopped_early: bool,
+    /// Relative improvement of the validation loss in the last epoch (positive: better).
+    pub last_improvement: f64,
+    /// A sentence saying which.
+    pub reason: String,
+}
+
+/// Judges convergence from the validation losses, one per epoch.
+pub fn convergence(val_losses: &[f64], tolerance: f64, stopped_early: bool) -> Convergence {
+    let last_improvement = match val_losses {
+        [.., a, b] if *a > 0.0 => (a - b) / a,
+        _ => f64::INFINITY,
+    };
+    let plateau = last_improvement < tolerance;
+    let reason = if stopped_early {
+        "stopped early: the validation loss stopped improving".to_string()
+    } else if val_losses.len() < 2 {
+        "not converged: fewer than 2 epochs, no plateau can be judged".to_string()
+    } else if plateau {
+        format!(
+            "converged: the last epoch improved the validation loss by {:.1} % (< {:.0} %)",
+            100.0 * last_improvement,
+            100.0 * tolerance
+        )
+    } else {
+        format!(
+            "not converged: the last epoch still improved the validation loss by {:.1} % (>= {:.0} %); train longer",
+            100.0 * last_improvement,
+            100.0 * tolerance
+        )
+    };
+    Convergence {
+        converged: stopped_early || (val_losses.len() >= 2 && plateau),
+        stopped_early,
+        last_improvement: if last_improvement.is_finite() { last_improvement } else { 0.0 },
+        reason,
+    }
+}
+
+/// One epoch's log line.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EpochLog {
+    /// Epoch (1-based).
+    pub epoch: u32,
+    /// Learning rate used.
+    pub lr: f64,
+    /// Mean training loss (MSE on normalised targets).
+    pub train_loss: f64,
+    /// Training examples seen.
+    pub examples: u64,
+    /// Training throughput.
+    pub examples_per_s: f64,
+    /// The training loss on the validation split.
+    #[serde(default)]
+    pub validation_loss: f64,
+    /// Validation metrics.
+    #[serde(default)]
+    pub validation: Option<Metrics>,
+    /// Held-out (test) metrics.
+    #[serde(flatten)]
+    pub metrics: Metrics,
+}
+
+/// Appends one epoch to `metrics.jsonl` and `metrics.csv` (with a header when new).
+pub(crate) fn append_logs(out: &Path, e: &EpochLog) -> Result<(), TrainError> {
+    let open = |name: &str| {
+        let p = out.join(name);
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&p)
+            .map_err(|e| TrainError::io(&p, e))
+    };
+    let mut j = open("metrics.jsonl")?;
+    writeln!(j, "{}", serde_json::to_string(e).expect("serializable"))
+        .map_err(|err| TrainError::io(out, err))?;
+    let csv_path = out.join("metrics.csv");
+    let new = !csv_path.exists();
+    let mut c = open("metrics.csv")?;
+    if new {
+        writeln!(c, "epoch,lr,train_loss,validation_loss,examples,examples_per_s,mse,abs_error,rel_error,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,regret_at_1,regret_at_1_p90,seal_auc,mse_of_mean")
+            .map_err(|err| TrainError::io(out, err))?;
+    }
+    let m = &e.metrics;
+    writeln!(
+        c,
+        "{},{},{},{},{},{:.1},{},{},{},{},{},{},{},{},{},{},{}",
+        e.epoch,
+        e.lr,
+        e.train_loss,
+        e.validation_loss,
+        e.examples,
+        e.examples_per_s,
+        m.mse,
+        m.abs_error,
+        m.rel_error,
+        m.spearman,
+        m.spearman_sealed,
+        m.spearman_fully_sealed,
+        m.top10_precision,
+        m.regret_at_1,
+        m.regret_at_1_p90,
+        m.seal_auc,
+        m.mse_of_mean
+    )
+    .map_err(|err| TrainError::io(out, err))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn convergence_is_a_plateau_of_the_validation_loss() {
+        let c = convergence(&[1.0, 0.5, 0.45], 0.02, false);
+        assert!(!c.converged, "10 % better in the last epoch");
+        assert!(c.reason.contains("not converged"));
+        assert!((c.last_improvement - 0.1).abs() < 1e-12);
+        let c = convergence(&[1.0, 0.5, 0.495], 0.02, false);
+        assert!(c.converged, "1 % better: a plateau");
+        assert!(convergence(&[1.0, 0.5, 0.6], 0.02, false).converged, "worse: a plateau");
+        assert!(!convergence(&[1.0], 0.02, false).converged, "one epoch says nothing");
+        assert!(convergence(&[1.0, 0.5, 0.3], 0.02, true).converged, "stopped early");
+    }
+}
