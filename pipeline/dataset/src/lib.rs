@@ -17,151 +17,28 @@
 #![deny(missing_docs)]
 
 pub mod config;
+mod error;
+mod manifest;
 pub mod shard;
 pub mod slurm;
 pub mod stats;
+mod verify;
 
 pub use config::{DatasetConfig, MeshesConfig, PRESETS, SplitBy, SplitConfig};
+pub use error::DatasetError;
+pub use manifest::{Manifest, MeshRecord, read_config};
 pub use shard::{ShardSummary, ShardWriterOptions};
+pub use verify::{VerifyDepth, verify};
 
 use parquet::file::metadata::KeyValue;
 use rand::RngExt;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use suction_grasp::rng::{Domain, Streams};
 use suction_grasp::{Generator, GraspExample, MeshModel};
 use suction_mesh::{LoadOptions, MeshLibrary, MeshSet};
 use suction_schema::{GraspRow, Split, layout};
-
-/// What went wrong with a dataset. Messages name the file and say what to do.
-#[derive(Debug, thiserror::Error)]
-pub enum DatasetError {
-    /// A file could not be read or written.
-    #[error("{}: {source}", path.display())]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The error.
-        #[source]
-        source: std::io::Error,
-    },
-    /// The config is invalid.
-    #[error("invalid config: {0}")]
-    Config(String),
-    /// The folder holds another dataset.
-    #[error(
-        "{} holds a dataset made with a different {what}:\n  {detail}\n\
-         hint: choose another output folder, or delete this one to start over",
-        dir.display()
-    )]
-    Mismatch {
-        /// The folder.
-        dir: PathBuf,
-        /// `config` or `mesh set`.
-        what: &'static str,
-        /// The first difference.
-        detail: String,
-    },
-    /// A dataset folder in the first layout (side files without the `_` prefix).
-    #[error(
-        "{}: a dataset in the first folder layout (config.toml beside the shards); \
-         run `suction migrate {}` to rename its side files, then run this again",
-        dir.display(), dir.display()
-    )]
-    Legacy {
-        /// The folder.
-        dir: PathBuf,
-    },
-    /// A mesh problem.
-    #[error(transparent)]
-    Mesh(#[from] suction_mesh::MeshError),
-    /// A scene problem.
-    #[error(transparent)]
-    Scene(#[from] suction_grasp::scene::SceneError),
-    /// An example could not be drawn.
-    #[error(transparent)]
-    Sample(#[from] suction_grasp::SampleError),
-    /// Encoding or decoding Parquet failed.
-    #[error("{}: {message}", path.display())]
-    Parquet {
-        /// The file.
-        path: PathBuf,
-        /// What failed.
-        message: String,
-    },
-    /// A shard range outside the dataset.
-    #[error("shard range {start}..{end} is outside 0..{count}")]
-    ShardRange {
-        /// Start.
-        start: u64,
-        /// End.
-        end: u64,
-        /// Shard count.
-        count: u64,
-    },
-}
-
-/// A mesh as recorded in `_meshes.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct MeshRecord {
-    /// Name.
-    pub name: String,
-    /// Content hash.
-    pub sha256: String,
-    /// Triangles.
-    pub triangles: usize,
-    /// Held out (`split.by = "mesh"`).
-    pub test: bool,
-}
-
-/// `_manifest.json`: the finished dataset.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Manifest {
-    /// Schema version of the rows.
-    pub schema_version: String,
-    /// Dataset name.
-    pub name: String,
-    /// SHA-256 of `_config.toml`.
-    pub config_sha256: String,
-    /// Examples in all shards.
-    pub examples: u64,
-    /// Total bytes of the shards.
-    pub bytes: u64,
-    /// The meshes.
-    pub meshes: Vec<MeshRecord>,
-    /// Every shard.
-    pub shards: Vec<ShardSummary>,
-    /// The label physics (`[metric]` of the config): a reader gets F_N
-    /// (`metric.normal_force()`) and the other constants without parsing the config. `None`
-    /// in manifests written before it was recorded.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub metric: Option<suction_grasp::MetricConfig>,
-}
-
-impl Manifest {
-    /// Reads the manifest of a finished dataset folder (either layout), with its raw bytes
-    /// (their SHA-256 identifies the dataset).
-    pub fn read(dir: &Path) -> Result<(Self, Vec<u8>), DatasetError> {
-        let path = layout::side_file(dir, layout::MANIFEST);
-        let bytes =
-            std::fs::read(&path).map_err(|e| DatasetError::Io { path: path.clone(), source: e })?;
-        let m = serde_json::from_slice(&bytes).map_err(|e| {
-            DatasetError::Config(format!("{}: not a dataset manifest: {e}", path.display()))
-        })?;
-        Ok((m, bytes))
-    }
-}
-
-/// Reads the config of a dataset folder (either layout).
-pub fn read_config(dir: &Path) -> Result<DatasetConfig, DatasetError> {
-    let path = layout::side_file(dir, layout::CONFIG);
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| DatasetError::Io { path: path.clone(), source: e })?;
-    DatasetConfig::from_toml(&text)
-        .map_err(|e| DatasetError::Config(format!("{}: {e}", path.display())))
-}
 
 /// Progress of a generation run (implemented by the CLI's progress display).
 pub trait Progress: Sync {
@@ -453,131 +330,6 @@ impl Dataset {
         shard::write_file(&self.dir.join(layout::SUCCESS), b"")?;
         Ok(Vec::new())
     }
-}
-
-/// How thoroughly [`verify`] checks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum VerifyDepth {
-    /// The manifest, every shard's size, SHA-256 and Parquet footer: seconds.
-    Quick,
-    /// Also decode every row and check its example id and shard: minutes on 2.3 M rows.
-    Full,
-}
-
-/// Re-checks a finished dataset folder without loading meshes: the manifest, every shard's
-/// size, SHA-256, Parquet footer (row count, config hash, shard index) and, at
-/// [`VerifyDepth::Full`], row ids. Returns one line per problem, naming the shard; empty
-/// means the dataset is good. Reads either folder layout.
-pub fn verify(dir: &Path, depth: VerifyDepth) -> Result<Vec<String>, DatasetError> {
-    let mpath = layout::side_file(dir, layout::MANIFEST);
-    let text = match std::fs::read_to_string(&mpath) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            return Ok(vec![format!(
-                "{}: no {}: the dataset is not finished (run generate, or finalize after batch jobs)",
-                dir.display(),
-                layout::MANIFEST
-            )]);
-        }
-        Err(e) => return Err(DatasetError::Io { path: mpath, source: e }),
-    };
-    let manifest: Manifest = match serde_json::from_str(&text) {
-        Ok(m) => m,
-        Err(e) => return Ok(vec![format!("{}: unreadable: {e}", mpath.display())]),
-    };
-    let mut problems = Vec::new();
-    let cfg_path = layout::side_file(dir, layout::CONFIG);
-    match std::fs::read(&cfg_path) {
-        Ok(c) if suction_mesh::sha256_hex(&c) == manifest.config_sha256 => {}
-        Ok(_) => problems
-            .push(format!("{}: does not match the manifest's config hash", cfg_path.display())),
-        Err(e) => problems.push(format!("{}: {e}", cfg_path.display())),
-    }
-    if !dir.join(layout::SUCCESS).exists() {
-        problems.push(format!("{}: missing _SUCCESS", dir.display()));
-    }
-    let count = manifest.shards.len() as u64;
-    let mut expected_first = 0;
-    let mut shard_problems: Vec<Vec<String>> = manifest
-        .shards
-        .par_iter()
-        .map(|s| {
-            let path = dir.join(&s.file);
-            let mut p = Vec::new();
-            let name = path.display();
-            match std::fs::metadata(&path) {
-                Err(_) => {
-                    p.push(format!("{name}: missing"));
-                    return p;
-                }
-                Ok(m) if m.len() != s.bytes => p.push(format!(
-                    "{name}: {} bytes, manifest says {} (truncated or altered)",
-                    m.len(),
-                    s.bytes
-                )),
-                Ok(_) => {}
-            }
-            match shard::file_sha256(&path) {
-                Ok(h) if h == s.sha256 => {}
-                Ok(h) => p.push(format!(
-                    "{name}: SHA-256 {h} does not match the manifest's {}",
-                    s.sha256
-                )),
-                Err(e) => p.push(format!("{name}: {e}")),
-            }
-            match shard::read_footer(&path) {
-                Err(e) => p.push(format!("{name}: {e}")),
-                Ok((rows, kv)) => {
-                    if rows != s.rows {
-                        p.push(format!("{name}: {rows} rows, manifest says {}", s.rows));
-                    }
-                    let get =
-                        |k: &str| kv.iter().find(|x| x.key == k).and_then(|x| x.value.clone());
-                    if get(suction_schema::META_CONFIG_SHA256).as_deref()
-                        != Some(manifest.config_sha256.as_str())
-                    {
-                        p.push(format!("{name}: written with another config"));
-                    }
-                    if get(suction_schema::META_SHARD) != Some(format!("{}/{count}", s.index)) {
-                        p.push(format!("{name}: its footer names another shard"));
-                    }
-                }
-            }
-            if p.is_empty() && depth == VerifyDepth::Full {
-                match shard::read_rows(&path) {
-                    Err(e) => p.push(e.to_string()),
-                    Ok(rows) => {
-                        let ids_ok = rows.iter().enumerate().all(|(i, r)| {
-                            r.example_id == s.first_example + i as u64 && r.shard as u64 == s.index
-                        });
-                        if !ids_ok {
-                            p.push(format!(
-                                "{name}: example ids are not {}..{}",
-                                s.first_example,
-                                s.first_example + s.rows
-                            ));
-                        }
-                    }
-                }
-            }
-            p
-        })
-        .collect();
-    for (k, s) in manifest.shards.iter().enumerate() {
-        if s.index != k as u64 || s.first_example != expected_first {
-            problems.push(format!("{}: manifest entry {k} is out of order", dir.display()));
-        }
-        expected_first += s.rows;
-        problems.append(&mut shard_problems[k]);
-    }
-    if expected_first != manifest.examples {
-        problems.push(format!(
-            "{}: shards hold {expected_first} rows, manifest says {}",
-            mpath.display(),
-            manifest.examples
-        ));
-    }
-    Ok(problems)
 }
 
 /// Writes `dir/name` with `text` unless it exists; refuses a folder whose file differs

@@ -12,15 +12,17 @@
 //! - [`library`]: a set of meshes from a folder, a YCB download folder or the built-in set.
 //! - [`ycb`]: downloading and unpacking the official YCB `google_16k` archives.
 
+mod error;
 pub mod library;
 pub mod load;
 pub mod procedural;
 pub mod validate;
 pub mod ycb;
 
+pub use error::MeshError;
 pub use library::{MeshLibrary, MeshSet};
 pub use load::{LoadOptions, load_mesh_file};
-pub use validate::{MeshError, MeshWarning};
+pub use validate::MeshWarning;
 
 use parry3d_f64::math::Vector;
 

@@ -5,8 +5,8 @@
 //! (`<id>/google_16k/textured.obj`, named `<id>`). The order is fixed (sorted by name), so the
 //! same folder gives the same mesh indices on every machine.
 
+use crate::MeshError;
 use crate::load::{LoadOptions, load_mesh_file};
-use crate::validate::MeshError;
 use crate::{Mesh, procedural};
 use std::path::{Path, PathBuf};
 

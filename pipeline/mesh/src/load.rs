@@ -4,7 +4,8 @@
 //! Polygons with more than three corners are fan-triangulated by the parsers (OBJ) or here
 //! (PLY). All objects or groups in a file become one mesh.
 
-use crate::validate::{MeshError, validate, weld_exact};
+use crate::MeshError;
+use crate::validate::{validate, weld_exact};
 use crate::{Mesh, Point, sha256_hex};
 use std::path::Path;
 

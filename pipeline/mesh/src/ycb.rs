@@ -6,7 +6,7 @@
 //! each into the destination atomically (a temporary folder renamed into place), so an
 //! interrupted download never leaves a half-written object behind.
 
-use crate::validate::MeshError;
+use crate::MeshError;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
