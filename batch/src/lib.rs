@@ -84,9 +84,17 @@ pub enum BatchError {
         #[source]
         source: std::io::Error,
     },
-    /// `sbatch` could not run or refused a script.
-    #[error("{0}")]
-    Submit(String),
+    /// `sbatch` could not be started.
+    #[error("running sbatch (is Slurm installed?)")]
+    NoSbatch(#[source] std::io::Error),
+    /// `sbatch` refused a script.
+    #[error("sbatch {args}: {stderr}")]
+    Refused {
+        /// Its arguments.
+        args: String,
+        /// What it printed.
+        stderr: String,
+    },
 }
 
 /// A written chain: the array script and the follow-up script, and their job ids once
@@ -127,24 +135,23 @@ pub fn write_chain(
         );
         return Ok(Chain { array, after, submitted: None });
     }
-    let ids = submit_chain(&array, &after).map_err(BatchError::Submit)?;
+    let ids = submit_chain(&array, &after)?;
     Ok(Chain { array, after, submitted: Some(ids) })
 }
 
 /// Submits the array script `array`, then `after` to run once every task succeeded
-/// (`--dependency=afterok`). Returns both job ids, or sbatch's message.
-pub fn submit_chain(array: &Path, after: &Path) -> Result<(String, String), String> {
-    let sbatch = |args: &[&str]| -> Result<String, String> {
+/// (`--dependency=afterok`). Returns both job ids.
+pub fn submit_chain(array: &Path, after: &Path) -> Result<(String, String), BatchError> {
+    let sbatch = |args: &[&str]| -> Result<String, BatchError> {
         let o = std::process::Command::new("sbatch")
             .args(args)
             .output()
-            .map_err(|e| format!("running sbatch (is Slurm installed?): {e}"))?;
+            .map_err(BatchError::NoSbatch)?;
         if !o.status.success() {
-            return Err(format!(
-                "sbatch {}: {}",
-                args.join(" "),
-                String::from_utf8_lossy(&o.stderr).trim()
-            ));
+            return Err(BatchError::Refused {
+                args: args.join(" "),
+                stderr: String::from_utf8_lossy(&o.stderr).trim().to_string(),
+            });
         }
         Ok(String::from_utf8_lossy(&o.stdout).trim().split(';').next().unwrap_or("").to_string())
     };

@@ -2,6 +2,7 @@
 //! how the noise study is run.
 
 use serde::{Deserialize, Serialize};
+use suction_schema::InvalidConfig;
 use suction_train::{ModelConfig, TrainConfig};
 
 /// Fig. 9 of the paper: every width factor × every kernel size, at a fixed depth.
@@ -175,40 +176,45 @@ impl SweepConfig {
     }
 
     /// Checks the fields; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
-        self.train.validate().map_err(|e| format!("train: {e}"))?;
+    pub fn validate(&self) -> Result<(), InvalidConfig> {
+        self.train.validate().map_err(|e| e.within("train"))?;
         if self.grid.widths.is_empty() || self.grid.kernels.is_empty() {
-            return Err("grid.widths and grid.kernels must not be empty".into());
+            return Err(InvalidConfig::new("grid.widths and grid.kernels", "must not be empty"));
         }
         let thresholds = &self.classifier.thresholds;
         if thresholds.is_empty() {
-            return Err("classifier.thresholds must not be empty".into());
+            return Err(InvalidConfig::new("classifier.thresholds", "must not be empty"));
         }
         for m in self.members() {
-            m.train.validate().map_err(|e| format!("member {}: {e}", m.id))?;
+            m.train.validate().map_err(|e| e.within(&format!("member {}", m.id)))?;
         }
         let n = &self.noise;
         if n.sigmas.len() < 2 || n.sigmas.windows(2).any(|w| w[0] >= w[1]) {
-            return Err(format!(
-                "noise.sigmas must be at least two increasing values, got {:?}",
-                n.sigmas
+            return Err(InvalidConfig::new(
+                "noise.sigmas",
+                format!("must be at least two increasing values, got {:?}", n.sigmas),
             ));
         }
         if n.sigmas.iter().any(|&s| !(0.0..=1.0).contains(&s)) {
-            return Err("noise.sigmas are fractions of the cup radius, in [0, 1]".into());
+            return Err(InvalidConfig::new(
+                "noise.sigmas",
+                "are fractions of the cup radius, in [0, 1]",
+            ));
         }
         if n.examples <= n.degree + 1 {
-            return Err(format!(
-                "noise.examples ({}) must exceed noise.degree + 1 ({})",
-                n.examples,
-                n.degree + 1
+            return Err(InvalidConfig::new(
+                "noise.examples",
+                format!("({}) must exceed noise.degree + 1 ({})", n.examples, n.degree + 1),
             ));
         }
         if n.top_k == 0 || n.group < n.top_k {
-            return Err("noise.top_k must be >= 1 and at most noise.group".into());
+            return Err(InvalidConfig::new("noise.top_k", "must be >= 1 and at most noise.group"));
         }
         if self.eval.candidates == 0 || self.eval.timing_repeats == 0 {
-            return Err("eval.candidates and eval.timing_repeats must be >= 1".into());
+            return Err(InvalidConfig::new(
+                "eval.candidates and eval.timing_repeats",
+                "must be >= 1",
+            ));
         }
         Ok(())
     }
@@ -294,12 +300,13 @@ mod tests {
     fn bad_configs_name_the_field() {
         let mut cfg = SweepConfig::preset("tiny").unwrap();
         cfg.noise.sigmas = vec![0.05, 0.01];
-        assert!(cfg.validate().unwrap_err().contains("noise.sigmas"));
+        assert_eq!(cfg.validate().unwrap_err().field, "noise.sigmas");
         let mut cfg = SweepConfig::preset("tiny").unwrap();
         cfg.grid.kernels = vec![4];
-        assert!(cfg.validate().unwrap_err().contains("model.kernel"));
+        let e = cfg.validate().unwrap_err();
+        assert!(e.field.starts_with("member ") && e.field.ends_with(".model.kernel"), "{e}");
         let mut cfg = SweepConfig::preset("tiny").unwrap();
         cfg.classifier.thresholds = vec![10.0, 3.0];
-        assert!(cfg.validate().unwrap_err().contains("class_thresholds"));
+        assert!(cfg.validate().unwrap_err().field.ends_with("class_thresholds"));
     }
 }

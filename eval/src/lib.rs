@@ -46,12 +46,121 @@ pub enum EvalError {
         #[source]
         source: std::io::Error,
     },
-    /// Bad config, or a folder that holds another sweep.
-    #[error("{0}")]
-    Config(String),
-    /// Bad or missing data.
-    #[error("{0}")]
-    Data(String),
+    /// A sweep config value out of range.
+    #[error("invalid sweep config: {0}")]
+    Invalid(#[from] suction_schema::InvalidConfig),
+    /// The dataset folder (or its manifest) is missing.
+    #[error(
+        "{}: {source}\nhint: pass the dataset folder with DATA=… (made and finalized by `make dataset`)",
+        path.display()
+    )]
+    NoDataset {
+        /// The folder or manifest.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The folder is not a sweep.
+    #[error(
+        "{}: {source}\nhint: start the sweep with `suction-eval sweep --preset … --data … --out {}`",
+        path.display(), dir.display()
+    )]
+    NotASweep {
+        /// The sweep folder.
+        dir: PathBuf,
+        /// Its config file.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The folder holds a sweep with another config.
+    #[error(
+        "{} holds a sweep with another config ({})\nhint: choose another OUT folder, or run \
+         `suction-eval sweep --out {}` with no preset to continue that one",
+        dir.display(), dir.join(crate::sweep::CONFIG_FILE).display(), dir.display()
+    )]
+    OtherSweep {
+        /// The sweep folder.
+        dir: PathBuf,
+    },
+    /// The folder holds a sweep over another dataset.
+    #[error(
+        "{} is a sweep over {} (manifest {}), not {} (manifest {})\nhint: choose another OUT folder",
+        dir.display(), was.display(), short(was_sha256), now.display(), short(now_sha256)
+    )]
+    OtherDataset {
+        /// The sweep folder.
+        dir: PathBuf,
+        /// The dataset it was made over.
+        was: PathBuf,
+        /// That dataset's manifest hash.
+        was_sha256: String,
+        /// The dataset asked for now.
+        now: PathBuf,
+        /// Its manifest hash.
+        now_sha256: String,
+    },
+    /// The sweep's dataset was regenerated or changed after the sweep started.
+    #[error(
+        "{}: the dataset changed since the sweep started (manifest {} → {})\nhint: start a new \
+         sweep in another folder",
+        data.display(), short(was_sha256), short(now_sha256)
+    )]
+    DatasetChanged {
+        /// The dataset folder.
+        data: PathBuf,
+        /// The manifest hash the sweep recorded.
+        was_sha256: String,
+        /// The manifest hash now.
+        now_sha256: String,
+    },
+    /// A sweep side file that does not parse.
+    #[error("{}: {message}", path.display())]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What the parser said.
+        message: String,
+    },
+    /// A member index past the end of the sweep.
+    #[error("member index {index} out of range: the sweep has {count} members (0..{count})")]
+    MemberIndex {
+        /// The index asked for.
+        index: usize,
+        /// How many members the sweep has.
+        count: usize,
+    },
+    /// Members still to train before the report can be written.
+    #[error(
+        "{}: members not finished: {}\nhint: run `suction-eval sweep --out {}` to train them",
+        dir.display(), missing.join(", "), dir.display()
+    )]
+    Unfinished {
+        /// The sweep folder.
+        dir: PathBuf,
+        /// The members not done.
+        missing: Vec<String>,
+    },
+    /// The dataset holds no test rows.
+    #[error("{}: no test rows to evaluate on", data.display())]
+    NoTestRows {
+        /// The dataset folder.
+        data: PathBuf,
+    },
+    /// Too few sealed test rows for the noise study's fit.
+    #[error(
+        "only {found} sealed test rows found; the noise study needs more than {needed}\nhint: a \
+         larger dataset, or a larger noise.scan_limit"
+    )]
+    TooFewSealed {
+        /// Sealed test rows found.
+        found: usize,
+        /// The fit's minimum.
+        needed: usize,
+    },
+    /// A shard could not be read.
+    #[error(transparent)]
+    Read(#[from] suction_schema::read::ReadError),
     /// Training or inference failed.
     #[error(transparent)]
     Train(#[from] suction_train::TrainError),
@@ -63,6 +172,11 @@ pub enum EvalError {
         /// What failed.
         message: String,
     },
+}
+
+/// The first 12 hex digits of a hash, as the messages show it.
+fn short(sha256: &str) -> &str {
+    &sha256[..12.min(sha256.len())]
 }
 
 impl EvalError {

@@ -89,20 +89,12 @@ fn read_file(
         col::NOISE_SEED,
         col::PATCH,
     ];
-    let data = |e: suction_schema::read::ReadError| EvalError::Data(e.to_string());
-    for batch in suction_schema::read::ShardReader::open(file, &cols, 8192).map_err(data)? {
-        let b = batch.map_err(data)?;
-        let (ids, splits, quality) = (
-            b.u64(col::EXAMPLE_ID).map_err(data)?,
-            b.splits().map_err(data)?,
-            b.f32(col::QUALITY).map_err(data)?,
-        );
-        let (radius, sigma, seed) = (
-            b.f32(col::RADIUS_MM).map_err(data)?,
-            b.f32(col::NOISE_SIGMA).map_err(data)?,
-            b.u64(col::NOISE_SEED).map_err(data)?,
-        );
-        let patches = b.patches().map_err(data)?;
+    for batch in suction_schema::read::ShardReader::open(file, &cols, 8192)? {
+        let b = batch?;
+        let (ids, splits, quality) = (b.u64(col::EXAMPLE_ID)?, b.splits()?, b.f32(col::QUALITY)?);
+        let (radius, sigma, seed) =
+            (b.f32(col::RADIUS_MM)?, b.f32(col::NOISE_SIGMA)?, b.u64(col::NOISE_SEED)?);
+        let patches = b.patches()?;
         for i in 0..b.len() {
             if splits[i] != suction_schema::Split::Test {
                 continue;
@@ -171,10 +163,7 @@ impl NoiseSet {
         let all = read_test_grasps(files, f_n, cfg.scan_limit)?;
         let candidates = all.len();
         if candidates <= cfg.degree + 1 {
-            return Err(EvalError::Data(format!(
-                "only {candidates} sealed test rows found; the noise study needs more than {}\nhint: a larger dataset, or a larger noise.scan_limit",
-                cfg.degree + 1
-            )));
+            return Err(EvalError::TooFewSealed { found: candidates, needed: cfg.degree + 1 });
         }
         let grasps = pick_by_rank(all, cfg.examples);
         let patches = cfg

@@ -82,12 +82,7 @@ fn changes_header(levels: usize) -> Vec<String> {
 pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
     let (results, missing) = sweep.results();
     if !missing.is_empty() {
-        return Err(EvalError::Data(format!(
-            "{}: members not finished: {}\nhint: run `suction-eval sweep --out {}` to train them",
-            sweep.dir.display(),
-            missing.join(", "),
-            sweep.dir.display()
-        )));
+        return Err(EvalError::Unfinished { dir: sweep.dir.clone(), missing });
     }
     let cfg = &sweep.config;
     let dir = &sweep.dir;

@@ -94,13 +94,14 @@ pub struct MemberResult {
     pub convergence: String,
 }
 
+fn parse_json<T: serde::de::DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<T, EvalError> {
+    serde_json::from_slice(bytes)
+        .map_err(|e| EvalError::Parse { path: path.into(), message: e.to_string() })
+}
+
 fn sha256_file(path: &Path) -> Result<String, EvalError> {
-    suction_schema::sha256_file(path).map_err(|e| {
-        EvalError::Data(format!(
-            "{}: {e}\nhint: generate and finalize the dataset first (`make dataset`)",
-            path.display()
-        ))
-    })
+    suction_schema::sha256_file(path)
+        .map_err(|source| EvalError::NoDataset { path: path.into(), source })
 }
 
 impl Sweep {
@@ -108,13 +109,9 @@ impl Sweep {
     /// when it already holds exactly this sweep. Another config or another dataset there is
     /// refused, so results of different sweeps never mix.
     pub fn create(dir: &Path, config: SweepConfig, data: &Path) -> Result<Self, EvalError> {
-        config.validate().map_err(|e| EvalError::Config(format!("sweep config: {e}")))?;
-        let abs = std::fs::canonicalize(data).map_err(|e| {
-            EvalError::Data(format!(
-                "{}: {e}\nhint: pass the dataset folder with DATA=… (made by `make dataset`)",
-                data.display()
-            ))
-        })?;
+        config.validate()?;
+        let abs = std::fs::canonicalize(data)
+            .map_err(|source| EvalError::NoDataset { path: data.into(), source })?;
         let data_ref = DatasetRef {
             manifest_sha256: sha256_file(&suction_schema::layout::side_file(
                 &abs,
@@ -127,12 +124,7 @@ impl Sweep {
         let cfg_path = dir.join(CONFIG_FILE);
         match std::fs::read_to_string(&cfg_path) {
             Ok(old) if old != text => {
-                return Err(EvalError::Config(format!(
-                    "{} holds a sweep with another config ({})\nhint: choose another OUT folder, or run `suction-eval sweep --out {}` with no preset to continue that one",
-                    dir.display(),
-                    cfg_path.display(),
-                    dir.display()
-                )));
+                return Err(EvalError::OtherSweep { dir: dir.into() });
             }
             Ok(_) => {}
             Err(_) => write_file(&cfg_path, text.as_bytes())?,
@@ -140,17 +132,15 @@ impl Sweep {
         let data_path = dir.join(DATA_FILE);
         match std::fs::read(&data_path) {
             Ok(old) => {
-                let old: DatasetRef = serde_json::from_slice(&old)
-                    .map_err(|e| EvalError::Data(format!("{}: {e}", data_path.display())))?;
+                let old: DatasetRef = parse_json(&data_path, &old)?;
                 if old != data_ref {
-                    return Err(EvalError::Config(format!(
-                        "{} is a sweep over {} (manifest {}), not {} (manifest {})\nhint: choose another OUT folder",
-                        dir.display(),
-                        old.path.display(),
-                        &old.manifest_sha256[..12.min(old.manifest_sha256.len())],
-                        data_ref.path.display(),
-                        &data_ref.manifest_sha256[..12]
-                    )));
+                    return Err(EvalError::OtherDataset {
+                        dir: dir.into(),
+                        was: old.path,
+                        was_sha256: old.manifest_sha256,
+                        now: data_ref.path,
+                        now_sha256: data_ref.manifest_sha256,
+                    });
                 }
             }
             Err(_) => write_file(
@@ -164,30 +154,26 @@ impl Sweep {
     /// Opens an existing sweep folder; fails if its dataset changed since.
     pub fn open(dir: &Path) -> Result<Self, EvalError> {
         let cfg_path = dir.join(CONFIG_FILE);
-        let text = std::fs::read_to_string(&cfg_path).map_err(|e| {
-            EvalError::Config(format!(
-                "{}: {e}\nhint: start the sweep with `suction-eval sweep --preset … --data … --out {}`",
-                cfg_path.display(),
-                dir.display()
-            ))
+        let text = std::fs::read_to_string(&cfg_path).map_err(|source| EvalError::NotASweep {
+            dir: dir.into(),
+            path: cfg_path.clone(),
+            source,
         })?;
         let config: SweepConfig = toml::from_str(&text)
-            .map_err(|e| EvalError::Config(format!("{}: {e}", cfg_path.display())))?;
+            .map_err(|e| EvalError::Parse { path: cfg_path, message: e.to_string() })?;
         let data_path = dir.join(DATA_FILE);
         let bytes = std::fs::read(&data_path).map_err(|e| EvalError::io(&data_path, e))?;
-        let data: DatasetRef = serde_json::from_slice(&bytes)
-            .map_err(|e| EvalError::Data(format!("{}: {e}", data_path.display())))?;
+        let data: DatasetRef = parse_json(&data_path, &bytes)?;
         let now = sha256_file(&suction_schema::layout::side_file(
             &data.path,
             suction_schema::layout::MANIFEST,
         ))?;
         if now != data.manifest_sha256 {
-            return Err(EvalError::Data(format!(
-                "{}: the dataset changed since the sweep started (manifest {} → {})\nhint: start a new sweep in another folder",
-                data.path.display(),
-                &data.manifest_sha256[..12],
-                &now[..12]
-            )));
+            return Err(EvalError::DatasetChanged {
+                data: data.path,
+                was_sha256: data.manifest_sha256,
+                now_sha256: now,
+            });
         }
         Ok(Self { dir: dir.into(), config, data })
     }
@@ -209,12 +195,8 @@ impl Sweep {
             MemberState::Done
         } else if d.join("model.json").exists() {
             MemberState::Trained
-        } else if let Ok(text) = std::fs::read_to_string(d.join("checkpoint/state.json")) {
-            let epoch = serde_json::from_str::<serde_json::Value>(&text)
-                .ok()
-                .and_then(|v| v["epoch"].as_u64())
-                .unwrap_or(0);
-            MemberState::Training(epoch as u32)
+        } else if let Some(epoch) = suction_train::run::checkpoint_epoch(&d) {
+            MemberState::Training(epoch)
         } else {
             MemberState::NotStarted
         }
@@ -230,13 +212,7 @@ impl Sweep {
         mut log: impl FnMut(&str),
     ) -> Result<Option<MemberResult>, EvalError> {
         let members = self.members();
-        let m = members.get(index).ok_or_else(|| {
-            EvalError::Config(format!(
-                "member index {index} out of range: the sweep has {} members (0..{})",
-                members.len(),
-                members.len()
-            ))
-        })?;
+        let m = members.get(index).ok_or(EvalError::MemberIndex { index, count: members.len() })?;
         let dir = self.member_dir(m);
         let eval_path = dir.join("eval.json");
         if let Ok(bytes) = std::fs::read(&eval_path) {
@@ -294,10 +270,7 @@ impl Sweep {
         let shards = ShardSet::open(&self.data.path)?;
         let held = read_test(&shards.files, self.config.eval.examples)?;
         if held.is_empty() {
-            return Err(EvalError::Data(format!(
-                "{}: no test rows to evaluate on",
-                self.data.path.display()
-            )));
+            return Err(EvalError::NoTestRows { data: self.data.path.clone() });
         }
         let pred = scorer.score(&held.patches);
         let metrics = if m.classifier {

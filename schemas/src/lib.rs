@@ -18,9 +18,11 @@ use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use std::sync::Arc;
 
 mod file;
+mod invalid;
 pub mod layout;
 pub mod read;
 pub use file::{sha256_file, sha256_hex, write_atomic};
+pub use invalid::InvalidConfig;
 
 /// Version of this schema; bumped on any change to columns or their meaning.
 pub const SCHEMA_VERSION: &str = "1";

@@ -1,6 +1,7 @@
 //! Training configs (TOML) and presets.
 
 use serde::{Deserialize, Serialize};
+use suction_schema::InvalidConfig;
 
 /// The architecture family (Section 3.3 of the paper).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -276,36 +277,54 @@ impl TrainConfig {
     }
 
     /// Checks the fields; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidConfig> {
         let m = &self.model;
         if !(1..=64).contains(&m.width) {
-            return Err(format!("model.width must be in 1..=64, got {}", m.width));
+            return Err(InvalidConfig::new(
+                "model.width",
+                format!("must be in 1..=64, got {}", m.width),
+            ));
         }
         if m.kernel < 1 || m.kernel % 2 == 0 || m.kernel > 11 {
-            return Err(format!("model.kernel must be odd and at most 11, got {}", m.kernel));
+            return Err(InvalidConfig::new(
+                "model.kernel",
+                format!("must be odd and at most 11, got {}", m.kernel),
+            ));
         }
         if !(1..=16).contains(&m.units) {
-            return Err(format!("model.units must be in 1..=16, got {}", m.units));
+            return Err(InvalidConfig::new(
+                "model.units",
+                format!("must be in 1..=16, got {}", m.units),
+            ));
         }
         if self.epochs == 0 || self.batch_size == 0 || self.shuffle_buffer == 0 {
-            return Err("epochs, batch_size and shuffle_buffer must be >= 1".into());
+            return Err(InvalidConfig::new(
+                "epochs, batch_size and shuffle_buffer",
+                "must be >= 1",
+            ));
         }
         if !(self.lr > 0.0 && self.lr_gamma > 0.0) {
-            return Err("lr and lr_gamma must be > 0".into());
+            return Err(InvalidConfig::new("lr and lr_gamma", "must be > 0"));
         }
         let t = &self.class_thresholds;
         if t.iter().any(|v| !v.is_finite()) || t.windows(2).any(|w| w[0] >= w[1]) {
-            return Err(format!("class_thresholds must be finite and increasing, got {t:?}"));
+            return Err(InvalidConfig::new(
+                "class_thresholds",
+                format!("must be finite and increasing, got {t:?}"),
+            ));
         }
         let r = &self.recipe;
         if !(0.0..0.5).contains(&r.validation_fraction) {
-            return Err(format!(
-                "recipe.validation_fraction must be in [0, 0.5), got {}",
-                r.validation_fraction
+            return Err(InvalidConfig::new(
+                "recipe.validation_fraction",
+                format!("must be in [0, 0.5), got {}", r.validation_fraction),
             ));
         }
         if !(0.0..1.0).contains(&r.warmup_fraction) || r.grad_clip < 0.0 {
-            return Err("recipe.warmup_fraction must be in [0, 1) and grad_clip >= 0".into());
+            return Err(InvalidConfig::new(
+                "recipe.warmup_fraction",
+                "must be in [0, 1) and grad_clip >= 0",
+            ));
         }
         Ok(())
     }

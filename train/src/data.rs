@@ -34,16 +34,10 @@ pub struct ShardSet {
 impl ShardSet {
     /// Opens the finished dataset folder `dir` (either folder layout).
     pub fn open(dir: &Path) -> Result<Self, TrainError> {
-        let hint = "hint: generate the dataset first (`make dataset`), or finalize it";
-        let (m, bytes) = suction_dataset::Manifest::read(dir)
-            .map_err(|e| TrainError::Data(format!("{e}\n{hint}")))?;
+        let (m, bytes) = suction_dataset::Manifest::read(dir).map_err(TrainError::NoDataset)?;
         let metric = match m.metric {
             Some(metric) => metric,
-            None => {
-                suction_dataset::read_config(dir)
-                    .map_err(|e| TrainError::Data(e.to_string()))?
-                    .metric
-            }
+            None => suction_dataset::read_config(dir)?.metric,
         };
         Ok(Self {
             files: m.shards.iter().map(|s| dir.join(&s.file)).collect(),
@@ -173,17 +167,11 @@ pub fn for_each_row(
         col::QUALITY,
         col::SEALED_FRACTION,
     ];
-    let data = |e: suction_schema::read::ReadError| TrainError::Data(e.to_string());
-    for batch in suction_schema::read::ShardReader::open(file, &cols, 2048).map_err(data)? {
-        let b = batch.map_err(data)?;
-        let (ids, splits, centers) = (
-            b.u64(col::EXAMPLE_ID).map_err(data)?,
-            b.splits().map_err(data)?,
-            b.centers().map_err(data)?,
-        );
-        let (patches, quality) = (b.patches().map_err(data)?, b.f32(col::QUALITY).map_err(data)?);
-        let (sealed, radius) =
-            (b.f32(col::SEALED_FRACTION).map_err(data)?, b.f32(col::RADIUS_MM).map_err(data)?);
+    for batch in suction_schema::read::ShardReader::open(file, &cols, 2048)? {
+        let b = batch?;
+        let (ids, splits, centers) = (b.u64(col::EXAMPLE_ID)?, b.splits()?, b.centers()?);
+        let (patches, quality) = (b.patches()?, b.f32(col::QUALITY)?);
+        let (sealed, radius) = (b.f32(col::SEALED_FRACTION)?, b.f32(col::RADIUS_MM)?);
         for i in 0..b.len() {
             let id = ids[i];
             if !rows.keeps(splits[i] == Split::Test, id) {

@@ -65,15 +65,12 @@ pub fn evaluate_run(
 ) -> Result<Evaluation, TrainError> {
     let scorer = Scorer::load(run, device)?;
     if scorer.is_classifier() {
-        return Err(TrainError::Config(format!(
-            "{}: a classifier predicts levels, not qualities; evaluate a regressor",
-            run.display()
-        )));
+        return Err(TrainError::NotARegressor { run: run.into() });
     }
     let shards = ShardSet::open(data)?;
     let ex = read_rows(&shards.files, rows, limit)?;
     if ex.is_empty() {
-        return Err(TrainError::Data(format!("{}: no rows selected", data.display())));
+        return Err(TrainError::NoRows { data: data.into(), what: "no rows selected" });
     }
     let f_n = shards.metric.normal_force() as f32;
     let opts = eval_options(&scorer.card.config, f_n);

@@ -16,9 +16,7 @@ pub fn device(choice: DeviceChoice) -> Result<Device, TrainError> {
         DeviceChoice::Cpu => Ok(Device::Cpu),
         DeviceChoice::Auto => Ok(Device::cuda_if_available()),
         DeviceChoice::Cuda if tch::Cuda::is_available() => Ok(Device::Cuda(0)),
-        DeviceChoice::Cuda => {
-            Err(TrainError::Config("device = \"cuda\" but libtorch sees no GPU".into()))
-        }
+        DeviceChoice::Cuda => Err(TrainError::NoGpu),
     }
 }
 
@@ -68,7 +66,7 @@ impl Scorer {
         let card_path = run.join("model.json");
         let text = std::fs::read(&card_path).map_err(|e| TrainError::io(&card_path, e))?;
         let card: ModelCard = serde_json::from_slice(&text)
-            .map_err(|e| TrainError::Data(format!("{}: {e}", card_path.display())))?;
+            .map_err(|source| TrainError::Json { path: card_path.clone(), source })?;
         let mut vs = VarStore::new(device);
         let net = GraspNet::for_config(&vs.root(), &card.config);
         vs.load(run.join("model.safetensors")).map_err(TrainError::Torch)?;

@@ -47,12 +47,58 @@ pub enum TrainError {
         #[source]
         source: std::io::Error,
     },
-    /// Bad or missing data.
-    #[error("{0}")]
-    Data(String),
-    /// Bad config.
-    #[error("{0}")]
-    Config(String),
+    /// The dataset folder has no manifest: not generated, or not finished.
+    #[error("{0}\nhint: generate the dataset first (`make dataset`), or finalize it")]
+    NoDataset(#[source] suction_dataset::DatasetError),
+    /// The dataset's side files could not be read.
+    #[error(transparent)]
+    Dataset(#[from] suction_dataset::DatasetError),
+    /// A shard could not be read.
+    #[error(transparent)]
+    Read(#[from] suction_schema::read::ReadError),
+    /// The dataset holds none of the rows asked for.
+    #[error("{}: {what}", data.display())]
+    NoRows {
+        /// The dataset folder.
+        data: PathBuf,
+        /// Which rows were missing.
+        what: &'static str,
+    },
+    /// A JSON file of a run (model card, checkpoint state) that does not parse.
+    #[error("{}: {source}", path.display())]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// What the parser said.
+        source: serde_json::Error,
+    },
+    /// A training config value out of range.
+    #[error("invalid training config: {0}")]
+    Invalid(#[from] suction_schema::InvalidConfig),
+    /// The run folder holds a run made with another config.
+    #[error("{} holds a run with another config\nhint: choose another run folder", dir.display())]
+    OtherRun {
+        /// The run folder.
+        dir: PathBuf,
+    },
+    /// The run folder already holds this run, and resuming was not asked for.
+    #[error(
+        "{} already holds a run\nhint: pass --resume to continue it, or choose another run folder",
+        dir.display()
+    )]
+    RunExists {
+        /// The run folder.
+        dir: PathBuf,
+    },
+    /// `device = "cuda"` on a machine where libtorch sees no GPU.
+    #[error("device = \"cuda\" but libtorch sees no GPU")]
+    NoGpu,
+    /// A classifier run where a quality regressor is needed.
+    #[error("{}: a classifier predicts levels, not qualities; evaluate a regressor", run.display())]
+    NotARegressor {
+        /// The run folder.
+        run: PathBuf,
+    },
     /// libtorch failed.
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),

@@ -35,6 +35,12 @@ struct CheckpointState {
     stopped_early: bool,
 }
 
+/// The last finished epoch of an interrupted run in `run`, if it has a readable checkpoint.
+pub fn checkpoint_epoch(run: &Path) -> Option<u32> {
+    let text = std::fs::read(run.join("checkpoint").join("state.json")).ok()?;
+    serde_json::from_slice::<CheckpointState>(&text).ok().map(|s| s.epoch)
+}
+
 /// Parameters in a fixed order (by name), so optimiser state lines up across runs.
 fn named_parameters(vs: &VarStore) -> Vec<(String, Tensor)> {
     let mut v: Vec<_> = vs.variables().into_iter().collect();
@@ -170,7 +176,7 @@ pub fn train(
     mut log: impl FnMut(&EpochLog),
 ) -> Result<Option<ModelCard>, TrainError> {
     let resume = opts.resume;
-    cfg.validate().map_err(TrainError::Config)?;
+    cfg.validate()?;
     let shards = ShardSet::open(data)?;
     std::fs::create_dir_all(out).map_err(|e| TrainError::io(out, e))?;
     let cfg_text = toml::to_string(cfg).expect("serializable");
@@ -178,16 +184,10 @@ pub fn train(
     let ckpt = out.join("checkpoint");
     match std::fs::read_to_string(&cfg_path) {
         Ok(old) if old != cfg_text => {
-            return Err(TrainError::Config(format!(
-                "{} holds a run with another config\nhint: choose another run folder",
-                out.display()
-            )));
+            return Err(TrainError::OtherRun { dir: out.into() });
         }
         Ok(_) if !resume && ckpt.exists() => {
-            return Err(TrainError::Config(format!(
-                "{} already holds a run\nhint: pass --resume to continue it, or choose another run folder",
-                out.display()
-            )));
+            return Err(TrainError::RunExists { dir: out.into() });
         }
         _ => write_file(&cfg_path, cfg_text.as_bytes())?,
     }
@@ -199,10 +199,10 @@ pub fn train(
     let recipe = cfg.recipe;
     let eval = read_rows(&shards.files, Rows::Test, cfg.eval_examples)?;
     if eval.is_empty() {
-        return Err(TrainError::Data(format!(
-            "{}: the dataset has no test rows to evaluate on",
-            data.display()
-        )));
+        return Err(TrainError::NoRows {
+            data: data.into(),
+            what: "the dataset has no test rows to evaluate on",
+        });
     }
     let val = if recipe.validation_fraction > 0.0 {
         read_rows(
@@ -218,7 +218,7 @@ pub fn train(
         let text = std::fs::read(&state_path).map_err(|e| TrainError::io(&state_path, e))?;
         Some(
             serde_json::from_slice(&text)
-                .map_err(|e| TrainError::Data(format!("{}: {e}", state_path.display())))?,
+                .map_err(|source| TrainError::Json { path: state_path.clone(), source })?,
         )
     } else {
         None

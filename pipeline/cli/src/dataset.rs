@@ -63,7 +63,7 @@ impl Which {
         if let Some(n) = self.examples {
             cfg.examples = n;
         }
-        cfg.validate().map_err(anyhow::Error::msg).context("invalid dataset config")?;
+        cfg.validate().context("invalid dataset config")?;
         let out = self.out.clone().unwrap_or_else(|| PathBuf::from("shards").join(&cfg.name));
         Ok((cfg, out))
     }

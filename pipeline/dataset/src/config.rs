@@ -5,6 +5,18 @@
 //! written beside the shards as `_config.toml`; a folder never mixes two configs.
 
 use serde::{Deserialize, Serialize};
+use suction_schema::InvalidConfig;
+
+/// Why a config text was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// Not TOML, an unknown key, or a value of the wrong type.
+    #[error(transparent)]
+    Parse(#[from] toml::de::Error),
+    /// A value out of range.
+    #[error("invalid config: {0}")]
+    Invalid(#[from] InvalidConfig),
+}
 use suction_grasp::{GeneratorConfig, MetricConfig, PatchConfig, SamplingConfig};
 use suction_mesh::ycb;
 
@@ -123,8 +135,8 @@ impl DatasetConfig {
     }
 
     /// Parses a TOML config.
-    pub fn from_toml(text: &str) -> Result<Self, String> {
-        let c: Self = toml::from_str(text).map_err(|e| e.to_string())?;
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let c: Self = toml::from_str(text)?;
         c.validate()?;
         Ok(c)
     }
@@ -135,26 +147,29 @@ impl DatasetConfig {
     }
 
     /// Checks every field; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidConfig> {
         if self.examples == 0 {
-            return Err("examples must be >= 1".into());
+            return Err(InvalidConfig::new("examples", "must be >= 1"));
         }
         if self.rows_per_shard == 0 || self.row_group_rows == 0 {
-            return Err("rows_per_shard and row_group_rows must be >= 1".into());
+            return Err(InvalidConfig::new("rows_per_shard and row_group_rows", "must be >= 1"));
         }
         if self.shard_count() > 99_999 {
-            return Err(format!(
-                "{} shards is too many (at most 99,999): raise rows_per_shard",
-                self.shard_count()
+            return Err(InvalidConfig::new(
+                "rows_per_shard",
+                format!("gives {} shards, too many (at most 99,999): raise it", self.shard_count()),
             ));
         }
         if !(self.meshes.scale.is_finite() && self.meshes.scale > 0.0) {
-            return Err(format!("meshes.scale must be > 0, got {}", self.meshes.scale));
+            return Err(InvalidConfig::new(
+                "meshes.scale",
+                format!("must be > 0, got {}", self.meshes.scale),
+            ));
         }
         if !(0.0..1.0).contains(&self.split.test_fraction) {
-            return Err(format!(
-                "split.test_fraction must be in [0, 1), got {}",
-                self.split.test_fraction
+            return Err(InvalidConfig::new(
+                "split.test_fraction",
+                format!("must be in [0, 1), got {}", self.split.test_fraction),
             ));
         }
         self.generator().validate()
@@ -201,13 +216,13 @@ mod tests {
     fn bad_configs_name_the_field() {
         let mut c = DatasetConfig::preset("tiny").unwrap();
         c.sampling.radius_mm = [30.0, 10.0];
-        assert!(c.validate().unwrap_err().contains("sampling.radius_mm"));
+        assert_eq!(c.validate().unwrap_err().field, "sampling.radius_mm");
         let t = DatasetConfig::preset("tiny")
             .unwrap()
             .to_toml()
             .replace("seed = 0", "seed = 0\nsed = 1");
         assert!(
-            DatasetConfig::from_toml(&t).unwrap_err().contains("sed"),
+            DatasetConfig::from_toml(&t).unwrap_err().to_string().contains("sed"),
             "unknown keys are refused"
         );
     }

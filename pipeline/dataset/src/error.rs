@@ -14,9 +14,25 @@ pub enum DatasetError {
         #[source]
         source: std::io::Error,
     },
-    /// The config is invalid.
+    /// A config value is out of range.
     #[error("invalid config: {0}")]
-    Config(String),
+    Invalid(#[from] suction_schema::InvalidConfig),
+    /// A config file was refused.
+    #[error("{}: {source}", path.display())]
+    ConfigFile {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: crate::config::ConfigError,
+    },
+    /// A manifest file that does not parse.
+    #[error("{}: not a dataset manifest: {source}", path.display())]
+    NotAManifest {
+        /// The file.
+        path: PathBuf,
+        /// What the JSON parser said.
+        source: serde_json::Error,
+    },
     /// The folder holds another dataset.
     #[error(
         "{} holds a dataset made with a different {what}:\n  {detail}\n\
@@ -51,13 +67,16 @@ pub enum DatasetError {
     #[error(transparent)]
     Sample(#[from] suction_grasp::SampleError),
     /// Encoding or decoding Parquet failed.
-    #[error("{}: {message}", path.display())]
+    #[error("{}: {source}", path.display())]
     Parquet {
         /// The file.
         path: PathBuf,
-        /// What failed.
-        message: String,
+        /// The Arrow, Parquet or schema error.
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
+    /// A shard's columns could not be read.
+    #[error(transparent)]
+    Read(#[from] suction_schema::read::ReadError),
     /// A shard range outside the dataset.
     #[error("shard range {start}..{end} is outside 0..{count}")]
     ShardRange {

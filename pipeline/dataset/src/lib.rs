@@ -24,11 +24,11 @@ pub mod slurm;
 pub mod stats;
 mod verify;
 
-pub use config::{DatasetConfig, MeshesConfig, PRESETS, SplitBy, SplitConfig};
+pub use config::{ConfigError, DatasetConfig, MeshesConfig, PRESETS, SplitBy, SplitConfig};
 pub use error::DatasetError;
 pub use manifest::{Manifest, MeshRecord, read_config};
-pub use shard::{ShardSummary, ShardWriterOptions};
-pub use verify::{VerifyDepth, verify};
+pub use shard::{ShardProblem, ShardSummary, ShardWriterOptions};
+pub use verify::{Fault, Problem, VerifyDepth, verify};
 
 use parquet::file::metadata::KeyValue;
 use rand::RngExt;
@@ -38,7 +38,7 @@ use std::path::{Path, PathBuf};
 use suction_grasp::rng::{Domain, Streams};
 use suction_grasp::{Generator, GraspExample, MeshModel};
 use suction_mesh::{LoadOptions, MeshLibrary, MeshSet};
-use suction_schema::{GraspRow, Split, layout};
+use suction_schema::{GraspRow, InvalidConfig, Split, layout};
 
 /// Progress of a generation run (implemented by the CLI's progress display).
 pub trait Progress: Sync {
@@ -76,7 +76,7 @@ impl Dataset {
     /// refuses a folder that holds a dataset of another config or mesh set. `base` resolves
     /// a relative mesh folder.
     pub fn create(dir: &Path, config: DatasetConfig, base: &Path) -> Result<Self, DatasetError> {
-        config.validate().map_err(DatasetError::Config)?;
+        config.validate()?;
         let set = match MeshSet::parse(&config.meshes.source) {
             MeshSet::Folder(p) if p.is_relative() => MeshSet::Folder(base.join(p)),
             s => s,
@@ -139,7 +139,7 @@ impl Dataset {
         let cfg_path = dir.join(layout::CONFIG);
         let text = std::fs::read_to_string(&cfg_path).map_err(io(&cfg_path))?;
         let config = DatasetConfig::from_toml(&text)
-            .map_err(|e| DatasetError::Config(format!("{}: {e}", cfg_path.display())))?;
+            .map_err(|source| DatasetError::ConfigFile { path: cfg_path.clone(), source })?;
         Self::create(dir, config, base)
     }
 
@@ -259,7 +259,7 @@ impl Dataset {
                     suction_schema::rows_to_batch(&rows, self.config.metric.rotations as usize)
                         .map_err(|e| DatasetError::Parquet {
                             path: self.dir.join(shard::shard_file_name(k, count)),
-                            message: e.to_string(),
+                            source: e.into(),
                         })?;
                 let s = shard::write_shard(
                     &self.dir,
@@ -293,19 +293,21 @@ impl Dataset {
 
     /// Checks every shard and, if all are present and verified, writes `_manifest.json` and
     /// `_SUCCESS`. Returns the problems found (empty on success).
-    pub fn finalize(&self) -> Result<Vec<(u64, String)>, DatasetError> {
+    pub fn finalize(&self) -> Result<Vec<(u64, ShardProblem)>, DatasetError> {
         let count = self.shard_count();
-        let results: Vec<_> = (0..count)
-            .into_par_iter()
-            .map(|k| (k, shard::check_shard(&self.dir, k, count)))
-            .collect();
-        let problems: Vec<(u64, String)> =
-            results.iter().filter_map(|(k, r)| r.as_ref().err().map(|e| (*k, e.clone()))).collect();
+        let results: Vec<_> =
+            (0..count).into_par_iter().map(|k| shard::check_shard(&self.dir, k, count)).collect();
+        let mut shards = Vec::with_capacity(results.len());
+        let mut problems = Vec::new();
+        for (k, r) in results.into_iter().enumerate() {
+            match r {
+                Ok(s) => shards.push(s),
+                Err(p) => problems.push((k as u64, p)),
+            }
+        }
         if !problems.is_empty() {
             return Ok(problems);
         }
-        let shards: Vec<ShardSummary> =
-            results.into_iter().map(|(_, r)| r.expect("checked")).collect();
         // Every shard is complete: temporary files left by killed writers are garbage now.
         for entry in std::fs::read_dir(&self.dir).map_err(io(&self.dir))?.flatten() {
             let f = entry.file_name().to_string_lossy().into_owned();
@@ -361,9 +363,11 @@ fn choose_test_meshes(config: &DatasetConfig, names: &[String]) -> Result<Vec<bo
     let listed: BTreeSet<&str> = config.split.test_meshes.iter().map(String::as_str).collect();
     if !listed.is_empty() {
         if let Some(missing) = listed.iter().find(|n| !names.iter().any(|m| m == *n)) {
-            return Err(DatasetError::Config(format!(
-                "split.test_meshes names {missing:?}, which is not in the mesh set"
-            )));
+            return Err(InvalidConfig::new(
+                "split.test_meshes",
+                format!("names {missing:?}, which is not in the mesh set"),
+            )
+            .into());
         }
         return Ok(names.iter().map(|n| listed.contains(n.as_str())).collect());
     }

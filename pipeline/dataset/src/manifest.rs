@@ -50,9 +50,8 @@ impl Manifest {
         let path = layout::side_file(dir, layout::MANIFEST);
         let bytes =
             std::fs::read(&path).map_err(|e| DatasetError::Io { path: path.clone(), source: e })?;
-        let m = serde_json::from_slice(&bytes).map_err(|e| {
-            DatasetError::Config(format!("{}: not a dataset manifest: {e}", path.display()))
-        })?;
+        let m = serde_json::from_slice(&bytes)
+            .map_err(|source| DatasetError::NotAManifest { path: path.clone(), source })?;
         Ok((m, bytes))
     }
 }
@@ -62,6 +61,5 @@ pub fn read_config(dir: &Path) -> Result<DatasetConfig, DatasetError> {
     let path = layout::side_file(dir, layout::CONFIG);
     let text = std::fs::read_to_string(&path)
         .map_err(|e| DatasetError::Io { path: path.clone(), source: e })?;
-    DatasetConfig::from_toml(&text)
-        .map_err(|e| DatasetError::Config(format!("{}: {e}", path.display())))
+    DatasetConfig::from_toml(&text).map_err(|source| DatasetError::ConfigFile { path, source })
 }

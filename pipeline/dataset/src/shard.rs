@@ -159,12 +159,12 @@ pub fn write_shard(
     {
         let file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
         let mut w = ArrowWriter::try_new(file, batch.schema(), Some(properties(opts, metadata)))
-            .map_err(|e| DatasetError::Parquet { path: tmp.clone(), message: e.to_string() })?;
+            .map_err(|e| DatasetError::Parquet { path: tmp.clone(), source: e.into() })?;
         w.write(batch)
-            .map_err(|e| DatasetError::Parquet { path: tmp.clone(), message: e.to_string() })?;
+            .map_err(|e| DatasetError::Parquet { path: tmp.clone(), source: e.into() })?;
         let file = w
             .into_inner()
-            .map_err(|e| DatasetError::Parquet { path: tmp.clone(), message: e.to_string() })?;
+            .map_err(|e| DatasetError::Parquet { path: tmp.clone(), source: e.into() })?;
         file.sync_all().map_err(io(&tmp))?;
     }
     let bytes = std::fs::metadata(&tmp).map_err(io(&tmp))?.len();
@@ -195,52 +195,127 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
         .map_err(|e| DatasetError::Io { path: path.to_path_buf(), source: e })
 }
 
+/// Why a shard file is not the finished shard its summary or the manifest records. Shown
+/// after the file's name: `part-00001-of-00003.parquet: missing`.
+#[derive(Debug, thiserror::Error)]
+pub enum ShardProblem {
+    /// No such file.
+    #[error("missing")]
+    Missing,
+    /// The file exists but its summary does not: the write was interrupted.
+    #[error("no summary (incomplete write)")]
+    NoSummary,
+    /// The summary file does not parse.
+    #[error("unreadable summary: {0}")]
+    BadSummary(#[source] serde_json::Error),
+    /// The file could not be read.
+    #[error("{0}")]
+    Io(#[source] std::io::Error),
+    /// Another size than recorded.
+    #[error("{bytes} bytes, {source_name} says {expected} (truncated or altered)")]
+    Size {
+        /// The file's size.
+        bytes: u64,
+        /// The recorded size.
+        expected: u64,
+        /// Where it was recorded: `the summary` or `the manifest`.
+        source_name: &'static str,
+    },
+    /// Another SHA-256 than recorded.
+    #[error("SHA-256 {actual} does not match {source_name}'s {recorded}")]
+    Hash {
+        /// The file's hash.
+        actual: String,
+        /// The recorded hash.
+        recorded: String,
+        /// Where it was recorded.
+        source_name: &'static str,
+    },
+    /// Not a Parquet file (or a damaged footer).
+    #[error("not a readable Parquet file: {0}")]
+    NotParquet(#[source] parquet::errors::ParquetError),
+    /// Another row count in the footer than the manifest's.
+    #[error("{rows} rows, the manifest says {expected}")]
+    Rows {
+        /// The footer's row count.
+        rows: u64,
+        /// The manifest's.
+        expected: u64,
+    },
+    /// The footer's config hash is not the dataset's.
+    #[error("written with another config")]
+    OtherConfig,
+    /// The footer names another shard index or count.
+    #[error("its footer names another shard")]
+    OtherShard,
+    /// Rows whose example ids or shard column are not the shard's range.
+    #[error("example ids are not {first}..{end}")]
+    Ids {
+        /// The first id expected.
+        first: u64,
+        /// One past the last.
+        end: u64,
+    },
+    /// The rows could not be decoded.
+    #[error("{0}")]
+    Decode(String),
+}
+
 /// The summary of a shard whose file matches it, or why not.
-pub fn check_shard(dir: &Path, index: u64, count: u64) -> Result<ShardSummary, String> {
+pub fn check_shard(dir: &Path, index: u64, count: u64) -> Result<ShardSummary, ShardProblem> {
     let path = dir.join(shard_file_name(index, count));
     if !path.exists() {
-        return Err("missing".into());
+        return Err(ShardProblem::Missing);
     }
     let text = std::fs::read_to_string(suction_schema::layout::summary_path(
         dir,
         &shard_file_name(index, count),
     ))
-    .map_err(|_| "no summary (incomplete write)".to_string())?;
-    let summary: ShardSummary =
-        serde_json::from_str(&text).map_err(|e| format!("unreadable summary: {e}"))?;
-    let bytes = std::fs::metadata(&path).map_err(|e| e.to_string())?.len();
+    .map_err(|_| ShardProblem::NoSummary)?;
+    let summary: ShardSummary = serde_json::from_str(&text).map_err(ShardProblem::BadSummary)?;
+    let bytes = std::fs::metadata(&path).map_err(ShardProblem::Io)?.len();
     if bytes != summary.bytes {
-        return Err(format!("{bytes} bytes, expected {} (truncated or altered)", summary.bytes));
+        return Err(ShardProblem::Size {
+            bytes,
+            expected: summary.bytes,
+            source_name: "the summary",
+        });
     }
-    let sha = file_sha256(&path).map_err(|e| e.to_string())?;
-    if sha != summary.sha256 {
-        return Err(format!("SHA-256 {sha} does not match the recorded {}", summary.sha256));
+    let actual = file_sha256(&path).map_err(ShardProblem::Io)?;
+    if actual != summary.sha256 {
+        return Err(ShardProblem::Hash {
+            actual,
+            recorded: summary.sha256,
+            source_name: "the summary",
+        });
     }
     Ok(summary)
 }
 
 /// Reads the key-value metadata and row count of a Parquet file.
-pub fn read_footer(path: &Path) -> Result<(u64, Vec<KeyValue>), String> {
-    let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
-    let reader =
-        SerializedFileReader::new(file).map_err(|e| format!("not a readable Parquet file: {e}"))?;
+pub fn read_footer(path: &Path) -> Result<(u64, Vec<KeyValue>), ShardProblem> {
+    let file = std::fs::File::open(path).map_err(ShardProblem::Io)?;
+    let reader = SerializedFileReader::new(file).map_err(ShardProblem::NotParquet)?;
     let meta = reader.metadata().file_metadata();
     Ok((meta.num_rows() as u64, meta.key_value_metadata().cloned().unwrap_or_default()))
 }
 
 /// Reads every row of a shard.
 pub fn read_rows(path: &Path) -> Result<Vec<GraspRow>, DatasetError> {
-    let err = |message: String| DatasetError::Parquet { path: path.to_path_buf(), message };
+    let err = |e: Box<dyn std::error::Error + Send + Sync>| DatasetError::Parquet {
+        path: path.to_path_buf(),
+        source: e,
+    };
     let file =
         std::fs::File::open(path).map_err(|e| DatasetError::Io { path: path.into(), source: e })?;
     let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
-        .map_err(|e| err(e.to_string()))?
+        .map_err(|e| err(e.into()))?
         .build()
-        .map_err(|e| err(e.to_string()))?;
+        .map_err(|e| err(e.into()))?;
     let mut rows = Vec::new();
     for batch in reader {
-        let batch = batch.map_err(|e| err(e.to_string()))?;
-        rows.extend(suction_schema::batch_to_rows(&batch).map_err(|e| err(e.to_string()))?);
+        let batch = batch.map_err(|e| err(e.into()))?;
+        rows.extend(suction_schema::batch_to_rows(&batch).map_err(|e| err(e.into()))?);
     }
     Ok(rows)
 }

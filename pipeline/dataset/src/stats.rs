@@ -93,19 +93,12 @@ pub fn dataset_stats(dir: &Path) -> Result<(Vec<MeshStats>, MeshStats), DatasetE
     };
     let mut per: BTreeMap<String, Vec<(f32, f32, bool)>> = BTreeMap::new();
     let cols = [col::MESH, col::QUALITY, col::WEIGHT, col::SEALED_FRACTION];
-    let read = |e: suction_schema::read::ReadError| DatasetError::Parquet {
-        path: e.path,
-        message: e.problem,
-    };
     for path in &files {
-        for batch in suction_schema::read::ShardReader::open(path, &cols, 8192).map_err(read)? {
-            let b = batch.map_err(read)?;
-            let mesh = b.strings(col::MESH).map_err(read)?;
-            let (q, w, s) = (
-                b.f32(col::QUALITY).map_err(read)?,
-                b.f32(col::WEIGHT).map_err(read)?,
-                b.f32(col::SEALED_FRACTION).map_err(read)?,
-            );
+        for batch in suction_schema::read::ShardReader::open(path, &cols, 8192)? {
+            let b = batch?;
+            let mesh = b.strings(col::MESH)?;
+            let (q, w, s) =
+                (b.f32(col::QUALITY)?, b.f32(col::WEIGHT)?, b.f32(col::SEALED_FRACTION)?);
             for i in 0..b.len() {
                 per.entry(mesh[i].to_string()).or_default().push((q[i], w[i], s[i] > 0.0));
             }

@@ -75,7 +75,7 @@ fn verify_names_truncated_altered_and_missing_shards() {
     std::fs::write(&p1, &b1).unwrap();
     std::fs::remove_file(shard_path(d.path(), &m, 2)).unwrap();
     let problems = verify(d.path(), VerifyDepth::Full).unwrap();
-    let text = problems.join("\n");
+    let text = problems.iter().map(|p| p.to_string()).collect::<Vec<_>>().join("\n");
     assert!(text.contains(&format!("{}: {} bytes", p0.display(), bytes.len() - 100)), "{text}");
     assert!(text.contains(&format!("{}: SHA-256", p1.display())), "{text}");
     assert!(
@@ -194,5 +194,5 @@ fn quick_verification_still_catches_a_truncated_shard() {
     let bytes = std::fs::read(&p).unwrap();
     std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
     let problems = verify(d.path(), VerifyDepth::Quick).unwrap();
-    assert!(problems.iter().any(|x| x.contains(&p.display().to_string())), "{problems:?}");
+    assert!(problems.iter().any(|x| x.path == p), "{problems:?}");
 }

@@ -5,6 +5,7 @@
 //! override any of them, and the config written beside a dataset records all of them.
 
 use serde::{Deserialize, Serialize};
+use suction_schema::InvalidConfig;
 
 /// The label's physics: seal model, forces and the QP (spec §4–5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -53,12 +54,12 @@ impl MetricConfig {
     }
 
     /// Checks ranges; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidConfig> {
         let pos = |v: f64, name: &str| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("metric.{name} must be > 0, got {v}"))
+                Err(InvalidConfig::new(format!("metric.{name}"), format!("must be > 0, got {v}")))
             }
         };
         pos(self.cone_ratio, "cone_ratio")?;
@@ -68,10 +69,13 @@ impl MetricConfig {
         pos(self.elastic_k, "elastic_k")?;
         pos(self.feasible_tol_n, "feasible_tol_n")?;
         if self.vacuum_force_n < 0.0 || self.approach_force_n < 0.0 {
-            return Err("metric forces must be >= 0".into());
+            return Err(InvalidConfig::new("metric forces", "must be >= 0"));
         }
         if self.rotations == 0 || self.rotations > 1024 {
-            return Err(format!("metric.rotations must be in 1..=1024, got {}", self.rotations));
+            return Err(InvalidConfig::new(
+                "metric.rotations",
+                format!("must be in 1..=1024, got {}", self.rotations),
+            ));
         }
         Ok(())
     }
@@ -149,38 +153,38 @@ impl Default for SamplingConfig {
 
 impl SamplingConfig {
     /// Checks ranges; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidConfig> {
         let [r0, r1] = self.radius_mm;
         if !(r0.is_finite() && r1.is_finite() && 0.0 < r0 && r0 <= r1) {
-            return Err(format!(
-                "sampling.radius_mm must be [lo, hi] with 0 < lo <= hi, got {:?}",
-                self.radius_mm
+            return Err(InvalidConfig::new(
+                "sampling.radius_mm",
+                format!("must be [lo, hi] with 0 < lo <= hi, got {:?}", self.radius_mm),
             ));
         }
         let [s0, s1] = self.noise_sigma;
         if !(s0.is_finite() && s1.is_finite() && 0.0 <= s0 && s0 <= s1) {
-            return Err(format!(
-                "sampling.noise_sigma must be [lo, hi] with 0 <= lo <= hi, got {:?}",
-                self.noise_sigma
+            return Err(InvalidConfig::new(
+                "sampling.noise_sigma",
+                format!("must be [lo, hi] with 0 <= lo <= hi, got {:?}", self.noise_sigma),
             ));
         }
         if !(self.unsealed_keep > 0.0 && self.unsealed_keep <= 1.0) {
-            return Err(format!(
-                "sampling.unsealed_keep must be in (0, 1], got {}",
-                self.unsealed_keep
+            return Err(InvalidConfig::new(
+                "sampling.unsealed_keep",
+                format!("must be in (0, 1], got {}", self.unsealed_keep),
             ));
         }
         if !(0.0..=180.0).contains(&self.tilt_max_deg) {
-            return Err(format!(
-                "sampling.tilt_max_deg must be in [0, 180], got {}",
-                self.tilt_max_deg
+            return Err(InvalidConfig::new(
+                "sampling.tilt_max_deg",
+                format!("must be in [0, 180], got {}", self.tilt_max_deg),
             ));
         }
         if self.examples_per_pose == 0 {
-            return Err("sampling.examples_per_pose must be >= 1".into());
+            return Err(InvalidConfig::new("sampling.examples_per_pose", "must be >= 1"));
         }
         if self.max_attempts == 0 {
-            return Err("sampling.max_attempts must be >= 1".into());
+            return Err(InvalidConfig::new("sampling.max_attempts", "must be >= 1"));
         }
         Ok(())
     }

@@ -17,6 +17,7 @@ use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
+use suction_schema::InvalidConfig;
 
 /// Everything that determines the examples of a dataset besides the meshes.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -34,13 +35,13 @@ pub struct GeneratorConfig {
 
 impl GeneratorConfig {
     /// Checks every section; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidConfig> {
         self.metric.validate()?;
         self.sampling.validate()?;
         if !(1..=16).contains(&self.patch.supersample) {
-            return Err(format!(
-                "patch.supersample must be in 1..=16, got {}",
-                self.patch.supersample
+            return Err(InvalidConfig::new(
+                "patch.supersample",
+                format!("must be in 1..=16, got {}", self.patch.supersample),
             ));
         }
         Ok(())
@@ -89,7 +90,7 @@ pub struct GraspExample {
 pub enum SampleError {
     /// The config is invalid.
     #[error("invalid config: {0}")]
-    Config(String),
+    Config(#[from] suction_schema::InvalidConfig),
     /// The library is empty.
     #[error("the mesh library is empty")]
     NoMeshes,
@@ -119,7 +120,7 @@ pub struct Generator {
 impl Generator {
     /// A generator over prepared meshes (in library order).
     pub fn new(models: Vec<MeshModel>, cfg: GeneratorConfig) -> Result<Self, SampleError> {
-        cfg.validate().map_err(SampleError::Config)?;
+        cfg.validate()?;
         if models.is_empty() {
             return Err(SampleError::NoMeshes);
         }
