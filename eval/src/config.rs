@@ -96,6 +96,19 @@ pub struct SweepConfig {
 /// Names of the presets.
 pub const PRESETS: [&str; 3] = ["paper", "default", "tiny"];
 
+impl suction_schema::preset::Preset for SweepConfig {
+    const KIND: &'static str = "sweep";
+    const PRESETS: &'static [&'static str] = &PRESETS;
+    fn preset(name: &str) -> Option<Self> {
+        Self::preset(name)
+    }
+    fn parse(text: &str) -> Result<Self, Box<dyn std::error::Error + Send + Sync>> {
+        let c: Self = toml::from_str(text)?;
+        c.validate()?;
+        Ok(c)
+    }
+}
+
 impl SweepConfig {
     /// `paper`: the paper's 200-epoch budget for every member (a GPU or a cluster);
     /// `default`: the same sweep on a budget that finishes in about an hour on 2 CPU cores;

@@ -6,9 +6,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use suction_batch::{SlurmJob, follow_up_script, job_array_script, quote};
-use suction_eval::config::PRESETS;
 use suction_eval::sweep::MemberState;
 use suction_eval::{Sweep, SweepConfig, report};
+use suction_schema::preset::Origin;
 
 /// Architecture sweeps (Fig. 9, Table 1) and the noise-robustness study (Fig. 10, Table 5) of
 /// the grasp-quality CNN, written up as reports/<name>/index.md.
@@ -177,29 +177,16 @@ fn log(line: &str) {
 impl Which {
     /// Creates or opens the sweep.
     fn open(&self) -> Result<Sweep> {
-        let cfg = match (&self.config, &self.preset) {
-            (Some(p), _) => {
-                let text = std::fs::read_to_string(p)
-                    .with_context(|| format!("reading {}", p.display()))?;
-                Some(
-                    toml::from_str::<SweepConfig>(&text)
-                        .with_context(|| format!("{}: invalid sweep config", p.display()))?,
-                )
-            }
-            (None, Some(name)) => Some(SweepConfig::preset(name).with_context(|| {
-                format!("unknown preset {name:?}; presets are {}", PRESETS.join(", "))
-            })?),
-            (None, None) => None,
-        };
-        match (cfg, &self.out) {
-            (None, Some(out)) if out.join(suction_eval::sweep::CONFIG_FILE).exists() => {
-                Ok(Sweep::open(out)?)
-            }
-            (cfg, out) => {
-                let cfg = match cfg {
-                    Some(c) => c,
-                    None => SweepConfig::preset("default").expect("preset"),
-                };
+        let saved = self.out.as_ref().map(|o| o.join(suction_eval::sweep::CONFIG_FILE));
+        let (cfg, origin) = suction_schema::preset::resolve::<SweepConfig>(
+            self.config.as_deref(),
+            self.preset.as_deref(),
+            saved.as_deref(),
+        )?;
+        match (origin, &self.out) {
+            // Continuing a sweep: its own record of the dataset, checked against the manifest.
+            (Origin::Saved(_), Some(out)) => Ok(Sweep::open(out)?),
+            (_, out) => {
                 let out = out.clone().unwrap_or_else(|| Path::new("reports").join(&cfg.name));
                 Ok(Sweep::create(&out, cfg, &self.data)?)
             }

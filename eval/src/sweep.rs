@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use suction_train::baselines::{BaselineResult, run_baselines};
 use suction_train::data::{Rows, ShardSet, read_rows, read_test};
 use suction_train::evaluation::time_scoring;
-use suction_train::metrics::{Metrics, evaluate, evaluate_levels};
+use suction_train::metrics::Metrics;
 use suction_train::{Scorer, TrainOptions, train};
 
 /// The sweep config file in a sweep folder.
@@ -273,15 +273,8 @@ impl Sweep {
             return Err(EvalError::NoTestRows { data: self.data.path.clone() });
         }
         let pred = scorer.score(&held.patches);
-        let metrics = if m.classifier {
-            let t = &m.train.class_thresholds;
-            let truth: Vec<f32> =
-                held.quality.iter().map(|&q| suction_train::config::level(q, t) as f32).collect();
-            evaluate_levels(&pred, &truth, &held.sealed_fraction)
-        } else {
-            let f_n = shards.metric.normal_force() as f32;
-            evaluate(&pred, &held.truth(), &suction_train::run::eval_options(&m.train, f_n))
-        };
+        let f_n = shards.metric.normal_force() as f32;
+        let metrics = suction_train::run::held_out_metrics(&pred, &held, &m.train, f_n);
         // Timed on the first `candidates` held-out patches (repeated if fewer).
         let n = self.config.eval.candidates;
         let score_ms = time_scoring(&scorer, &held.patches, n, self.config.eval.timing_repeats);

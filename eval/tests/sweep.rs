@@ -8,19 +8,8 @@ use suction_eval::sweep::MemberState;
 use suction_eval::{Sweep, SweepConfig, report};
 
 fn dataset() -> &'static Path {
-    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let d = tempfile::tempdir().unwrap();
-        let cfg = suction_dataset::DatasetConfig {
-            examples: 4_000,
-            ..suction_dataset::DatasetConfig::preset("tiny").unwrap()
-        };
-        let ds = suction_dataset::Dataset::create(d.path(), cfg, Path::new(".")).unwrap();
-        ds.generate(0..ds.shard_count(), &suction_dataset::Quiet).unwrap();
-        assert!(ds.finalize().unwrap().is_empty());
-        d
-    })
-    .path()
+    static DIR: OnceLock<std::path::PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| suction_dataset::testing::tiny_dataset(4_000))
 }
 
 fn tiny() -> SweepConfig {

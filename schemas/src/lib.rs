@@ -20,6 +20,7 @@ use std::sync::Arc;
 mod file;
 mod invalid;
 pub mod layout;
+pub mod preset;
 pub mod read;
 pub use file::{sha256_file, sha256_hex, write_atomic};
 pub use invalid::InvalidConfig;

@@ -227,6 +227,19 @@ pub fn level(q: f32, thresholds: &[f32]) -> usize {
 /// Names of the presets.
 pub const PRESETS: [&str; 3] = ["paper", "default", "tiny"];
 
+impl suction_schema::preset::Preset for TrainConfig {
+    const KIND: &'static str = "training";
+    const PRESETS: &'static [&'static str] = &PRESETS;
+    fn preset(name: &str) -> Option<Self> {
+        Self::preset(name)
+    }
+    fn parse(text: &str) -> Result<Self, Box<dyn std::error::Error + Send + Sync>> {
+        let c: Self = toml::from_str(text)?;
+        c.validate()?;
+        Ok(c)
+    }
+}
+
 impl TrainConfig {
     /// `paper`: 200 epochs over the 91 % split, decay at 100 and 150; `default`: a budget that
     /// finishes in about 30 minutes on 2 CPU cores; `tiny`: seconds, for tests.

@@ -5,7 +5,7 @@ use clap::{Parser, Subcommand};
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use suction_train::config::{DeviceChoice, PRESETS};
+use suction_train::config::DeviceChoice;
 use suction_train::{Scorer, TrainConfig, train};
 
 /// Train and run the grasp-quality CNN (CNNB-CL) on suction-grasp shards.
@@ -22,9 +22,11 @@ enum Command {
     ///
     /// Example: suction-train train --preset default --data shards/default --out runs/default
     Train {
-        /// paper (200 epochs), default (about 30 min on 2 CPU cores) or tiny.
-        #[arg(long, default_value = "default", conflicts_with = "config")]
-        preset: String,
+        /// paper (200 epochs), default (about 30 min on 2 CPU cores) or tiny. With neither
+        /// --preset nor --config, the run folder's config.toml is used if there is one (to
+        /// --resume it), else `default`.
+        #[arg(long, conflicts_with = "config")]
+        preset: Option<String>,
         /// A training config (TOML; any run's config.toml is one).
         #[arg(long)]
         config: Option<PathBuf>,
@@ -122,17 +124,12 @@ fn run(cli: Cli) -> Result<()> {
             epochs,
             stop_after,
         } => {
-            let mut cfg = match config {
-                Some(p) => {
-                    let text = std::fs::read_to_string(&p)
-                        .with_context(|| format!("reading {}", p.display()))?;
-                    toml::from_str::<TrainConfig>(&text)
-                        .with_context(|| format!("{}: invalid config", p.display()))?
-                }
-                None => TrainConfig::preset(&preset).with_context(|| {
-                    format!("unknown preset {preset:?}; presets are {}", PRESETS.join(", "))
-                })?,
-            };
+            let saved = out.as_ref().map(|o| o.join("config.toml"));
+            let (mut cfg, _) = suction_schema::preset::resolve::<TrainConfig>(
+                config.as_deref(),
+                preset.as_deref(),
+                saved.as_deref(),
+            )?;
             if let Some(d) = device {
                 cfg.device = d;
             }

@@ -132,13 +132,20 @@ fn score(
     cfg: &TrainConfig,
     device: Device,
 ) -> Metrics {
-    let pred = predict(net, norm, &eval.patches, device);
+    held_out_metrics(&predict(net, norm, &eval.patches, device), eval, cfg, norm.f_n)
+}
+
+/// The metrics of predictions `pred` for the rows `ex` of a model trained with `cfg`: against
+/// the quality for a regressor, against the quality level (the config's thresholds) for a
+/// classifier. Training's held-out report and the sweep both score through this, so a
+/// member's table and its model card agree.
+pub fn held_out_metrics(pred: &[f32], ex: &Examples, cfg: &TrainConfig, f_n: f32) -> Metrics {
     if cfg.class_thresholds.is_empty() {
-        evaluate(&pred, &eval.truth(), &eval_options(cfg, norm.f_n))
+        evaluate(pred, &ex.truth(), &eval_options(cfg, f_n))
     } else {
         let truth: Vec<f32> =
-            eval.quality.iter().map(|&q| level(q, &cfg.class_thresholds) as f32).collect();
-        evaluate_levels(&pred, &truth, &eval.sealed_fraction)
+            ex.quality.iter().map(|&q| level(q, &cfg.class_thresholds) as f32).collect();
+        evaluate_levels(pred, &truth, &ex.sealed_fraction)
     }
 }
 

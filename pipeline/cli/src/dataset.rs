@@ -3,13 +3,13 @@
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::{IsTerminal, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 use suction_dataset::slurm::{self, SlurmJob};
 use suction_dataset::stats::{BINS, QUANTILES, dataset_stats};
-use suction_dataset::{Dataset, DatasetConfig, PRESETS, Progress, ShardSummary, VerifyDepth};
+use suction_dataset::{Dataset, DatasetConfig, Progress, ShardSummary, VerifyDepth};
 
 /// Which dataset: a preset or a config file, with overrides.
 #[derive(clap::Args)]
@@ -36,27 +36,12 @@ impl Which {
     /// The resolved config and output folder. With neither a preset nor a config, an
     /// existing `<out>/_config.toml` is used (resuming), else the `default` preset.
     fn resolve(&self) -> Result<(DatasetConfig, PathBuf)> {
-        let from_file = |p: &Path| -> Result<DatasetConfig> {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            DatasetConfig::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))
-        };
-        let mut cfg = if let Some(p) = &self.config {
-            from_file(p)?
-        } else if let Some(name) = &self.preset {
-            DatasetConfig::preset(name).with_context(|| {
-                format!("unknown preset {name:?}; presets are {}", PRESETS.join(", "))
-            })?
-        } else if let Some(existing) = self
-            .out
-            .as_ref()
-            .map(|o| o.join(suction_schema::layout::CONFIG))
-            .filter(|p| p.is_file())
-        {
-            from_file(&existing)?
-        } else {
-            DatasetConfig::preset("default").expect("default preset")
-        };
+        let saved = self.out.as_ref().map(|o| o.join(suction_schema::layout::CONFIG));
+        let (mut cfg, _) = suction_schema::preset::resolve::<DatasetConfig>(
+            self.config.as_deref(),
+            self.preset.as_deref(),
+            saved.as_deref(),
+        )?;
         if let Some(m) = &self.meshes {
             cfg.meshes.source = m.clone();
         }

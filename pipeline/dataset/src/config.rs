@@ -14,7 +14,7 @@ pub enum ConfigError {
     #[error(transparent)]
     Parse(#[from] toml::de::Error),
     /// A value out of range.
-    #[error("invalid config: {0}")]
+    #[error(transparent)]
     Invalid(#[from] InvalidConfig),
 }
 use suction_grasp::{GeneratorConfig, MetricConfig, PatchConfig, SamplingConfig};
@@ -99,6 +99,17 @@ pub enum SplitBy {
 
 /// The names of the presets.
 pub const PRESETS: [&str; 3] = ["paper", "default", "tiny"];
+
+impl suction_schema::preset::Preset for DatasetConfig {
+    const KIND: &'static str = "dataset";
+    const PRESETS: &'static [&'static str] = &PRESETS;
+    fn preset(name: &str) -> Option<Self> {
+        Self::preset(name)
+    }
+    fn parse(text: &str) -> Result<Self, Box<dyn std::error::Error + Send + Sync>> {
+        Ok(Self::from_toml(text)?)
+    }
+}
 
 impl DatasetConfig {
     /// A named preset: `paper` (2.3 M examples from the paper-like YCB list in

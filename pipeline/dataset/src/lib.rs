@@ -22,6 +22,8 @@ mod manifest;
 pub mod shard;
 pub mod slurm;
 pub mod stats;
+#[cfg(any(test, feature = "testing"))]
+pub mod testing;
 mod verify;
 
 pub use config::{ConfigError, DatasetConfig, MeshesConfig, PRESETS, SplitBy, SplitConfig};
@@ -255,19 +257,15 @@ impl Dataset {
                 }
                 self.remove_partial(k)?;
                 let rows = self.shard_rows(k, progress)?;
-                let batch =
-                    suction_schema::rows_to_batch(&rows, self.config.metric.rotations as usize)
-                        .map_err(|e| DatasetError::Parquet {
-                            path: self.dir.join(shard::shard_file_name(k, count)),
-                            source: e.into(),
-                        })?;
                 let s = shard::write_shard(
                     &self.dir,
-                    k,
-                    count,
-                    &batch,
-                    &rows,
-                    self.metadata(k),
+                    shard::ShardContent {
+                        index: k,
+                        count,
+                        rows: &rows,
+                        rotations: self.config.metric.rotations as usize,
+                        metadata: self.metadata(k),
+                    },
                     &opts,
                 )?;
                 progress.written(&s);

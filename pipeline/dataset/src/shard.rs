@@ -6,7 +6,6 @@
 //! summary; anything else (missing, truncated, altered) is regenerated or reported.
 
 use crate::DatasetError;
-use arrow_array::RecordBatch;
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, Encoding, ZstdLevel};
 use parquet::file::metadata::KeyValue;
@@ -137,19 +136,33 @@ fn properties(opts: &ShardWriterOptions, metadata: Vec<KeyValue>) -> WriterPrope
 
 pub use suction_schema::sha256_file as file_sha256;
 
-/// Writes `batch` as shard `index` into `dir`: to a temporary file, synced, then renamed;
-/// then the summary beside it, the same way. Returns the summary.
+/// One shard to write: its place in the dataset, its rows and its footer metadata.
+#[derive(Debug)]
+pub struct ShardContent<'a> {
+    /// The shard's index, 0-based.
+    pub index: u64,
+    /// The dataset's shard count (part of the file name).
+    pub count: u64,
+    /// The rows, in example order.
+    pub rows: &'a [GraspRow],
+    /// Rotations per row (the width of the per-rotation columns).
+    pub rotations: usize,
+    /// The key-value metadata of the Parquet footer.
+    pub metadata: Vec<KeyValue>,
+}
+
+/// Writes a shard into `dir`: to a temporary file, synced, then renamed; then the summary
+/// beside it, the same way. Returns the summary.
 pub fn write_shard(
     dir: &Path,
-    index: u64,
-    count: u64,
-    batch: &RecordBatch,
-    rows: &[GraspRow],
-    metadata: Vec<KeyValue>,
+    shard: ShardContent<'_>,
     opts: &ShardWriterOptions,
 ) -> Result<ShardSummary, DatasetError> {
+    let ShardContent { index, count, rows, rotations, metadata } = shard;
     let name = shard_file_name(index, count);
     let path = dir.join(&name);
+    let batch = &suction_schema::rows_to_batch(rows, rotations)
+        .map_err(|e| DatasetError::Parquet { path: path.clone(), source: e.into() })?;
     // Hidden while it is written: readers of the folder skip names starting with `.`.
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     let io = |p: &Path| {
