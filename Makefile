@@ -10,7 +10,8 @@
 #   make evaluate MODEL=runs/ycb DATA=shards/ycb-seed7   a model and the baselines on every row of another dataset
 #   make sweep              architecture sweep + noise study on shards/default, report in reports/default (about 1 h)
 #   make sweep PRESET=tiny DATA=shards/tiny OUT=/tmp/sweep
-#   make test               formatting, lints and every test (sets up .venv with torch and pyarrow first)
+#   make test               formatting, lints and every test (sets up .venv with torch and pyarrow first):
+#                           test-pipeline (torch-free crates; .venv with pyarrow only), then test-torch
 #   make bench              metric, end-to-end dataset and model benchmarks
 #   make build-torch        the `suction` binary with the trained-model scorer (suction plan --model)
 #   make plan-demo          a rendered level-1 scene planned with MODEL (or plane-fit) into plan-demo/
@@ -57,7 +58,7 @@ endif
 GEN_ARGS := --preset $(PRESET) --out $(DATA_OUT) \
             $(if $(MESHES),--meshes $(MESHES)) $(if $(ROWS),--examples $(ROWS)) $(if $(THREADS),--threads $(THREADS))
 
-.PHONY: release build build-torch plan-demo bench-plan bench-picking build-eval dataset verify stats meshes venv train evaluate sweep test lint bench bench-metric bench-dataset bench-train clean
+.PHONY: release build build-torch plan-demo bench-plan bench-picking build-eval dataset verify stats meshes venv venv-data train evaluate sweep test test-pipeline test-torch lint lint-pipeline bench bench-metric bench-dataset bench-train clean
 
 build:
 	$(CARGO) build --release -p suction-cli
@@ -119,11 +120,18 @@ meshes: build
 
 # The project's Python: torch (libtorch for tch), pyarrow (integration tests read the shards
 # with it), numpy, pandas. About 5 GB, 1.5 minutes.
-$(VENV)/.installed: requirements.txt
+# Two steps, so the torch-free tests need only the small half (pyarrow, pandas).
+$(VENV)/.data-installed: requirements-data.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements-data.txt
+	touch $@
+
+$(VENV)/.installed: requirements.txt $(VENV)/.data-installed
 	$(PY) -m pip install --quiet -r requirements.txt
 	touch $@
+
+venv-data: $(VENV)/.data-installed
 
 venv: $(VENV)/.installed
 
@@ -140,14 +148,24 @@ evaluate: venv
 sweep: build-eval
 	$(TORCH_ENV) target/release/suction-eval sweep --preset $(PRESET) --data $(DATA) --out $(SWEEP_OUT)
 
-lint: venv
+# The torch-free crates are the workspace's default members: plain `cargo` commands build
+# only them, and need no libtorch.
+lint-pipeline:
 	$(CARGO) fmt --all --check
-	$(TORCH_ENV) $(CARGO) clippy --workspace --all-targets -- -D warnings
+	$(CARGO) clippy --all-targets -- -D warnings
+
+lint: lint-pipeline venv
+	$(TORCH_ENV) $(CARGO) clippy -p suction-train -p suction-eval --all-targets -- -D warnings
 	$(TORCH_ENV) $(CARGO) clippy -p suction-cli --features torch --all-targets -- -D warnings
 
-test: venv lint
-	$(TORCH_ENV) SUCTION_PYTHON=$(abspath $(PY)) $(CARGO) nextest run --workspace --no-fail-fast
+test-pipeline: venv-data lint-pipeline
+	SUCTION_PYTHON=$(abspath $(PY)) $(CARGO) nextest run --no-fail-fast
+
+test-torch: venv lint
+	$(TORCH_ENV) SUCTION_PYTHON=$(abspath $(PY)) $(CARGO) nextest run -p suction-train -p suction-eval --no-fail-fast
 	$(TORCH_ENV) $(CARGO) nextest run -p suction-cli --features torch --bins --no-fail-fast
+
+test: test-pipeline test-torch
 
 bench: bench-metric bench-dataset bench-train
 

@@ -22,7 +22,6 @@ mod manifest;
 pub mod shard;
 pub mod slurm;
 pub mod stats;
-#[cfg(any(test, feature = "testing"))]
 pub mod testing;
 mod verify;
 

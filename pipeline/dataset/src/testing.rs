@@ -1,4 +1,5 @@
-//! A tiny finished dataset for other crates' tests (feature `testing`).
+//! A tiny finished dataset for tests, here and in the crates downstream (training, sweeps).
+//! Not for production code: its functions panic on failure.
 //!
 //! Test runners such as nextest run every test in its own process, so a dataset kept in a
 //! `OnceLock` would be generated once per test. This one is generated once per test binary
