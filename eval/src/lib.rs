@@ -161,6 +161,9 @@ pub enum EvalError {
     /// A shard could not be read.
     #[error(transparent)]
     Read(#[from] suction_schema::read::ReadError),
+    /// A Slurm script could not be written or submitted.
+    #[error(transparent)]
+    Batch(#[from] suction_batch::BatchError),
     /// Training or inference failed.
     #[error(transparent)]
     Train(#[from] suction_train::TrainError),

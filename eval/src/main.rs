@@ -5,7 +5,7 @@ use clap::{Args, Parser, Subcommand};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use suction_batch::{SlurmJob, follow_up_script, job_array_script, quote};
+use suction_batch::SlurmJob;
 use suction_eval::sweep::MemberState;
 use suction_eval::{Sweep, SweepConfig, report};
 use suction_schema::preset::Origin;
@@ -250,36 +250,17 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Slurm { which, parallel, cpus_per_task, time, extra, submit } => {
             let sweep = which.open()?;
-            let out = std::fs::canonicalize(&sweep.dir)?;
             let exe = std::env::current_exe()?.canonicalize()?;
-            let job = SlurmJob {
-                name: format!("suction-sweep-{}", sweep.config.name),
-                tasks: sweep.members().len() as u64,
-                parallel,
-                cpus_per_task,
-                time,
-                extra,
-            };
-            let dir = out.join("slurm");
-            let member = format!(
-                "exec {} member --out {} --index \"$SLURM_ARRAY_TASK_ID\"",
-                quote(&exe),
-                quote(&out)
-            );
-            let lines = [format!("exec {} report --out {}", quote(&exe), quote(&out))];
-            eprintln!("{} members, one array task each", job.tasks);
-            let chain = suction_batch::write_chain(
-                &dir,
-                ("members.sbatch", &job_array_script(&job, &dir, &member)),
-                ("report.sbatch", &follow_up_script(&job, "report", &dir, &lines)),
-                submit,
-            )?;
+            let job =
+                SlurmJob { name: String::new(), tasks: 0, parallel, cpus_per_task, time, extra };
+            if sweep.members().is_empty() {
+                bail!("the sweep has no members");
+            }
+            eprintln!("{} members, one array task each", sweep.members().len());
+            let chain = sweep.slurm_chain(&exe, job, submit)?;
             let Some((jid, rid)) = chain.submitted else { return Ok(()) };
             writeln!(std::io::stdout(), "{jid} {rid}")?;
             eprintln!("submitted array job {jid} and report job {rid}");
-            if job.tasks == 0 {
-                bail!("the sweep has no members");
-            }
             Ok(())
         }
     }
@@ -333,34 +314,14 @@ fn picking(a: PickingArgs) -> Result<()> {
     };
     let cells = bench.cells();
     if a.slurm {
-        let out = std::fs::canonicalize(&bench.dir)?;
         let exe = std::env::current_exe()?.canonicalize()?;
-        let job = SlurmJob {
-            name: "suction-picking".into(),
-            tasks: cells.len() as u64,
-            parallel: cells.len() as u64,
-            cpus_per_task: 2,
-            time: a.time,
-            extra: a.extra,
-        };
-        let dir = out.join("slurm");
-        let task = format!(
-            "exec {} picking --out {} --cell \"$SLURM_ARRAY_TASK_ID\" --device {}",
-            quote(&exe),
-            quote(&out),
-            a.device
-        );
-        let lines = [format!("exec {} picking --out {} --report-only", quote(&exe), quote(&out))];
-        let chain = suction_batch::write_chain(
-            &dir,
-            ("cells.sbatch", &job_array_script(&job, &dir, &task)),
-            ("report.sbatch", &follow_up_script(&job, "report", &dir, &lines)),
-            a.submit,
-        )?;
+        let device = a.device.to_string();
+        let chain =
+            suction_eval::picking::slurm_chain(&bench, &exe, &device, a.time, a.extra, a.submit)?;
         eprintln!(
             "{} cells (level × planner), one array task each: {}",
             cells.len(),
-            dir.display()
+            chain.array.parent().unwrap_or(&bench.dir).display()
         );
         if let Some((jid, rid)) = chain.submitted {
             writeln!(std::io::stdout(), "{jid} {rid}")?;

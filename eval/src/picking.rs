@@ -4,11 +4,33 @@
 use crate::EvalError;
 use crate::plot::{BarPanel, grouped_bars};
 use std::path::Path;
+use suction_batch::{SlurmJob, follow_up_script, job_array_script, quote};
 use suction_picking::PlannerKind;
 use suction_picking::report::Cell;
 
+/// A `--levels` or `--planners` value that names nothing the benchmark has.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SelectionError {
+    /// A part of `--levels` that is not a number or a range.
+    #[error("{0:?}: not a level")]
+    NotALevel(String),
+    /// A level outside 1–6, or a range from high to low.
+    #[error("{0:?}: levels are 1–6")]
+    LevelRange(String),
+    /// `--levels` with nothing in it.
+    #[error("no levels given")]
+    NoLevels,
+    /// A planner name the benchmark does not know.
+    #[error("unknown planner {0:?}; planners are {names}", names = planner_names())]
+    UnknownPlanner(String),
+}
+
+fn planner_names() -> String {
+    PlannerKind::ALL.iter().map(|p| p.name()).collect::<Vec<_>>().join(", ")
+}
+
 /// Parses `1-6`, `3`, or `1,3,6` into levels.
-pub fn parse_levels(s: &str) -> Result<Vec<u8>, String> {
+pub fn parse_levels(s: &str) -> Result<Vec<u8>, SelectionError> {
     let mut out = Vec::new();
     for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
         let (lo, hi) = match part.split_once('-') {
@@ -16,35 +38,70 @@ pub fn parse_levels(s: &str) -> Result<Vec<u8>, String> {
             None => (part, part),
         };
         let (lo, hi): (u8, u8) = (
-            lo.parse().map_err(|_| format!("{part:?}: not a level"))?,
-            hi.parse().map_err(|_| format!("{part:?}: not a level"))?,
+            lo.parse().map_err(|_| SelectionError::NotALevel(part.into()))?,
+            hi.parse().map_err(|_| SelectionError::NotALevel(part.into()))?,
         );
         if !(1..=6).contains(&lo) || !(1..=6).contains(&hi) || lo > hi {
-            return Err(format!("{part:?}: levels are 1–6"));
+            return Err(SelectionError::LevelRange(part.into()));
         }
         out.extend(lo..=hi);
     }
     out.sort();
     out.dedup();
     if out.is_empty() {
-        return Err("no levels given".into());
+        return Err(SelectionError::NoLevels);
     }
     Ok(out)
 }
 
 /// Parses a comma list of planner names (`all` for every one).
-pub fn parse_planners(s: &str) -> Result<Vec<PlannerKind>, String> {
+pub fn parse_planners(s: &str) -> Result<Vec<PlannerKind>, SelectionError> {
     if s.trim() == "all" {
         return Ok(PlannerKind::ALL.to_vec());
     }
     let mut out = Vec::new();
     for name in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
-        out.push(PlannerKind::parse(name).ok_or_else(|| {
-            let all: Vec<&str> = PlannerKind::ALL.iter().map(|p| p.name()).collect();
-            format!("unknown planner {name:?}; planners are {}", all.join(", "))
-        })?);
+        out.push(
+            PlannerKind::parse(name).ok_or_else(|| SelectionError::UnknownPlanner(name.into()))?,
+        );
     }
     Ok(out)
+}
+
+/// Writes the benchmark's Slurm array (one task per cell, run by the `suction-eval` binary
+/// `exe` on `device`) and the report job that follows it into `<bench>/slurm/`, and submits
+/// both with `submit`. Every cell may run at once; each takes 2 CPUs.
+pub fn slurm_chain(
+    bench: &suction_picking::Bench,
+    exe: &Path,
+    device: &str,
+    time: String,
+    extra: Vec<String>,
+    submit: bool,
+) -> Result<suction_batch::Chain, EvalError> {
+    let out = std::fs::canonicalize(&bench.dir).map_err(|e| EvalError::io(&bench.dir, e))?;
+    let cells = bench.cells().len() as u64;
+    let job = SlurmJob {
+        name: "suction-picking".into(),
+        tasks: cells,
+        parallel: cells,
+        cpus_per_task: 2,
+        time,
+        extra,
+    };
+    let dir = out.join("slurm");
+    let task = format!(
+        "exec {} picking --out {} --cell \"$SLURM_ARRAY_TASK_ID\" --device {device}",
+        quote(exe),
+        quote(&out),
+    );
+    let lines = [format!("exec {} picking --out {} --report-only", quote(exe), quote(&out))];
+    Ok(suction_batch::write_chain(
+        &dir,
+        ("cells.sbatch", &job_array_script(&job, &dir, &task)),
+        ("report.sbatch", &follow_up_script(&job, "report", &dir, &lines)),
+        submit,
+    )?)
 }
 
 /// The success-rate chart: levels along x, one bar per planner.
@@ -85,13 +142,14 @@ mod tests {
     fn levels_and_planners_parse_and_bad_ones_are_named() {
         assert_eq!(parse_levels("1-6").unwrap(), vec![1, 2, 3, 4, 5, 6]);
         assert_eq!(parse_levels("3, 1,3").unwrap(), vec![1, 3]);
-        assert!(parse_levels("0-2").unwrap_err().contains("1–6"));
-        assert!(parse_levels("x").unwrap_err().contains("not a level"));
+        assert_eq!(parse_levels("0-2").unwrap_err(), SelectionError::LevelRange("0-2".into()));
+        assert_eq!(parse_levels("x").unwrap_err(), SelectionError::NotALevel("x".into()));
+        assert_eq!(parse_levels(" , ").unwrap_err(), SelectionError::NoLevels);
         assert_eq!(
             parse_planners("oracle,random").unwrap(),
             vec![PlannerKind::Oracle, PlannerKind::Random]
         );
-        assert!(parse_planners("dexnet").unwrap_err().contains("cnnb-cl"));
+        assert!(parse_planners("dexnet").unwrap_err().to_string().contains("cnnb-cl"));
         assert_eq!(parse_planners("all").unwrap().len(), 8);
     }
 }

@@ -11,6 +11,7 @@ use crate::config::{Member, SweepConfig};
 use crate::{EvalError, write_file};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use suction_batch::{SlurmJob, follow_up_script, job_array_script, quote};
 use suction_train::baselines::{BaselineResult, run_baselines};
 use suction_train::data::{Rows, ShardSet, read_rows, read_test};
 use suction_train::evaluation::time_scoring;
@@ -178,6 +179,36 @@ impl Sweep {
         Ok(Self { dir: dir.into(), config, data })
     }
 
+    /// Writes the Slurm array (one task per member, run by the `suction-eval` binary `exe`)
+    /// and the report job that follows it into `<sweep>/slurm/`, and submits both with
+    /// `submit`. `job`'s name and task count are the sweep's.
+    pub fn slurm_chain(
+        &self,
+        exe: &Path,
+        job: SlurmJob,
+        submit: bool,
+    ) -> Result<suction_batch::Chain, EvalError> {
+        let out = std::fs::canonicalize(&self.dir).map_err(|e| EvalError::io(&self.dir, e))?;
+        let job = SlurmJob {
+            name: format!("suction-sweep-{}", self.config.name),
+            tasks: self.members().len() as u64,
+            ..job
+        };
+        let dir = out.join("slurm");
+        let member = format!(
+            "exec {} member --out {} --index \"$SLURM_ARRAY_TASK_ID\"",
+            quote(exe),
+            quote(&out)
+        );
+        let lines = [format!("exec {} report --out {}", quote(exe), quote(&out))];
+        Ok(suction_batch::write_chain(
+            &dir,
+            ("members.sbatch", &job_array_script(&job, &dir, &member)),
+            ("report.sbatch", &follow_up_script(&job, "report", &dir, &lines)),
+            submit,
+        )?)
+    }
+
     /// The members, in order.
     pub fn members(&self) -> Vec<Member> {
         self.config.members()
@@ -278,7 +309,7 @@ impl Sweep {
         // Timed on the first `candidates` held-out patches (repeated if fewer).
         let n = self.config.eval.candidates;
         let score_ms = time_scoring(&scorer, &held.patches, n, self.config.eval.timing_repeats);
-        let (train_seconds, train_examples) = train_time(&dir.join("metrics.jsonl"));
+        let (train_seconds, train_examples) = train_time(dir);
         Ok(MemberResult {
             id: m.id.clone(),
             width: m.model.width,
@@ -331,20 +362,14 @@ impl Sweep {
     }
 }
 
-/// Training seconds and examples summed over a run's `metrics.jsonl`.
-fn train_time(path: &Path) -> (f64, u64) {
-    let text = std::fs::read_to_string(path).unwrap_or_default();
-    let mut secs = 0.0;
-    let mut n = 0;
-    for line in text.lines() {
-        if let Ok(v) = serde_json::from_str::<serde_json::Value>(line) {
-            let ex = v["examples"].as_u64().unwrap_or(0);
-            let rate = v["examples_per_s"].as_f64().unwrap_or(0.0);
-            if rate > 0.0 {
-                secs += ex as f64 / rate;
-            }
-            n += ex;
-        }
-    }
-    (secs, n)
+/// Training seconds and examples seen, summed over a run's epochs; zero when its log is
+/// missing or unreadable (the report then shows no training time, not a wrong one).
+fn train_time(run: &Path) -> (f64, u64) {
+    let logs = suction_train::card::read_logs(run).unwrap_or_default();
+    let secs = logs
+        .iter()
+        .filter(|e| e.examples_per_s > 0.0)
+        .map(|e| e.examples as f64 / e.examples_per_s)
+        .sum();
+    (secs, logs.iter().map(|e| e.examples).sum())
 }

@@ -131,18 +131,18 @@ impl Rigid {
     }
 
     /// From a 4 × 4 matrix given rows first; the rotation part must be orthonormal.
-    pub fn from_rows(rows: [[f64; 4]; 4]) -> Result<Self, String> {
+    pub fn from_rows(rows: [[f64; 4]; 4]) -> Result<Self, NotARigidMotion> {
         if rows.iter().flatten().any(|v| !v.is_finite()) {
-            return Err("the matrix has a non-finite entry".into());
+            return Err(NotARigidMotion::NonFinite);
         }
         if rows[3] != [0.0, 0.0, 0.0, 1.0] {
-            return Err(format!("the last row must be [0, 0, 0, 1], got {:?}", rows[3]));
+            return Err(NotARigidMotion::LastRow(rows[3]));
         }
         let col = |k: usize| DVec3::new(rows[0][k], rows[1][k], rows[2][k]);
         let rotation = DMat3::from_cols(col(0), col(1), col(2));
         let err = (rotation.transpose() * rotation - DMat3::IDENTITY).to_cols_array();
         if err.iter().any(|e| e.abs() > 1e-4) || rotation.determinant() < 0.0 {
-            return Err("the upper-left 3×3 block is not a rotation (orthonormal, det +1)".into());
+            return Err(NotARigidMotion::NotARotation);
         }
         Ok(Self { rotation, translation: col(3) })
     }
@@ -168,8 +168,22 @@ impl Rigid {
         let form: Form = serde_json::from_slice(&text).map_err(|e| {
             PlanError::format(path, format!("not a 4×4 camera-to-world matrix (rows first): {e}"))
         })?;
-        Self::from_rows(rows(form)).map_err(|p| PlanError::format(path, p))
+        Self::from_rows(rows(form)).map_err(|p| PlanError::format(path, p.to_string()))
     }
+}
+
+/// Why a 4 × 4 matrix is not a camera pose (a rotation and a translation).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NotARigidMotion {
+    /// A NaN or infinite entry.
+    #[error("the matrix has a non-finite entry")]
+    NonFinite,
+    /// The last row is not `[0, 0, 0, 1]`.
+    #[error("the last row must be [0, 0, 0, 1], got {0:?}")]
+    LastRow([f64; 4]),
+    /// The upper-left block is not orthonormal with determinant +1.
+    #[error("the upper-left 3×3 block is not a rotation (orthonormal, det +1)")]
+    NotARotation,
 }
 
 /// A depth image in metres, row-major; `0` or NaN marks a pixel without a reading.

@@ -34,7 +34,7 @@ pub mod score;
 pub mod select;
 pub mod speed;
 
-pub use camera::{DepthImage, Intrinsics, Rigid, depth_to_cloud};
+pub use camera::{DepthImage, Intrinsics, NotARigidMotion, Rigid, depth_to_cloud};
 pub use cloud::PointCloud;
 pub use config::{PlanConfig, Strategy};
 pub use error::PlanError;

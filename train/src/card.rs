@@ -118,6 +118,24 @@ pub struct EpochLog {
     pub metrics: Metrics,
 }
 
+/// Reads a run folder's `metrics.jsonl`: one [`EpochLog`] per finished epoch, in order
+/// (empty when the run has not finished an epoch yet).
+pub fn read_logs(run: &Path) -> Result<Vec<EpochLog>, TrainError> {
+    let path = run.join("metrics.jsonl");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(TrainError::io(&path, e)),
+    };
+    text.lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            serde_json::from_str(l)
+                .map_err(|source| TrainError::Json { path: path.clone(), source })
+        })
+        .collect()
+}
+
 /// Appends one epoch to `metrics.jsonl` and `metrics.csv` (with a header when new).
 pub(crate) fn append_logs(out: &Path, e: &EpochLog) -> Result<(), TrainError> {
     let open = |name: &str| {

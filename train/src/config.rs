@@ -34,16 +34,21 @@ pub enum DeviceChoice {
     Cuda,
 }
 
+/// A `--device` value that is not `auto`, `cpu` or `cuda`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0:?}: expected auto, cpu or cuda")]
+pub struct UnknownDevice(pub String);
+
 impl std::str::FromStr for DeviceChoice {
-    type Err = String;
+    type Err = UnknownDevice;
 
     /// `auto`, `cpu` or `cuda` (what `--device` and `device =` take).
-    fn from_str(s: &str) -> Result<Self, String> {
+    fn from_str(s: &str) -> Result<Self, UnknownDevice> {
         match s {
             "auto" => Ok(Self::Auto),
             "cpu" => Ok(Self::Cpu),
             "cuda" => Ok(Self::Cuda),
-            other => Err(format!("{other:?}: expected auto, cpu or cuda")),
+            other => Err(UnknownDevice(other.into())),
         }
     }
 }

@@ -81,8 +81,10 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
     ] {
         assert!(out.path().join(f).exists(), "{f}");
     }
-    let lines = std::fs::read_to_string(out.path().join("metrics.jsonl")).unwrap();
-    assert_eq!(lines.lines().count(), tiny().epochs as usize);
+    let logs = suction_train::card::read_logs(out.path()).unwrap();
+    let epochs: Vec<u32> = logs.iter().map(|e| e.epoch).collect();
+    assert_eq!(epochs, (1..=tiny().epochs).collect::<Vec<_>>());
+    assert!(logs.iter().all(|e| e.examples > 0 && e.examples_per_s > 0.0));
     // The saved model scores the same as the trained one.
     let scorer = suction_train::Scorer::load(out.path(), Device::Cpu).unwrap();
     let shards = suction_train::data::ShardSet::open(dataset()).unwrap();
