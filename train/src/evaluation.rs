@@ -27,6 +27,9 @@ pub struct Evaluation {
     pub metrics: Metrics,
     /// The model's median time to score 2,000 candidates in one batch (ms).
     pub ms_per_2000: f64,
+    /// Symmetries each prediction was averaged over (1: none).
+    #[serde(default = "one")]
+    pub symmetries: u8,
     /// The baselines.
     pub baselines: Vec<BaselineResult>,
 }
@@ -62,8 +65,9 @@ pub fn evaluate_run(
     rows: Rows,
     limit: u64,
     device: tch::Device,
+    symmetries: u8,
 ) -> Result<Evaluation, TrainError> {
-    let scorer = Scorer::load(run, device)?;
+    let scorer = Scorer::load(run, device)?.with_symmetries(symmetries);
     if scorer.is_classifier() {
         return Err(TrainError::NotARegressor { run: run.into() });
     }
@@ -95,8 +99,13 @@ pub fn evaluate_run(
         },
         metrics,
         ms_per_2000,
+        symmetries: scorer.symmetries(),
         baselines,
     })
+}
+
+fn one() -> u8 {
+    1
 }
 
 /// The header of [`table_row`]'s Markdown table.

@@ -56,6 +56,7 @@ pub struct Scorer {
     net: GraspNet,
     norm: Normalization,
     device: Device,
+    symmetries: u8,
     /// The model card.
     pub card: ModelCard,
 }
@@ -70,13 +71,43 @@ impl Scorer {
         let mut vs = VarStore::new(device);
         let net = GraspNet::for_config(&vs.root(), &card.config);
         vs.load(run.join("model.safetensors")).map_err(TrainError::Torch)?;
-        Ok(Self { _vs: vs, net, norm: card.normalization, device, card })
+        Ok(Self { _vs: vs, net, norm: card.normalization, device, symmetries: 1, card })
+    }
+
+    /// Averages each prediction over `n` symmetries of the patch (1: off; 2: and its mirror;
+    /// 4: the quarter turns; 8: all), which the label does not change (see
+    /// [`crate::input::apply_symmetry`]): a little steadier ranking for `n` times the scoring
+    /// time. A classifier's levels are not averaged: it always scores once.
+    pub fn with_symmetries(mut self, n: u8) -> Self {
+        self.symmetries = n;
+        self
+    }
+
+    /// How many symmetries each prediction is averaged over.
+    pub fn symmetries(&self) -> u8 {
+        if self.is_classifier() { 1 } else { self.symmetries }
     }
 
     /// Scores flattened raw patches (`n × 363`, mm, the schema's layout): predicted quality
     /// in N, lower is better; for a classifier, the predicted level (0 best).
     pub fn score(&self, patches: &[f32]) -> Vec<f32> {
-        predict(&self.net, &self.norm, patches, self.device)
+        let views: &[u8] = match self.symmetries() {
+            2 => &[0, 4],
+            4 => &[0, 1, 2, 3],
+            8 => &[0, 1, 2, 3, 4, 5, 6, 7],
+            _ => return predict(&self.net, &self.norm, patches, self.device),
+        };
+        let mut sum = vec![0f32; patches.len() / suction_schema::PATCH_LEN];
+        for &g in views {
+            let turned: Vec<f32> = patches
+                .chunks_exact(suction_schema::PATCH_LEN)
+                .flat_map(|p| crate::input::apply_symmetry(p, g))
+                .collect();
+            for (s, v) in sum.iter_mut().zip(predict(&self.net, &self.norm, &turned, self.device)) {
+                *s += v;
+            }
+        }
+        sum.iter().map(|s| s / views.len() as f32).collect()
     }
 
     /// Whether the model is a classifier into quality levels.

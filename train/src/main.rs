@@ -89,6 +89,10 @@ enum Command {
         /// Where to write the JSON. Default: <model>/evaluation-<dataset name>.json.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Average each prediction over this many symmetries of the patch (1, 2, 4 or 8):
+        /// steadier ranking for that many times the scoring time.
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=8))]
+        symmetries: u8,
     },
     /// Training throughput and the time to score 2,000 candidates, for c = 1, 2, 4, 8.
     Bench {
@@ -205,7 +209,10 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Evaluate { model, data, rows, examples, out } => {
+        Command::Evaluate { model, data, rows, examples, out, symmetries } => {
+            if ![1, 2, 4, 8].contains(&symmetries) {
+                anyhow::bail!("--symmetries {symmetries}: expected 1, 2, 4 or 8");
+            }
             let which = if rows == "all" {
                 suction_train::data::Rows::All
             } else {
@@ -217,6 +224,7 @@ fn run(cli: Cli) -> Result<()> {
                 which,
                 examples,
                 tch::Device::cuda_if_available(),
+                symmetries,
             )?;
             let name = data.file_name().map_or("data".into(), |n| n.to_string_lossy().to_string());
             let out = out.unwrap_or_else(|| model.join(format!("evaluation-{name}.json")));

@@ -3,6 +3,7 @@
 
 use std::path::Path;
 use std::sync::OnceLock;
+use suction_train::input::apply_symmetry;
 use suction_train::model::{GraspNet, parameter_count};
 use suction_train::{ModelConfig, TrainConfig, TrainOptions, train};
 use tch::nn::{Module, VarStore};
@@ -95,6 +96,26 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
     assert_eq!(again.rows, m.rows);
     assert!((again.mse - m.mse).abs() < 1e-6 * m.mse.max(1.0));
     assert!((again.spearman_fully_sealed - m.spearman_fully_sealed).abs() < 1e-9);
+    // Averaged over the 8 symmetries, the score of a patch is the mean of its 8 views' plain
+    // scores, and the same for every view: the averaged model is exactly invariant.
+    let per = suction_schema::PATCH_LEN;
+    let first = &eval.patches[..4 * per];
+    let views: Vec<f32> = (0..8u8)
+        .flat_map(|g| first.chunks_exact(per).flat_map(move |p| apply_symmetry(p, g)))
+        .collect();
+    let plain = scorer.score(&views);
+    let scorer = scorer.with_symmetries(8);
+    let averaged = scorer.score(&views);
+    for i in 0..4 {
+        let mean = (0..8).map(|g| plain[g * 4 + i]).sum::<f32>() / 8.0;
+        for g in 0..8 {
+            let a = averaged[g * 4 + i];
+            assert!(
+                (a - mean).abs() < 1e-3 * mean.abs().max(1.0),
+                "row {i} view {g}: {a} vs {mean}"
+            );
+        }
+    }
     // The card carries the planner metrics, the validation split, convergence and baselines.
     assert!(m.seal_auc > 0.7, "seal AUC {}", m.seal_auc);
     assert!(card.validation.is_some(), "validation metrics");
