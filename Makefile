@@ -63,9 +63,11 @@ GEN_ARGS := --preset $(PRESET) --out $(DATA_OUT) \
 build:
 	$(CARGO) build --release -p suction-cli
 
-# Both release binaries in one cargo call (one feature resolution, one build of the shared crates).
+# The release binaries in one cargo call: one feature resolution, so `make train`, `make sweep`
+# and the benchmarks share one build of the crates below them (separate `-p` calls resolve
+# features differently and rebuild arrow, parquet, parry and rapier for each).
 release: venv
-	$(TORCH_ENV) $(CARGO) build --release -p suction-cli -p suction-eval
+	$(TORCH_ENV) $(CARGO) build --release -p suction-cli -p suction-train -p suction-eval
 
 # `suction` linked to libtorch: `suction plan --model RUN` scores with the trained CNN. It
 # needs the venv's torch at run time, so run it through these targets or with TORCH_ENV's
@@ -93,8 +95,7 @@ bench-plan: build-torch
 	  $(TORCH_ENV) $(SUCTION) plan --cloud target/bench-plan/scene/cloud.ply --model $(MODEL_RUN) --device cpu --repeat 20; \
 	else echo "no trained model at $(MODEL_RUN) (MODEL=...): model scoring skipped"; fi
 
-build-eval: venv
-	$(TORCH_ENV) $(CARGO) build --release -p suction-eval
+build-eval: release
 
 # Resumable: finished episodes are kept, the same command continues. Without a model at MODEL
 # the CNN planners are left out (the report says so).
@@ -135,13 +136,11 @@ venv-data: $(VENV)/.data-installed
 
 venv: $(VENV)/.installed
 
-train: venv
-	$(TORCH_ENV) $(CARGO) build --release -p suction-train
+train: release
 	$(TORCH_ENV) target/release/suction-train train --preset $(PRESET) --data $(DATA) --out $(RUN_OUT) \
 	  $(if $(RESUME),--resume) $(if $(DEVICE),--device $(DEVICE)) $(if $(THREADS),--threads $(THREADS))
 
-evaluate: venv
-	$(TORCH_ENV) $(CARGO) build --release -p suction-train
+evaluate: release
 	$(TORCH_ENV) target/release/suction-train evaluate --model $(or $(MODEL),runs/$(PRESET)) --data $(DATA) --rows all
 
 # Every member is trained, evaluated and skipped when done: run it again to resume.
@@ -175,8 +174,7 @@ bench-metric:
 bench-dataset:
 	$(CARGO) bench -p suction-dataset --bench dataset
 
-bench-train: venv
-	$(TORCH_ENV) $(CARGO) build --release -p suction-train
+bench-train: release
 	$(TORCH_ENV) target/release/suction-train bench
 
 clean:
