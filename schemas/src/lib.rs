@@ -22,8 +22,10 @@ mod invalid;
 pub mod layout;
 pub mod preset;
 pub mod read;
+mod report;
 pub use file::{sha256_file, sha256_hex, write_atomic};
 pub use invalid::InvalidConfig;
+pub use report::describe_error;
 
 /// Version of this schema; bumped on any change to columns or their meaning.
 pub const SCHEMA_VERSION: &str = "1";

@@ -109,7 +109,7 @@ fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", suction_schema::describe_error(e.as_ref()));
             ExitCode::FAILURE
         }
     }
