@@ -128,7 +128,7 @@ fn run(cli: Cli) -> Result<()> {
             epochs,
             stop_after,
         } => {
-            let saved = out.as_ref().map(|o| o.join("config.toml"));
+            let saved = out.as_ref().map(|o| o.join(suction_train::run::CONFIG_FILE));
             let (mut cfg, _) = suction_schema::preset::resolve::<TrainConfig>(
                 config.as_deref(),
                 preset.as_deref(),

@@ -35,6 +35,9 @@ struct CheckpointState {
     stopped_early: bool,
 }
 
+/// The run folder's copy of the training config it was made with.
+pub const CONFIG_FILE: &str = "config.toml";
+
 /// The last finished epoch of an interrupted run in `run`, if it has a readable checkpoint.
 pub fn checkpoint_epoch(run: &Path) -> Option<u32> {
     let text = std::fs::read(run.join("checkpoint").join("state.json")).ok()?;
@@ -187,7 +190,7 @@ pub fn train(
     let shards = ShardSet::open(data)?;
     std::fs::create_dir_all(out).map_err(|e| TrainError::io(out, e))?;
     let cfg_text = toml::to_string(cfg).expect("serializable");
-    let cfg_path = out.join("config.toml");
+    let cfg_path = out.join(CONFIG_FILE);
     let ckpt = out.join("checkpoint");
     match std::fs::read_to_string(&cfg_path) {
         Ok(old) if old != cfg_text => {
