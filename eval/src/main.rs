@@ -377,10 +377,12 @@ fn model_note(cfg: &suction_picking::BenchConfig, model: Option<&suction_train::
                 c.convergence.reason,
                 c.metrics.spearman_sealed,
                 c.metrics.top10_precision,
-                if c.convergence.converged {
-                    "the training converged by its plateau test, but the network still ranks below the tree baseline of issue 9, so the CNN rows measure this model, not the method's ceiling."
-                } else {
+                if !c.convergence.converged {
                     "**the model did not converge (under-trained)**, so the CNN rows understate the method."
+                } else if c.metrics.top10_precision < 0.45 {
+                    "the training converged by its plateau test, but the network is below issue 9's ranking target (top-10-of-2,000 ≥ 0.45), so the CNN rows measure this model, not the method's ceiling."
+                } else {
+                    "the training converged by its plateau test and meets issue 9's top-10 target."
                 }
             )
         }
