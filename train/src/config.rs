@@ -187,6 +187,32 @@ pub struct Recipe {
     /// A run has converged when its last epoch improved the validation loss by less than this
     /// share (or it stopped early).
     pub plateau_tolerance: f64,
+    /// Weight of a pairwise ranking term on the combined prediction (seal head only; `0`:
+    /// off). See `RankTerm` in `run.rs`: a planner only uses the order of the best grasps, which
+    /// the per-row losses optimise only indirectly.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub rank_weight: f64,
+    /// The ranking term only ranks pairs whose better row's true quality is below this (N):
+    /// the good end, where a planner chooses.
+    #[serde(skip_serializing_if = "is_default_rank_below")]
+    pub rank_below: f64,
+    /// Let the ranking term's gradient reach the seal head too (`false`: the seal probability
+    /// enters the order but is detached, and the seal head is trained by its BCE alone).
+    /// Through the seal head the term ranks the best grasps better, and makes the seal
+    /// overconfident on some that leak: `train/README.md` (ablation rows I and J).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub rank_through_seal: bool,
+}
+
+/// The default of [`Recipe::rank_below`] (N).
+pub const RANK_BELOW: f64 = 0.5;
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+fn is_default_rank_below(v: &f64) -> bool {
+    *v == RANK_BELOW
 }
 
 impl Default for Recipe {
@@ -202,6 +228,9 @@ impl Default for Recipe {
             validation_fraction: 0.02,
             patience: 0,
             plateau_tolerance: 0.02,
+            rank_weight: 0.0,
+            rank_below: RANK_BELOW,
+            rank_through_seal: false,
         }
     }
 }
@@ -220,6 +249,9 @@ impl Recipe {
             validation_fraction: 0.02,
             patience: 4,
             plateau_tolerance: 0.02,
+            rank_weight: 1.0,
+            rank_below: RANK_BELOW,
+            rank_through_seal: false,
         }
     }
 }
@@ -247,7 +279,7 @@ impl suction_schema::preset::Preset for TrainConfig {
 
 impl TrainConfig {
     /// `paper`: 200 epochs over the 91 % split, decay at 100 and 150; `default`: a budget that
-    /// finishes in about 30 minutes on 2 CPU cores; `tiny`: seconds, for tests.
+    /// finishes in about 36 minutes on 2 CPU cores; `tiny`: seconds, for tests.
     pub fn preset(name: &str) -> Option<Self> {
         let base = Self {
             name: name.into(),
@@ -272,7 +304,7 @@ impl TrainConfig {
             "paper" => Some(base),
             "default" => Some(Self {
                 model: ModelConfig { width: 2, kernel: 3, units: 2 },
-                epochs: 10,
+                epochs: 12,
                 examples_per_epoch: 400_000,
                 lr: 0.001,
                 lr_milestones: vec![],
@@ -336,6 +368,18 @@ impl TrainConfig {
             return Err(InvalidConfig::new(
                 "recipe.validation_fraction",
                 format!("must be in [0, 0.5), got {}", r.validation_fraction),
+            ));
+        }
+        if !(r.rank_weight >= 0.0 && r.rank_weight.is_finite()) {
+            return Err(InvalidConfig::new(
+                "recipe.rank_weight",
+                format!("must be finite and >= 0, got {}", r.rank_weight),
+            ));
+        }
+        if !(r.rank_below > 0.0 && r.rank_below.is_finite()) {
+            return Err(InvalidConfig::new(
+                "recipe.rank_below",
+                format!("must be finite and > 0 (N), got {}", r.rank_below),
             ));
         }
         if !(0.0..1.0).contains(&r.warmup_fraction) || r.grad_clip < 0.0 {

@@ -32,6 +32,34 @@ pub struct Evaluation {
     pub symmetries: u8,
     /// The baselines.
     pub baselines: Vec<BaselineResult>,
+    /// The model's prediction (N) for each scored row, in the order the rows were read (the
+    /// dataset's shard order), beside its label: see [`Evaluation::write_predictions`].
+    #[serde(skip)]
+    pub predictions: Vec<ScoredRow>,
+}
+
+/// One scored row: its label and the model's prediction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScoredRow {
+    /// The label (N).
+    pub quality: f32,
+    /// The row's `sealed_fraction`.
+    pub sealed_fraction: f32,
+    /// The model's prediction (N).
+    pub prediction: f32,
+}
+
+impl Evaluation {
+    /// Writes the scored rows as CSV (`row,quality,sealed_fraction,prediction`; `row` counts
+    /// the selected rows in shard order), for analysis beyond the summary metrics.
+    pub fn write_predictions(&self, path: &Path) -> Result<(), TrainError> {
+        use std::fmt::Write;
+        let mut text = String::from("row,quality,sealed_fraction,prediction\n");
+        for (i, r) in self.predictions.iter().enumerate() {
+            let _ = writeln!(text, "{i},{},{},{}", r.quality, r.sealed_fraction, r.prediction);
+        }
+        suction_schema::write_atomic(path, text.as_bytes()).map_err(|e| TrainError::io(path, e))
+    }
 }
 
 /// Median time (ms) for `scorer` to score `n` patches in one batch, taken from `patches`
@@ -101,6 +129,13 @@ pub fn evaluate_run(
         ms_per_2000,
         symmetries: scorer.symmetries(),
         baselines,
+        predictions: (0..ex.len())
+            .map(|i| ScoredRow {
+                quality: ex.quality[i],
+                sealed_fraction: ex.sealed_fraction[i],
+                prediction: pred[i],
+            })
+            .collect(),
     })
 }
 

@@ -93,6 +93,10 @@ enum Command {
         /// steadier ranking for that many times the scoring time.
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=8))]
         symmetries: u8,
+        /// Also write every scored row's label and prediction to this CSV file
+        /// (`row,quality,sealed_fraction,prediction`, rows in shard order).
+        #[arg(long)]
+        predictions: Option<PathBuf>,
     },
     /// Training throughput and the time to score 2,000 candidates, for c = 1, 2, 4, 8.
     Bench {
@@ -209,7 +213,7 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Evaluate { model, data, rows, examples, out, symmetries } => {
+        Command::Evaluate { model, data, rows, examples, out, symmetries, predictions } => {
             if ![1, 2, 4, 8].contains(&symmetries) {
                 anyhow::bail!("--symmetries {symmetries}: expected 1, 2, 4 or 8");
             }
@@ -230,6 +234,9 @@ fn run(cli: Cli) -> Result<()> {
             let out = out.unwrap_or_else(|| model.join(format!("evaluation-{name}.json")));
             std::fs::write(&out, serde_json::to_vec_pretty(&ev)?)
                 .with_context(|| format!("writing {}", out.display()))?;
+            if let Some(path) = &predictions {
+                ev.write_predictions(path)?;
+            }
             writeln!(
                 std::io::stdout().lock(),
                 "{} rows ({}) of {} ({} groups of 2,000):\n\n{}",

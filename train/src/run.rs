@@ -57,7 +57,14 @@ const LOGIT_PENALTY: f64 = 1e-4;
 /// The training loss of a batch (mean): MSE of the quality head; for the seal head, BCE of
 /// the seal logit on `sealed_fraction` plus the quality head's MSE weighted by it; cross
 /// entropy for a classifier.
-fn loss(net: &GraspNet, head: Head, x: &Tensor, y: &Tensor, s: &Tensor) -> Tensor {
+fn loss(
+    net: &GraspNet,
+    head: Head,
+    rank: Option<&RankTerm>,
+    x: &Tensor,
+    y: &Tensor,
+    s: &Tensor,
+) -> Tensor {
     let out = net.forward(x);
     if net.is_classifier() {
         return out.cross_entropy_for_logits(&y.to_kind(Kind::Int64));
@@ -80,8 +87,74 @@ fn loss(net: &GraspNet, head: Head, x: &Tensor, y: &Tensor, s: &Tensor) -> Tenso
             // times slower (throughput fell from 2,500 to 1,100 examples/s over a run). A small
             // penalty holds the logits near ±7 (p̂ ≈ 1e-3: under 0.05 N of prediction error).
             let penalty = logit.square().mean(Kind::Float) * LOGIT_PENALTY;
-            bce + mse + penalty
+            let total = bce + mse + penalty;
+            match rank {
+                Some(r) => total + r.loss(&out, y, s) * r.weight,
+                None => total,
+            }
         }
+    }
+}
+
+/// A pairwise ranking term (RankNet) on the seal head's combined prediction, over the pairs
+/// of a batch whose better row is a good grasp.
+///
+/// A planner executes the best of ~2,000 candidates, so only the order at the good end
+/// matters; the per-row losses spend most of their effort elsewhere (the seal, the many
+/// mediocre rows). For rows `i`, `j` with true qualities `q_i < q_j`, `ln(1 + q_j) − ln(1 +
+/// q_i) ≥ MARGIN` and `q_i < below` (N, the recipe's `rank_below`), the term is `softplus((ẑ_i − ẑ_j) / TAU)` with `ẑ =
+/// ln(1 + q̂)`: it is small when the model orders the pair correctly by a clear gap.
+struct RankTerm {
+    weight: f64,
+    below: f64,
+    through_seal: bool,
+    norm: Normalization,
+}
+
+impl RankTerm {
+    /// Pairs whose log qualities differ by less than this are not ranked (label ties).
+    const MARGIN: f64 = 0.05;
+    /// Temperature of the pairwise logistic loss, in `ln(1 + q)` units.
+    const TAU: f64 = 0.1;
+
+    fn for_recipe(cfg: &TrainConfig, norm: Normalization) -> Option<Self> {
+        let r = cfg.recipe;
+        (r.rank_weight > 0.0 && r.head == Head::SealQuality && cfg.class_thresholds.is_empty())
+            .then_some(Self {
+                weight: r.rank_weight,
+                below: r.rank_below,
+                through_seal: r.rank_through_seal,
+                norm,
+            })
+    }
+
+    /// The quality head's output (normalised target) back in newtons, as a tensor.
+    fn quality(&self, y: &Tensor) -> Tensor {
+        let t = y * f64::from(self.norm.quality_std) + f64::from(self.norm.quality_mean);
+        match self.norm.target {
+            crate::config::Target::Linear => t,
+            crate::config::Target::Log => t.expm1(),
+        }
+        .clamp(0.0, f64::from(self.norm.f_n))
+    }
+
+    fn loss(&self, out: &Tensor, y: &Tensor, s: &Tensor) -> Tensor {
+        let f_n = f64::from(self.norm.f_n);
+        // By default the seal probability enters the order but takes no gradient from it:
+        // ranked through the seal head too, the term made the seal overconfident on the good
+        // end (33 partly sealing rows among 500 predicted top-10 rows, against 6 without the
+        // term, and picks that leak: regret@1 of 13 and 22 N in 2 of 50 groups).
+        let p = out.select(1, 0).sigmoid();
+        let p = if self.through_seal { p } else { p.detach() };
+        let pred: Tensor = (1.0 - &p) * f_n + &p * self.quality(&out.select(1, 1));
+        let truth: Tensor = (1.0 - s) * f_n + s * self.quality(y);
+        let (z, t) = (pred.log1p(), truth.log1p());
+        // [i, j]: row i should rank ahead of row j.
+        let gap = t.unsqueeze(0) - t.unsqueeze(1);
+        let good = truth.lt(self.below).unsqueeze(1);
+        let mask = gap.ge(Self::MARGIN).logical_and(&good).to_kind(Kind::Float);
+        let pair = ((z.unsqueeze(1) - z.unsqueeze(0)) / Self::TAU).softplus();
+        (pair * &mask).sum(Kind::Float) / mask.sum(Kind::Float).clamp_min(1.0)
     }
 }
 
@@ -107,7 +180,8 @@ fn prepare(ex: &Examples, norm: &Normalization, cfg: &TrainConfig) -> Prepared {
     Prepared { x, y, s: ex.sealed_fraction.clone() }
 }
 
-/// The mean training loss over prepared rows (no gradients).
+/// The mean per-row training loss over prepared rows (no gradients; without the pairwise
+/// ranking term, which depends on how rows are batched).
 fn mean_loss(net: &GraspNet, head: Head, p: &Prepared, device: Device) -> f64 {
     const B: usize = 4096;
     let (mut sum, mut n) = (0.0, 0usize);
@@ -120,7 +194,7 @@ fn mean_loss(net: &GraspNet, head: Head, p: &Prepared, device: Device) -> f64 {
                 .to_device(device);
             let yt = Tensor::from_slice(&p.y[range.clone()]).to_device(device);
             let st = Tensor::from_slice(&p.s[range]).to_device(device);
-            sum += loss(net, head, &xt, &yt, &st).double_value(&[]) * b as f64;
+            sum += loss(net, head, None, &xt, &yt, &st).double_value(&[]) * b as f64;
             n += b;
         }
     });
@@ -239,6 +313,7 @@ pub fn train(
         None => Normalization::fit(&read_rows(&shards.files, train_rows, 20_000)?, &recipe, f_n),
     };
     let val_prepared = prepare(&val, &norm, cfg);
+    let rank = RankTerm::for_recipe(cfg, norm);
 
     let mut vs = VarStore::new(device);
     let net = {
@@ -309,7 +384,7 @@ pub fn train(
             for p in params.iter_mut() {
                 p.zero_grad();
             }
-            let l = loss(&net, recipe.head, &x, &y, &s);
+            let l = loss(&net, recipe.head, rank.as_ref(), &x, &y, &s);
             l.backward();
             if recipe.grad_clip > 0.0 {
                 clip_grad_norm(&params, recipe.grad_clip);
@@ -444,4 +519,64 @@ fn progress_bar(on: bool, len: u64, epoch: u32, epochs: u32) -> indicatif::Progr
     bar.set_style(style);
     bar.set_message(format!("{epoch}/{epochs}"));
     bar
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{InputMode, Target};
+
+    fn term() -> RankTerm {
+        let norm = Normalization {
+            patch_mean: [0.0; 3],
+            patch_std: [1.0; 3],
+            quality_mean: 0.0,
+            quality_std: 1.0,
+            input: InputMode::CupRadii,
+            head: Head::SealQuality,
+            target: Target::Log,
+            f_n: 35.0,
+        };
+        RankTerm { weight: 1.0, below: crate::config::RANK_BELOW, through_seal: false, norm }
+    }
+
+    /// Network outputs for fully sealed predictions of `q` (N): a confident seal logit and
+    /// the log target.
+    fn outputs(q: &[f32]) -> Tensor {
+        let rows: Vec<f32> = q.iter().flat_map(|&v| [20.0, v.ln_1p()]).collect();
+        Tensor::from_slice(&rows).reshape([q.len() as i64, 2])
+    }
+
+    fn rank_loss(pred: &[f32], truth: &[f32]) -> f64 {
+        let y: Vec<f32> = truth.iter().map(|v| v.ln_1p()).collect();
+        let s = vec![1f32; truth.len()];
+        term()
+            .loss(&outputs(pred), &Tensor::from_slice(&y), &Tensor::from_slice(&s))
+            .double_value(&[])
+    }
+
+    #[test]
+    fn the_ranking_term_rewards_the_true_order_of_good_grasps() {
+        let truth = [0.1, 0.5, 1.0, 2.0];
+        let right = rank_loss(&truth, &truth);
+        let reversed = rank_loss(&[2.0, 1.0, 0.5, 0.1], &truth);
+        assert!(right < 0.1 && reversed > 3.0, "right {right}, reversed {reversed}");
+        // Only the order counts, not the values.
+        let shifted = rank_loss(&[0.2, 0.8, 1.6, 3.0], &truth);
+        assert!(shifted < right, "a wider correct gap ranks better: {shifted} vs {right}");
+    }
+
+    #[test]
+    fn the_ranking_term_ignores_ties_and_pairs_of_poor_grasps() {
+        // Every true quality at or above `below` (N): no pair counts, whatever the prediction.
+        assert_eq!(rank_loss(&[30.0, 6.0, 20.0], &[6.0, 10.0, 20.0]), 0.0);
+        // Within MARGIN of each other in ln(1 + q): a tie.
+        assert_eq!(rank_loss(&[1.0, 0.0], &[0.50, 0.52]), 0.0);
+        // An unsealed row (s = 0) is F_N whatever its quality output says.
+        let out = Tensor::from_slice(&[20.0f32, 0.0, -20.0, 0.0]).reshape([2, 2]);
+        let y = Tensor::from_slice(&[0.1f32.ln_1p(), 0.0]);
+        let s = Tensor::from_slice(&[1.0f32, 0.0]);
+        let l = term().loss(&out, &y, &s).double_value(&[]);
+        assert!(l < 1e-3, "the sealed row already ranks ahead: {l}");
+    }
 }

@@ -223,3 +223,27 @@ fn a_classifier_beats_always_guessing_the_commonest_level() {
     // Regression configs keep their TOML unchanged (no empty thresholds written).
     assert!(!toml::to_string(&tiny()).unwrap().contains("class_thresholds"));
 }
+
+#[test]
+fn the_ranking_term_is_checked_and_absent_from_older_configs() {
+    let cfg = tiny();
+    assert!(cfg.recipe.rank_weight > 0.0, "the presets rank");
+    // A run folder's config written before the ranking term existed has no such field: it
+    // reads back as weight 0, so the run resumes and scores as it was trained.
+    let text = toml::to_string(&cfg).unwrap();
+    let old: String =
+        text.lines().filter(|l| !l.starts_with("rank_")).map(|l| format!("{l}\n")).collect();
+    assert_ne!(old, text);
+    let parsed: TrainConfig = toml::from_str(&old).unwrap();
+    assert_eq!(parsed.recipe.rank_weight, 0.0);
+    for (weight, below, field) in [
+        (-1.0, 0.5, "recipe.rank_weight"),
+        (f64::NAN, 0.5, "recipe.rank_weight"),
+        (1.0, 0.0, "recipe.rank_below"),
+    ] {
+        let mut bad = tiny();
+        bad.recipe.rank_weight = weight;
+        bad.recipe.rank_below = below;
+        assert_eq!(bad.validate().unwrap_err().field, field, "{weight} {below}");
+    }
+}
