@@ -55,8 +55,8 @@ fn named_parameters(vs: &VarStore) -> Vec<(String, Tensor)> {
 const LOGIT_PENALTY: f64 = 1e-4;
 
 /// The training loss of a batch (mean): MSE of the quality head; for the seal head, BCE of
-/// the seal logit on `sealed_fraction` plus the quality head's MSE weighted by it; cross
-/// entropy for a classifier.
+/// the seal logit on `sealed_fraction` plus the quality head's MSE weighted by it, plus the
+/// recipe's ranking term when it has one ([`RankTerm`]); cross entropy for a classifier.
 fn loss(
     net: &GraspNet,
     head: Head,
@@ -102,8 +102,9 @@ fn loss(
 /// A planner executes the best of ~2,000 candidates, so only the order at the good end
 /// matters; the per-row losses spend most of their effort elsewhere (the seal, the many
 /// mediocre rows). For rows `i`, `j` with true qualities `q_i < q_j`, `ln(1 + q_j) − ln(1 +
-/// q_i) ≥ MARGIN` and `q_i < below` (N, the recipe's `rank_below`), the term is `softplus((ẑ_i − ẑ_j) / TAU)` with `ẑ =
-/// ln(1 + q̂)`: it is small when the model orders the pair correctly by a clear gap.
+/// q_i) ≥ MARGIN` and `q_i < below` (N, the recipe's `rank_below`), the term is
+/// `softplus((ẑ_i − ẑ_j) / TAU)` with `ẑ = ln(1 + q̂)`: small when the model orders the pair
+/// correctly by a clear gap. Averaged over those pairs, times the recipe's `rank_weight`.
 struct RankTerm {
     weight: f64,
     below: f64,
