@@ -355,6 +355,15 @@ impl Normalization {
         inverse(self.target, y * self.quality_std + self.quality_mean)
     }
 
+    /// [`Normalization::quality`] on a tensor, differentiable (the training loss uses it).
+    pub fn quality_tensor(&self, y: &tch::Tensor) -> tch::Tensor {
+        let t = y * f64::from(self.quality_std) + f64::from(self.quality_mean);
+        match self.target {
+            Target::Linear => t,
+            Target::Log => t.expm1(),
+        }
+    }
+
     /// The prediction (N) from the network's outputs for one row: the quality head alone,
     /// or `(1 − p̂) F_N + p̂ q̂_s` with `p̂ = sigmoid(logit)` for the seal head.
     pub fn predict(&self, out: &[f32]) -> f32 {

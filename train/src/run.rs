@@ -129,14 +129,10 @@ impl RankTerm {
             })
     }
 
-    /// The quality head's output (normalised target) back in newtons, as a tensor.
+    /// The quality head's output (normalised target) back in newtons, clamped as
+    /// [`Normalization::predict`] does.
     fn quality(&self, y: &Tensor) -> Tensor {
-        let t = y * f64::from(self.norm.quality_std) + f64::from(self.norm.quality_mean);
-        match self.norm.target {
-            crate::config::Target::Linear => t,
-            crate::config::Target::Log => t.expm1(),
-        }
-        .clamp(0.0, f64::from(self.norm.f_n))
+        self.norm.quality_tensor(y).clamp(0.0, f64::from(self.norm.f_n))
     }
 
     fn loss(&self, out: &Tensor, y: &Tensor, s: &Tensor) -> Tensor {
