@@ -225,6 +225,24 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
     Ok(path)
 }
 
+/// Says so when the members saw fewer training examples than `make train`'s `default` preset:
+/// their numbers are this budget's, below the full recipe's model.
+fn budget_caveat(results: &[MemberResult]) -> Option<String> {
+    let seen = results.iter().map(|r| r.train_examples).max()?;
+    let full = suction_train::TrainConfig::preset("default")?;
+    let full_examples = u64::from(full.epochs) * full.examples_per_epoch;
+    (seen < full_examples).then(|| {
+        format!(
+            "**Short budget.** Each member saw at most {seen} training examples; `make train` \
+             (the `default` training preset) trains on {full_examples}, {:.0}× more. These are \
+             under-trained next to that model: \"converged\" below means the schedule's plateau \
+             at this budget, not the architecture's limit. Compare members with each other and \
+             with the baselines; for what the recipe reaches, see the `make train` model card.\n",
+            full_examples as f64 / seen.max(1) as f64
+        )
+    })
+}
+
 fn pct(v: f64) -> String {
     format!("{:.1} %", v * 100.0)
 }
@@ -245,8 +263,7 @@ fn index_md(
         s,
         "Written by `suction-eval report` ({} {}). Dataset `{}` (manifest SHA-256 `{}`). \
          Every member was trained with the same data and budget: {} epochs × {} examples, \
-         batch {}, Adam lr {} (×{} after epochs {:?}), seed {}; each is scored on the same {} \
-         held-out rows. Timings: {}.\n",
+         batch {}, {}, seed {}; each is scored on the same {} held-out rows. Timings: {}.\n",
         env!("CARGO_PKG_NAME"),
         env!("CARGO_PKG_VERSION"),
         sweep.data.path.display(),
@@ -258,13 +275,14 @@ fn index_md(
             t.examples_per_epoch.to_string()
         },
         t.batch_size,
-        t.lr,
-        t.lr_gamma,
-        t.lr_milestones,
+        t.schedule_text(),
         t.seed,
         results.first().map_or(0, |r| r.eval_rows),
         results.first().map_or(String::new(), |r| r.timed_on.clone()),
     );
+    if let Some(s_line) = budget_caveat(results) {
+        s += &s_line;
+    }
     let _ = writeln!(
         s,
         "Errors are in N, relative error is Eq. 6 over true quality ≥ {} N, top-10 is the share \

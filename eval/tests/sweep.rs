@@ -62,6 +62,9 @@ fn a_tiny_sweep_trains_evaluates_and_reports() {
         assert!(md.contains(section), "index.md lacks {section:?}");
     }
     assert!(md.contains(&sweep.data.manifest_sha256), "the dataset hash is recorded");
+    assert!(md.contains(&tiny().train.schedule_text()), "the schedule the members used");
+    // 6,000 examples per member against `make train`'s millions: the report says so.
+    assert!(md.contains("**Short budget.** Each member saw at most 6000 training examples"));
     for png in ["fig9_width_kernel.png", "table1_depth.png", "fig10_noise.png"] {
         let bytes = std::fs::read(out.path().join(png)).unwrap();
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{png} is a PNG");

@@ -400,6 +400,22 @@ impl TrainConfig {
         }
     }
 
+    /// The optimiser and learning-rate schedule in words, for reports: "Adam lr 0.001,
+    /// 3 % linear warm-up, then cosine to zero".
+    pub fn schedule_text(&self) -> String {
+        match self.recipe.schedule {
+            Schedule::Step => format!(
+                "Adam lr {} (×{} after epochs {:?})",
+                self.lr, self.lr_gamma, self.lr_milestones
+            ),
+            Schedule::Cosine => format!(
+                "Adam lr {}, {} % linear warm-up, then cosine to zero",
+                self.lr,
+                (self.recipe.warmup_fraction * 1000.0).round() / 10.0
+            ),
+        }
+    }
+
     /// The learning rate during epoch `epoch` (1-based) at `progress` ∈ [0, 1) through it.
     pub fn lr_at(&self, epoch: u32, progress: f64) -> f64 {
         match self.recipe.schedule {
@@ -418,5 +434,20 @@ impl TrainConfig {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schedule_text_names_the_schedule_in_use() {
+        let cfg = TrainConfig::preset("default").unwrap();
+        assert_eq!(cfg.recipe.schedule, Schedule::Cosine);
+        assert_eq!(cfg.schedule_text(), "Adam lr 0.001, 3 % linear warm-up, then cosine to zero");
+        let step =
+            TrainConfig { lr_milestones: vec![4], lr_gamma: 0.5, recipe: Recipe::default(), ..cfg };
+        assert_eq!(step.schedule_text(), "Adam lr 0.001 (×0.5 after epochs [4])");
     }
 }
