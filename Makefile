@@ -8,7 +8,7 @@
 #   make train              train the default preset on shards/default into runs/default
 #   make train PRESET=tiny DATA=shards/tiny OUT=runs/tiny
 #   make evaluate MODEL=runs/ycb DATA=shards/ycb-seed7   a model and the baselines on every row of another dataset
-#   make sweep              architecture sweep + noise study on shards/default, report in reports/default (about 1 h)
+#   make sweep              architecture sweep + noise study on shards/default, report in reports/default (under 2 h)
 #   make sweep PRESET=tiny DATA=shards/tiny OUT=/tmp/sweep
 #   make test               formatting, lints and every test (sets up .venv with torch and pyarrow first):
 #                           test-pipeline (torch-free crates; .venv with pyarrow only), then test-torch

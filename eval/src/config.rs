@@ -111,7 +111,7 @@ impl suction_schema::preset::Preset for SweepConfig {
 
 impl SweepConfig {
     /// `paper`: the paper's 200-epoch budget for every member (a GPU or a cluster);
-    /// `default`: the same sweep on a budget that finishes in about an hour on 2 CPU cores;
+    /// `default`: the same sweep on a budget that finishes in under 2 hours on 2 CPU cores;
     /// `tiny`: two small regressors and a classifier, seconds, for tests.
     pub fn preset(name: &str) -> Option<Self> {
         let paper = Self {

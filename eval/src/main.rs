@@ -31,7 +31,7 @@ struct Cli {
 
 #[derive(Args)]
 struct Which {
-    /// paper (200 epochs per member: GPU or cluster), default (about an hour on 2 CPU cores)
+    /// paper (200 epochs per member: GPU or cluster), default (under 2 hours on 2 CPU cores)
     /// or tiny (seconds). Ignored when OUT already holds a sweep and neither --preset nor
     /// --config is given.
     #[arg(long, conflicts_with = "config")]

@@ -237,7 +237,7 @@ fn budget_caveat(results: &[MemberResult]) -> Option<String> {
              (the `default` training preset) trains on {full_examples}, {:.0}× more. These are \
              under-trained next to that model: \"converged\" below means the schedule's plateau \
              at this budget, not the architecture's limit. Compare members with each other and \
-             with the baselines; for what the recipe reaches, see the `make train` model card.\n",
+             with the baselines; for what the recipe reaches, see the `make train` model card.\n\n",
             full_examples as f64 / seen.max(1) as f64
         )
     })
