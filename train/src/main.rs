@@ -22,7 +22,7 @@ enum Command {
     ///
     /// Example: suction-train train --preset default --data shards/default --out runs/default
     Train {
-        /// paper (200 epochs), default (about 30 min on 2 CPU cores) or tiny. With neither
+        /// paper (200 epochs), default (about 36 min on 2 CPU cores) or tiny. With neither
         /// --preset nor --config, the run folder's config.toml is used if there is one (to
         /// --resume it), else `default`.
         #[arg(long, conflicts_with = "config")]
