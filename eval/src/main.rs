@@ -370,7 +370,7 @@ fn model_note(cfg: &suction_picking::BenchConfig, model: Option<&suction_train::
             let c = &m.card;
             format!(
                 "The CNN planners use the model in `{run}` ({} parameters, trained {} epochs on `{}`; {}). \
-                 Its held-out sealed Spearman is {:.3} and top-10-of-2,000 precision {:.3}: {}",
+                 On its dataset's held-out test split its sealed Spearman is {:.3} and top-10-of-2,000 precision {:.3}: {}",
                 c.parameters,
                 c.epochs,
                 c.dataset,
@@ -380,9 +380,9 @@ fn model_note(cfg: &suction_picking::BenchConfig, model: Option<&suction_train::
                 if !c.convergence.converged {
                     "**the model did not converge (under-trained)**, so the CNN rows understate the method."
                 } else if c.metrics.top10_precision < 0.45 {
-                    "the training converged by its plateau test, but the network is below issue 9's ranking target (top-10-of-2,000 ≥ 0.45), so the CNN rows measure this model, not the method's ceiling."
+                    "the training converged by its plateau test, but on those rows the network is below issue 9's ranking target (top-10-of-2,000 ≥ 0.45), so the CNN rows measure this model, not the method's ceiling."
                 } else {
-                    "the training converged by its plateau test and meets issue 9's top-10 target."
+                    "the training converged by its plateau test and reaches issue 9's top-10 level (0.45) on those rows. The issue checks its targets on a fresh dataset made with another seed (`suction-train evaluate`, see train/README.md), so read the CNN rows as this model's, not as the targets met."
                 }
             )
         }
