@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 use suction_schema::InvalidConfig;
+use suction_train::config::Recipe;
 use suction_train::{ModelConfig, TrainConfig};
 
 /// Fig. 9 of the paper: every width factor × every kernel size, at a fixed depth.
@@ -147,6 +148,10 @@ impl SweepConfig {
                     examples_per_epoch: 50_000,
                     shuffle_buffer: 50_000,
                     eval_examples: 5_000,
+                    // Without the default preset's ranking pool: it costs 16 % more time per
+                    // example, which the sweep's 2-hour budget has not got, and the sweep
+                    // compares architectures under one recipe.
+                    recipe: Recipe::ranking(),
                     ..TrainConfig::preset("default")?
                 },
                 grid: GridConfig { widths: vec![1, 2, 4], kernels: vec![3, 5, 7], units: 2 },

@@ -367,25 +367,61 @@ fn picking(a: PickingArgs) -> Result<()> {
 fn model_note(cfg: &suction_picking::BenchConfig, model: Option<&suction_train::Scorer>) -> String {
     match (&cfg.model, model) {
         (Some(run), Some(m)) => {
-            let c = &m.card;
-            format!(
-                "The CNN planners use the model in `{run}` ({} parameters, trained {} epochs on `{}`; {}). \
-                 On its dataset's held-out test split its sealed Spearman is {:.3} and top-10-of-2,000 precision {:.3}: {}",
-                c.parameters,
-                c.epochs,
-                c.dataset,
-                c.convergence.reason,
-                c.metrics.spearman_sealed,
-                c.metrics.top10_precision,
-                if !c.convergence.converged {
-                    "**the model did not converge (under-trained)**, so the CNN rows understate the method."
-                } else if c.metrics.top10_precision < 0.45 {
-                    "the training converged by its plateau test, but on those rows the network is below issue 9's ranking target (top-10-of-2,000 ≥ 0.45), so the CNN rows measure this model, not the method's ceiling."
-                } else {
-                    "the training converged by its plateau test and reaches issue 9's top-10 level (0.45) on those rows. The issue checks its targets on a fresh dataset made with another seed (`suction-train evaluate`, see train/README.md), so read the CNN rows as this model's, not as the targets met."
-                }
-            )
+            let fresh = suction_train::evaluation::other_dataset_evaluations(
+                Path::new(run),
+                &m.card.dataset_manifest_sha256,
+            );
+            model_text(run, &m.card, fresh.first())
         }
         _ => "The CNN planners did not run (no --model): train one with `make train` and pass MODEL=runs/default.".into(),
     }
+}
+
+/// Issue 9's ranking target: top-10-of-2,000 precision on a dataset the model never saw.
+const TOP10_TARGET: f64 = 0.45;
+
+/// [`model_note`]'s text for the model in `run` with this card and, when the run folder has
+/// one, its evaluation on another dataset (`suction-train evaluate`), which is the number the
+/// targets are checked on; the card's own numbers come from its training set's test split,
+/// which reads higher.
+fn model_text(
+    run: &str,
+    c: &suction_train::ModelCard,
+    fresh: Option<&suction_train::evaluation::Evaluation>,
+) -> String {
+    let mut s = format!(
+        "The CNN planners use the model in `{run}` ({} parameters, trained {} epochs on `{}`; {}). \
+         On its dataset's held-out test split its sealed Spearman is {:.3} and top-10-of-2,000 precision {:.3}",
+        c.parameters,
+        c.epochs,
+        c.dataset,
+        c.convergence.reason,
+        c.metrics.spearman_sealed,
+        c.metrics.top10_precision,
+    );
+    if let Some(e) = fresh {
+        s += &format!(
+            "; on `{}`, a dataset it was not trained on ({} rows, `suction-train evaluate`), {:.3} and {:.3}",
+            e.dataset, e.metrics.rows, e.metrics.spearman_sealed, e.metrics.top10_precision
+        );
+    }
+    s += ": ";
+    s += match (c.convergence.converged, fresh.map(|e| e.metrics.top10_precision)) {
+        (false, _) => {
+            "**the model did not converge (under-trained)**, so the CNN rows understate the method."
+        }
+        (true, Some(t)) if t >= TOP10_TARGET => {
+            "the training converged by its plateau test, and on the unseen dataset the network reaches issue 9's ranking target (top-10-of-2,000 ≥ 0.45)."
+        }
+        (true, Some(_)) => {
+            "the training converged by its plateau test, but on the unseen dataset the network is below issue 9's ranking target (top-10-of-2,000 ≥ 0.45), so the CNN rows measure this model, not the method's ceiling."
+        }
+        (true, None) if c.metrics.top10_precision < TOP10_TARGET => {
+            "the training converged by its plateau test, but on those rows the network is below issue 9's ranking target (top-10-of-2,000 ≥ 0.45), so the CNN rows measure this model, not the method's ceiling."
+        }
+        (true, None) => {
+            "the training converged by its plateau test and reaches issue 9's top-10 level (0.45) on those rows. The issue checks its targets on a fresh dataset made with another seed (`suction-train evaluate --model RUN --data FRESH --rows all`, see train/README.md), which reads lower, so read the CNN rows as this model's, not as the targets met."
+        }
+    };
+    s
 }

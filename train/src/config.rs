@@ -202,6 +202,25 @@ pub struct Recipe {
     /// overconfident on some that leak: `train/README.md` (ablation rows I and J).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub rank_through_seal: bool,
+    /// Rows added to every batch for the ranking term only, drawn from a pool of recent
+    /// training rows that are good grasps (true quality below [`RANK_POOL_BELOW`]) (`0`: off).
+    /// A batch of 256 holds about 2 rows below 0.5 N and 14 below 2 N, so it has few of the
+    /// pairs a planner's choice depends on (a good grasp against a nearly as good one); the
+    /// pool supplies them. The per-row losses never see these rows, so the seal and quality
+    /// heads keep the dataset's mix.
+    #[serde(skip_serializing_if = "is_zero_usize")]
+    pub rank_pool: usize,
+}
+
+/// Rows of the ranking pool ([`Recipe::rank_pool`]) have a true quality below this (N).
+pub const RANK_POOL_BELOW: f64 = 2.0;
+
+/// Rows the ranking pool holds: the most recent good rows of the epoch, about 1,200 batches'
+/// worth at the paper preset's mix.
+pub const RANK_POOL_ROWS: usize = 4096;
+
+fn is_zero_usize(v: &usize) -> bool {
+    *v == 0
 }
 
 /// The default of [`Recipe::rank_below`] (N).
@@ -231,6 +250,7 @@ impl Default for Recipe {
             rank_weight: 0.0,
             rank_below: RANK_BELOW,
             rank_through_seal: false,
+            rank_pool: 0,
         }
     }
 }
@@ -252,6 +272,7 @@ impl Recipe {
             rank_weight: 1.0,
             rank_below: RANK_BELOW,
             rank_through_seal: false,
+            rank_pool: 0,
         }
     }
 }
@@ -279,7 +300,8 @@ impl suction_schema::preset::Preset for TrainConfig {
 
 impl TrainConfig {
     /// `paper`: 200 epochs over the 91 % split, decay at 100 and 150; `default`: a budget that
-    /// finishes in about 36 minutes on 2 CPU cores; `tiny`: seconds, for tests.
+    /// finishes within 45 minutes on 2 CPU cores, with the ranking pool; `tiny`: seconds, for
+    /// tests.
     pub fn preset(name: &str) -> Option<Self> {
         let base = Self {
             name: name.into(),
@@ -302,13 +324,16 @@ impl TrainConfig {
         };
         match name {
             "paper" => Some(base),
+            // The ranking pool costs ~16 % more per example, so 10 epochs instead of 12 keep
+            // `make train` inside 45 minutes on 2 cores (train/README.md, rows J and K).
             "default" => Some(Self {
                 model: ModelConfig { width: 2, kernel: 3, units: 2 },
-                epochs: 12,
+                epochs: 10,
                 examples_per_epoch: 400_000,
                 lr: 0.001,
                 lr_milestones: vec![],
                 eval_examples: 30_000,
+                recipe: Recipe { rank_pool: 32, ..Recipe::ranking() },
                 ..base
             }),
             "tiny" => Some(Self {
@@ -374,6 +399,22 @@ impl TrainConfig {
             return Err(InvalidConfig::new(
                 "recipe.rank_weight",
                 format!("must be finite and >= 0, got {}", r.rank_weight),
+            ));
+        }
+        if r.rank_pool > 0 && (r.rank_weight == 0.0 || r.head != Head::SealQuality) {
+            return Err(InvalidConfig::new(
+                "recipe.rank_pool",
+                "needs the ranking term (rank_weight > 0 and head = \"seal-quality\")".to_string(),
+            ));
+        }
+        if r.rank_pool > RANK_POOL_ROWS / 4 {
+            return Err(InvalidConfig::new(
+                "recipe.rank_pool",
+                format!(
+                    "must be at most {} rows per batch, got {}",
+                    RANK_POOL_ROWS / 4,
+                    r.rank_pool
+                ),
             ));
         }
         if !(r.rank_below > 0.0 && r.rank_below.is_finite()) {

@@ -143,6 +143,31 @@ fn one() -> u8 {
     1
 }
 
+/// The file name `suction-train evaluate` gives an evaluation of `run` on `data` by default.
+pub fn evaluation_file(run: &Path, data: &Path) -> std::path::PathBuf {
+    let name = data.file_name().map_or_else(|| "data".into(), |n| n.to_string_lossy().into_owned());
+    run.join(format!("evaluation-{name}.json"))
+}
+
+/// The evaluations stored in a run folder (`evaluation-*.json`) that scored the model, one
+/// view per row, on a dataset other than the one it was trained on (another manifest): the
+/// fresh-seed check of `train/README.md`. Most rows first; unreadable files are skipped (the
+/// folder is the user's, and a half-written file must not stop a report).
+pub fn other_dataset_evaluations(run: &Path, trained_on_sha256: &str) -> Vec<Evaluation> {
+    let Ok(dir) = std::fs::read_dir(run) else { return Vec::new() };
+    let mut found: Vec<Evaluation> = dir
+        .filter_map(|e| e.ok())
+        .filter(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n.starts_with("evaluation-") && n.ends_with(".json")
+        })
+        .filter_map(|e| serde_json::from_slice::<Evaluation>(&std::fs::read(e.path()).ok()?).ok())
+        .filter(|e| e.symmetries == 1 && e.dataset_manifest_sha256 != trained_on_sha256)
+        .collect();
+    found.sort_by(|a, b| b.metrics.rows.cmp(&a.metrics.rows).then(a.dataset.cmp(&b.dataset)));
+    found
+}
+
 /// The header of [`table_row`]'s Markdown table.
 pub const TABLE_HEADER: &str = "| scorer | Spearman all / sealed / fully sealed | top-10-of-2,000 | regret@1 mean / p90 (N) | seal AUC | abs / rel error | RMSE (N) | ms per 2,000 |\n|---|---|---:|---:|---:|---:|---:|---:|\n";
 
@@ -173,4 +198,45 @@ pub fn table(model: &str, m: &Metrics, ms: Option<f64>, baselines: &[BaselineRes
         s += &table_row(&format!("baseline: {}", b.name), &b.metrics, ms);
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(dir: &Path, file: &str, dataset: &str, sha: &str, rows: usize, symmetries: u8) {
+        let metrics = serde_json::json!({
+            "rows": rows, "mse": 1.0, "rmse": 1.0, "abs_error": 1.0, "rel_error": 0.2,
+            "spearman": 0.9, "spearman_sealed": 0.8, "spearman_fully_sealed": 0.8,
+            "top10_precision": 0.4, "regret_at_1": 0.3, "regret_at_1_p90": 0.5, "groups": 1,
+            "seal_auc": 0.99, "mse_of_mean": 100.0
+        });
+        let ev = serde_json::json!({
+            "model": "run", "dataset": dataset, "dataset_manifest_sha256": sha, "rows": "all",
+            "metrics": metrics, "ms_per_2000": 1.0, "symmetries": symmetries, "baselines": []
+        });
+        std::fs::write(dir.join(file), serde_json::to_vec(&ev).unwrap()).unwrap();
+    }
+
+    #[test]
+    fn only_evaluations_on_another_dataset_count_as_unseen() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        write(d, "evaluation-ycb.json", "shards/ycb", "trained", 30_000, 1);
+        write(d, "evaluation-seed7.json", "shards/seed7", "other7", 100_000, 1);
+        write(d, "evaluation-seed8.json", "shards/seed8", "other8", 300_000, 1);
+        write(d, "evaluation-sym.json", "shards/seed9", "other9", 900_000, 8);
+        write(d, "notes.json", "shards/seed10", "other10", 900_000, 1);
+        std::fs::write(d.join("evaluation-broken.json"), b"{ half a file").unwrap();
+        let found = other_dataset_evaluations(d, "trained");
+        let names: Vec<_> = found.iter().map(|e| e.dataset.as_str()).collect();
+        // The training set's own split, symmetry-averaged scoring, other files and a broken
+        // file are left out; the largest evaluation comes first.
+        assert_eq!(names, ["shards/seed8", "shards/seed7"]);
+        assert!(other_dataset_evaluations(&d.join("missing"), "trained").is_empty());
+        assert_eq!(
+            evaluation_file(Path::new("runs/a"), Path::new("shards/ycb-seed7/")),
+            Path::new("runs/a/evaluation-ycb-seed7.json")
+        );
+    }
 }

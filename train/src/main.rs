@@ -6,6 +6,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use suction_train::config::DeviceChoice;
+use suction_train::evaluation::evaluation_file;
 use suction_train::{Scorer, TrainConfig, train};
 
 /// Train and run the grasp-quality CNN (CNNB-CL) on suction-grasp shards.
@@ -22,7 +23,7 @@ enum Command {
     ///
     /// Example: suction-train train --preset default --data shards/default --out runs/default
     Train {
-        /// paper (200 epochs), default (about 36 min on 2 CPU cores) or tiny. With neither
+        /// paper (200 epochs), default (about 41 min on 2 CPU cores) or tiny. With neither
         /// --preset nor --config, the run folder's config.toml is used if there is one (to
         /// --resume it), else `default`.
         #[arg(long, conflicts_with = "config")]
@@ -230,9 +231,8 @@ fn run(cli: Cli) -> Result<()> {
                 tch::Device::cuda_if_available(),
                 symmetries,
             )?;
-            let name = data.file_name().map_or("data".into(), |n| n.to_string_lossy().to_string());
-            let out = out.unwrap_or_else(|| model.join(format!("evaluation-{name}.json")));
-            std::fs::write(&out, serde_json::to_vec_pretty(&ev)?)
+            let out = out.unwrap_or_else(|| evaluation_file(&model, &data));
+            suction_schema::write_atomic(&out, &serde_json::to_vec_pretty(&ev)?)
                 .with_context(|| format!("writing {}", out.display()))?;
             if let Some(path) = &predictions {
                 ev.write_predictions(path)?;

@@ -11,14 +11,19 @@ use crate::TrainError;
 use crate::adam::{Adam, clip_grad_norm};
 use crate::baselines::run_baselines;
 use crate::card::{EpochLog, ModelCard, append_logs, convergence};
-use crate::config::{Head, TrainConfig, level};
-use crate::data::{Examples, Normalization, Rows, ShardSet, Stream, read_rows, train_batches};
+use crate::config::{Head, RANK_POOL_BELOW, RANK_POOL_ROWS, TrainConfig, level};
+use crate::data::{
+    Batch, Examples, Normalization, Rows, ShardSet, Stream, read_rows, train_batches,
+};
 use crate::infer::{device, predict};
 use crate::metrics::{EvalOptions, Metrics, evaluate, evaluate_levels};
 use crate::model::{GraspNet, parameter_count};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
+use suction_schema::PATCH_LEN;
 use tch::nn::{Module, VarStore};
 use tch::{Device, Kind, Tensor};
 
@@ -57,6 +62,9 @@ const LOGIT_PENALTY: f64 = 1e-4;
 /// The training loss of a batch (mean): MSE of the quality head; for the seal head, BCE of
 /// the seal logit on `sealed_fraction` plus the quality head's MSE weighted by it, plus the
 /// recipe's ranking term when it has one ([`RankTerm`]); cross entropy for a classifier.
+///
+/// The last `extra` rows of `x`, `y`, `s` (the ranking pool's, [`RankPool`]) enter the
+/// ranking term only.
 fn loss(
     net: &GraspNet,
     head: Head,
@@ -64,8 +72,12 @@ fn loss(
     x: &Tensor,
     y: &Tensor,
     s: &Tensor,
+    extra: i64,
 ) -> Tensor {
-    let out = net.forward(x);
+    let all = net.forward(x);
+    let rows = all.size()[0] - extra;
+    let (out, y_all, s_all) = (all.narrow(0, 0, rows), y, s);
+    let (y, s) = (&y.narrow(0, 0, rows), &s.narrow(0, 0, rows));
     if net.is_classifier() {
         return out.cross_entropy_for_logits(&y.to_kind(Kind::Int64));
     }
@@ -89,7 +101,7 @@ fn loss(
             let penalty = logit.square().mean(Kind::Float) * LOGIT_PENALTY;
             let total = bce + mse + penalty;
             match rank {
-                Some(r) => total + r.loss(&out, y, s) * r.weight,
+                Some(r) => total + r.loss(&all, y_all, s_all) * r.weight,
                 None => total,
             }
         }
@@ -155,6 +167,73 @@ impl RankTerm {
     }
 }
 
+/// The ranking pool ([`crate::config::Recipe::rank_pool`]): a ring of the epoch's most
+/// recent training rows whose true quality is below [`RANK_POOL_BELOW`], from which every
+/// batch draws extra rows for the ranking term.
+///
+/// It starts empty each epoch and draws from its own stream of the training seed, so an
+/// epoch's batches depend only on (seed, epoch) and a run resumed from a checkpoint (taken
+/// between epochs) continues exactly.
+struct RankPool {
+    rows: usize,
+    x: Vec<f32>,
+    y: Vec<f32>,
+    s: Vec<f32>,
+    next: usize,
+    rng: ChaCha8Rng,
+}
+
+impl RankPool {
+    fn new(rows: usize, seed: u64, epoch: u32) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        // The batch stream uses stream `epoch`; this one lies beyond every epoch's.
+        rng.set_stream((1 << 32) | u64::from(epoch));
+        Self { rows, x: Vec::new(), y: Vec::new(), s: Vec::new(), next: 0, rng }
+    }
+
+    /// Keeps the good rows among the first `rows` of the batch (its own, not the pool's),
+    /// replacing the oldest once the pool is full.
+    fn offer(&mut self, batch: &Batch, rows: usize, norm: &Normalization) {
+        if self.rows == 0 {
+            return;
+        }
+        for i in 0..rows {
+            let s = batch.s[i];
+            let truth = (1.0 - s) * norm.f_n + s * norm.quality(batch.y[i]).clamp(0.0, norm.f_n);
+            if f64::from(truth) >= RANK_POOL_BELOW {
+                continue;
+            }
+            let patch = &batch.x[i * PATCH_LEN..(i + 1) * PATCH_LEN];
+            if self.y.len() < RANK_POOL_ROWS {
+                self.x.extend_from_slice(patch);
+                self.y.push(batch.y[i]);
+                self.s.push(s);
+            } else {
+                let k = self.next;
+                self.x[k * PATCH_LEN..(k + 1) * PATCH_LEN].copy_from_slice(patch);
+                self.y[k] = batch.y[i];
+                self.s[k] = s;
+                self.next = (k + 1) % RANK_POOL_ROWS;
+            }
+        }
+    }
+
+    /// Appends `rows` pool rows, drawn with replacement, to `batch`; nothing until the pool
+    /// holds at least that many. Returns the number appended.
+    fn extend(&mut self, batch: &mut Batch) -> usize {
+        if self.rows == 0 || self.y.len() < self.rows {
+            return 0;
+        }
+        for _ in 0..self.rows {
+            let k = self.rng.random_range(0..self.y.len());
+            batch.x.extend_from_slice(&self.x[k * PATCH_LEN..(k + 1) * PATCH_LEN]);
+            batch.y.push(self.y[k]);
+            batch.s.push(self.s[k]);
+        }
+        self.rows
+    }
+}
+
 /// Network-ready tensors of in-memory rows, for the validation loss.
 struct Prepared {
     x: Vec<f32>,
@@ -191,7 +270,7 @@ fn mean_loss(net: &GraspNet, head: Head, p: &Prepared, device: Device) -> f64 {
                 .to_device(device);
             let yt = Tensor::from_slice(&p.y[range.clone()]).to_device(device);
             let st = Tensor::from_slice(&p.s[range]).to_device(device);
-            sum += loss(net, head, None, &xt, &yt, &st).double_value(&[]) * b as f64;
+            sum += loss(net, head, None, &xt, &yt, &st, 0).double_value(&[]) * b as f64;
             n += b;
         }
     });
@@ -370,18 +449,23 @@ pub fn train(
         let mut params: Vec<Tensor> = named_parameters(&vs).into_iter().map(|(_, t)| t).collect();
         let bar = progress_bar(opts.progress, cfg.examples_per_epoch, epoch, cfg.epochs);
         let mut lr = cfg.lr_at(epoch, 0.0);
+        let mut pool =
+            RankPool::new(if rank.is_some() { recipe.rank_pool } else { 0 }, cfg.seed, epoch);
         for batch in rx {
-            let batch = batch?;
+            let mut batch = batch?;
             let b = batch.y.len() as i64;
+            let extra = pool.extend(&mut batch) as i64;
+            pool.offer(&batch, b as usize, &norm);
+            let n = b + extra;
             let x = Tensor::from_slice(&batch.x)
-                .reshape(suction_schema::patch_shape(b))
+                .reshape(suction_schema::patch_shape(n))
                 .to_device(device);
             let y = Tensor::from_slice(&batch.y).to_device(device);
             let s = Tensor::from_slice(&batch.s).to_device(device);
             for p in params.iter_mut() {
                 p.zero_grad();
             }
-            let l = loss(&net, recipe.head, rank.as_ref(), &x, &y, &s);
+            let l = loss(&net, recipe.head, rank.as_ref(), &x, &y, &s, extra);
             l.backward();
             if recipe.grad_clip > 0.0 {
                 clip_grad_norm(&params, recipe.grad_clip);
@@ -561,6 +645,54 @@ mod tests {
         // Only the order counts, not the values.
         let shifted = rank_loss(&[0.2, 0.8, 1.6, 3.0], &truth);
         assert!(shifted < right, "a wider correct gap ranks better: {shifted} vs {right}");
+    }
+
+    /// A batch of rows with these true qualities (N; sealed when below F_N), each patch filled
+    /// with its row number so a drawn row can be traced.
+    fn batch(q: &[f32], first: usize) -> Batch {
+        let norm = term().norm;
+        Batch {
+            x: (0..q.len()).flat_map(|i| [(first + i) as f32; PATCH_LEN]).collect(),
+            y: q.iter().map(|&v| norm.target(v, if v < 35.0 { 1.0 } else { 0.0 })).collect(),
+            s: q.iter().map(|&v| if v < 35.0 { 1.0 } else { 0.0 }).collect(),
+        }
+    }
+
+    #[test]
+    fn the_ranking_pool_keeps_good_rows_and_draws_them_reproducibly() {
+        let norm = term().norm;
+        let mut pool = RankPool::new(2, 7, 3);
+        let mut b = batch(&[0.1, 5.0, 1.9, 35.0], 0);
+        assert_eq!(pool.extend(&mut b), 0, "an empty pool adds nothing");
+        pool.offer(&b, 4, &norm);
+        assert_eq!(pool.y.len(), 2, "only the rows below {RANK_POOL_BELOW} N");
+        let mut off = RankPool::new(0, 7, 3);
+        off.offer(&b, 4, &norm);
+        assert!(off.y.is_empty(), "a pool that is off keeps nothing");
+        assert_eq!((pool.x[0], pool.x[PATCH_LEN]), (0.0, 2.0));
+        let mut b = batch(&[3.0], 4);
+        assert_eq!(pool.extend(&mut b), 2);
+        assert_eq!((b.y.len(), b.s.len(), b.x.len()), (3, 3, 3 * PATCH_LEN));
+        // Rows appended by `extend` are not offered back: only the batch's own rows count.
+        pool.offer(&b, 1, &norm);
+        assert_eq!(pool.y.len(), 2);
+        // The same seed and epoch draw the same rows; another epoch its own.
+        let draws = |epoch| {
+            let mut p = RankPool::new(2, 7, epoch);
+            p.offer(&batch(&(0..64).map(|i| i as f32 * 0.01).collect::<Vec<_>>(), 0), 64, &norm);
+            let mut b = batch(&[], 0);
+            (0..8).for_each(|_| {
+                p.extend(&mut b);
+            });
+            b.x.iter().step_by(PATCH_LEN).copied().collect::<Vec<_>>()
+        };
+        assert_eq!(draws(3), draws(3));
+        assert_ne!(draws(3), draws(4));
+        // Full, the pool replaces its oldest row.
+        let mut pool = RankPool::new(1, 0, 1);
+        pool.offer(&batch(&vec![0.5; RANK_POOL_ROWS + 1], 0), RANK_POOL_ROWS + 1, &norm);
+        assert_eq!(pool.y.len(), RANK_POOL_ROWS);
+        assert_eq!(pool.x[0], RANK_POOL_ROWS as f32, "slot 0 holds the newest row");
     }
 
     #[test]

@@ -3,6 +3,7 @@
 
 use std::path::Path;
 use std::sync::OnceLock;
+use suction_train::config::Recipe;
 use suction_train::input::apply_symmetry;
 use suction_train::model::{GraspNet, parameter_count};
 use suction_train::{ModelConfig, TrainConfig, TrainOptions, train};
@@ -154,7 +155,8 @@ fn the_validation_split_is_carved_from_training_rows_by_id() {
 #[test]
 fn resume_after_a_stop_gives_the_same_weights() {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let cfg = TrainConfig { epochs: 3, ..tiny() };
+    // With the ranking pool, whose draws must also continue exactly.
+    let cfg = TrainConfig { epochs: 3, recipe: Recipe { rank_pool: 8, ..tiny().recipe }, ..tiny() };
     train(&cfg, dataset(), a.path(), TrainOptions::default(), |_| {}).unwrap().unwrap();
     let stopped = train(
         &cfg,
@@ -246,4 +248,12 @@ fn the_ranking_term_is_checked_and_absent_from_older_configs() {
         bad.recipe.rank_below = below;
         assert_eq!(bad.validate().unwrap_err().field, field, "{weight} {below}");
     }
+    // The ranking pool feeds the ranking term only, and draws at most a quarter of its rows.
+    for (weight, pool) in [(0.0, 32), (1.0, suction_train::config::RANK_POOL_ROWS / 4 + 1)] {
+        let mut bad = tiny();
+        bad.recipe.rank_weight = weight;
+        bad.recipe.rank_pool = pool;
+        assert_eq!(bad.validate().unwrap_err().field, "recipe.rank_pool", "{weight} {pool}");
+    }
+    assert!(!text.contains("rank_pool"), "a config without the pool does not write it");
 }
