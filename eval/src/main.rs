@@ -406,22 +406,50 @@ fn model_text(
         );
     }
     s += ": ";
-    s += match (c.convergence.converged, fresh.map(|e| e.metrics.top10_precision)) {
-        (false, _) => {
-            "**the model did not converge (under-trained)**, so the CNN rows understate the method."
-        }
-        (true, Some(t)) if t >= TOP10_TARGET => {
-            "the training converged by its plateau test, and on the unseen dataset the network reaches issue 9's ranking target (top-10-of-2,000 ≥ 0.45)."
-        }
-        (true, Some(_)) => {
-            "the training converged by its plateau test, but on the unseen dataset the network is below issue 9's ranking target (top-10-of-2,000 ≥ 0.45), so the CNN rows measure this model, not the method's ceiling."
-        }
-        (true, None) if c.metrics.top10_precision < TOP10_TARGET => {
-            "the training converged by its plateau test, but on those rows the network is below issue 9's ranking target (top-10-of-2,000 ≥ 0.45), so the CNN rows measure this model, not the method's ceiling."
-        }
-        (true, None) => {
-            "the training converged by its plateau test and reaches issue 9's top-10 level (0.45) on those rows. The issue checks its targets on a fresh dataset made with another seed (`suction-train evaluate --model RUN --data FRESH --rows all`, see train/README.md), which reads lower, so read the CNN rows as this model's, not as the targets met."
-        }
-    };
+    s += &verdict(
+        c.convergence.converged,
+        fresh.map(|e| e.metrics.top10_precision),
+        c.metrics.top10_precision,
+    );
     s
+}
+
+/// How to read the CNN rows: whether the model converged and, on the unseen dataset when
+/// there is one (else on its own test split, which reads higher), whether it reaches the
+/// top-10 target.
+fn verdict(converged: bool, fresh_top10: Option<f64>, split_top10: f64) -> String {
+    if !converged {
+        return "**the model did not converge (under-trained)**, so the CNN rows understate the method.".into();
+    }
+    let below = "so the CNN rows measure this model, not the method's ceiling.";
+    let target = format!("issue 9's ranking target (top-10-of-2,000 ≥ {TOP10_TARGET})");
+    let on = match fresh_top10 {
+        Some(t) if t >= TOP10_TARGET => {
+            format!("and on the unseen dataset the network reaches {target}.")
+        }
+        Some(_) => format!("but on the unseen dataset the network is below {target}, {below}"),
+        None if split_top10 < TOP10_TARGET => {
+            format!("but on those rows the network is below {target}, {below}")
+        }
+        None => format!(
+            "and on those rows the network reaches {target}. The issue checks it on a fresh dataset made with another seed (`suction-train evaluate --model RUN --data FRESH --rows all`, see train/README.md), which reads lower, so read the CNN rows as this model's, not as the target met."
+        ),
+    };
+    format!("the training converged by its plateau test, {on}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_verdict_judges_the_target_on_unseen_rows_first() {
+        assert!(verdict(false, Some(0.9), 0.9).contains("did not converge"));
+        assert!(verdict(true, Some(0.46), 0.3).contains("unseen dataset the network reaches"));
+        // A test split above the target does not count when an unseen dataset is below it.
+        assert!(verdict(true, Some(0.40), 0.5).contains("unseen dataset the network is below"));
+        assert!(verdict(true, None, 0.40).contains("on those rows the network is below"));
+        let split_only = verdict(true, None, 0.5);
+        assert!(split_only.contains("not as the target met"), "{split_only}");
+    }
 }

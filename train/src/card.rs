@@ -4,6 +4,7 @@
 
 use crate::TrainError;
 use crate::baselines::BaselineResult;
+use crate::calibration::Calibration;
 use crate::config::{ModelConfig, TrainConfig};
 use crate::data::Normalization;
 use crate::metrics::Metrics;
@@ -39,6 +40,14 @@ pub struct ModelCard {
     /// Metrics of the model on the validation split (carved from the training rows).
     #[serde(default)]
     pub validation: Option<Metrics>,
+    /// The monotone map from the network's prediction to the reported quality, fitted on the
+    /// validation split (`[recipe] calibrate`); every prediction of the model goes through it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<Calibration>,
+    /// [`ModelCard::metrics`] before the calibration: the same ranking metrics, the network's
+    /// own errors.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncalibrated: Option<Metrics>,
     /// The baselines on the same held-out rows.
     #[serde(default)]
     pub baselines: Vec<BaselineResult>,

@@ -210,6 +210,11 @@ pub struct Recipe {
     /// heads keep the dataset's mix.
     #[serde(skip_serializing_if = "is_zero_usize")]
     pub rank_pool: usize,
+    /// Fit a monotone calibration of the predictions on the validation split once training
+    /// ends (regressors only; see [`crate::calibration`]): it restores the labels' scale
+    /// that the ranking term bends, and changes no ranking metric.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub calibrate: bool,
 }
 
 /// Rows of the ranking pool ([`Recipe::rank_pool`]) have a true quality below this (N).
@@ -251,6 +256,7 @@ impl Default for Recipe {
             rank_below: RANK_BELOW,
             rank_through_seal: false,
             rank_pool: 0,
+            calibrate: false,
         }
     }
 }
@@ -273,6 +279,7 @@ impl Recipe {
             rank_below: RANK_BELOW,
             rank_through_seal: false,
             rank_pool: 0,
+            calibrate: true,
         }
     }
 }
@@ -415,6 +422,12 @@ impl TrainConfig {
                     RANK_POOL_ROWS / 4,
                     r.rank_pool
                 ),
+            ));
+        }
+        if r.calibrate && r.validation_fraction == 0.0 {
+            return Err(InvalidConfig::new(
+                "recipe.calibrate",
+                "needs a validation split to fit on (validation_fraction > 0)",
             ));
         }
         if !(r.rank_below > 0.0 && r.rank_below.is_finite()) {

@@ -23,8 +23,12 @@ pub struct Evaluation {
     pub dataset_manifest_sha256: String,
     /// Which rows (`test` or `all`).
     pub rows: String,
-    /// The model's metrics.
+    /// The model's metrics (calibrated, as the model scores).
     pub metrics: Metrics,
+    /// The model's metrics before its calibration, when it has one: the same order, the
+    /// network's own errors.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncalibrated: Option<Metrics>,
     /// The model's median time to score 2,000 candidates in one batch (ms).
     pub ms_per_2000: f64,
     /// Symmetries each prediction was averaged over (1: none).
@@ -106,7 +110,13 @@ pub fn evaluate_run(
     }
     let f_n = shards.metric.normal_force() as f32;
     let opts = eval_options(&scorer.card.config, f_n);
-    let pred = scorer.score(&ex.patches);
+    let raw = scorer.score_uncalibrated(&ex.patches);
+    let (pred, uncalibrated) = match scorer.calibration() {
+        Some(c) => {
+            (raw.iter().map(|&p| c.apply(p)).collect(), Some(evaluate(&raw, &ex.truth(), &opts)))
+        }
+        None => (raw, None),
+    };
     let metrics = evaluate(&pred, &ex.truth(), &opts);
     let ms_per_2000 = time_scoring(&scorer, &ex.patches, 2000, 5);
     // The mean predictor answers with the mean of the data the model was trained on.
@@ -126,6 +136,7 @@ pub fn evaluate_run(
             _ => "test".into(),
         },
         metrics,
+        uncalibrated,
         ms_per_2000,
         symmetries: scorer.symmetries(),
         baselines,
@@ -189,10 +200,20 @@ pub fn table_row(name: &str, m: &Metrics, ms_per_2000: Option<f64>) -> String {
     )
 }
 
-/// The model and its baselines as a Markdown table.
-pub fn table(model: &str, m: &Metrics, ms: Option<f64>, baselines: &[BaselineResult]) -> String {
+/// The model, its metrics before calibration (when it has a calibration) and its baselines
+/// as a Markdown table.
+pub fn table(
+    model: &str,
+    m: &Metrics,
+    uncalibrated: Option<&Metrics>,
+    ms: Option<f64>,
+    baselines: &[BaselineResult],
+) -> String {
     let mut s = String::from(TABLE_HEADER);
     s += &table_row(model, m, ms);
+    if let Some(u) = uncalibrated {
+        s += &table_row(&format!("{model}, before calibration"), u, None);
+    }
     for b in baselines {
         let ms = (b.name != "mean").then_some(b.ms_per_2000);
         s += &table_row(&format!("baseline: {}", b.name), &b.metrics, ms);

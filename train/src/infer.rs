@@ -2,6 +2,7 @@
 //! saved model scoring batches of patches.
 
 use crate::TrainError;
+use crate::calibration::Calibration;
 use crate::card::ModelCard;
 use crate::config::DeviceChoice;
 use crate::data::Normalization;
@@ -83,14 +84,31 @@ impl Scorer {
         self
     }
 
+    /// The calibration applied to every prediction ([`crate::calibration`]), if the model
+    /// has one.
+    pub fn calibration(&self) -> Option<&Calibration> {
+        self.card.calibration.as_ref().filter(|_| !self.is_classifier())
+    }
+
     /// How many symmetries each prediction is averaged over.
     pub fn symmetries(&self) -> u8 {
         if self.is_classifier() { 1 } else { self.symmetries }
     }
 
     /// Scores flattened raw patches (`n × 363`, mm, the schema's layout): predicted quality
-    /// in N, lower is better; for a classifier, the predicted level (0 best).
+    /// in N, lower is better; for a classifier, the predicted level (0 best). The mean over
+    /// the symmetric views, then the calibration.
     pub fn score(&self, patches: &[f32]) -> Vec<f32> {
+        let mut pred = self.score_uncalibrated(patches);
+        if let Some(c) = self.calibration() {
+            pred.iter_mut().for_each(|p| *p = c.apply(*p));
+        }
+        pred
+    }
+
+    /// [`Scorer::score`] before the calibration: the mean over the symmetric views of the
+    /// network's own predictions.
+    pub fn score_uncalibrated(&self, patches: &[f32]) -> Vec<f32> {
         let views: &[u8] = match self.symmetries() {
             2 => &[0, 4],
             4 => &[0, 1, 2, 3],

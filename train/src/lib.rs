@@ -10,6 +10,7 @@
 //!   seal AUC, and the error metrics of the paper.
 //! - [`baselines`]: the mean, plane-fit and patch-metric scorers beside every model.
 //! - [`run`]: the training job, checkpoints, resume and the model card.
+//! - [`calibration`]: the monotone map that puts the predictions back on the labels' scale.
 //! - [`infer`]: a saved model scoring patches.
 //! - [`evaluation`]: a model beside the baselines on any dataset, and the table.
 
@@ -18,6 +19,7 @@
 pub mod adam;
 pub mod baselines;
 pub mod bench;
+pub mod calibration;
 pub mod card;
 pub mod config;
 pub mod data;

@@ -205,6 +205,7 @@ fn run(cli: Cli) -> Result<()> {
                         suction_train::evaluation::table(
                             &name,
                             &card.metrics,
+                            card.uncalibrated.as_ref(),
                             None,
                             &card.baselines
                         )
@@ -247,6 +248,7 @@ fn run(cli: Cli) -> Result<()> {
                 suction_train::evaluation::table(
                     "model",
                     &ev.metrics,
+                    ev.uncalibrated.as_ref(),
                     Some(ev.ms_per_2000),
                     &ev.baselines
                 )

@@ -10,6 +10,7 @@
 use crate::TrainError;
 use crate::adam::{Adam, clip_grad_norm};
 use crate::baselines::run_baselines;
+use crate::calibration::Calibration;
 use crate::card::{EpochLog, ModelCard, append_logs, convergence};
 use crate::config::{Head, RANK_POOL_BELOW, RANK_POOL_ROWS, TrainConfig, level};
 use crate::data::{
@@ -281,11 +282,16 @@ fn mean_loss(net: &GraspNet, head: Head, p: &Prepared, device: Device) -> f64 {
 fn score(
     net: &GraspNet,
     norm: &Normalization,
+    calibration: Option<&Calibration>,
     eval: &Examples,
     cfg: &TrainConfig,
     device: Device,
 ) -> Metrics {
-    held_out_metrics(&predict(net, norm, &eval.patches, device), eval, cfg, norm.f_n)
+    let mut pred = predict(net, norm, &eval.patches, device);
+    if let Some(c) = calibration {
+        pred.iter_mut().for_each(|p| *p = c.apply(*p));
+    }
+    held_out_metrics(&pred, eval, cfg, norm.f_n)
 }
 
 /// The metrics of predictions `pred` for the rows `ex` of a model trained with `cfg`: against
@@ -479,13 +485,13 @@ pub fn train(
         }
         bar.finish_and_clear();
         let secs = t0.elapsed().as_secs_f64();
-        let metrics = score(&net, &norm, &eval, cfg, device);
+        let metrics = score(&net, &norm, None, &eval, cfg, device);
         let (validation_loss, validation) = if val.is_empty() {
             (loss_sum / batches.max(1) as f64, None)
         } else {
             (
                 mean_loss(&net, recipe.head, &val_prepared, device),
-                Some(score(&net, &norm, &val, cfg, device)),
+                Some(score(&net, &norm, None, &val, cfg, device)),
             )
         };
         let best_so_far = val_losses.iter().copied().fold(f64::INFINITY, f64::min);
@@ -549,8 +555,17 @@ pub fn train(
     if best_epoch > 0 {
         vs.load(ckpt.join("best.safetensors")).map_err(TrainError::Torch)?;
     }
-    let metrics = score(&net, &norm, &eval, cfg, device);
-    let validation = (!val.is_empty()).then(|| score(&net, &norm, &val, cfg, device));
+    // The calibration is fitted on the validation rows' predictions, never on the test rows.
+    let calibration = (recipe.calibrate && cfg.class_thresholds.is_empty() && !val.is_empty())
+        .then(|| {
+            let pred = predict(&net, &norm, &val.patches, device);
+            Calibration::fit(&pred, &val.quality, cfg.relative_error_floor, f_n)
+        })
+        .flatten();
+    let raw = calibration.as_ref().map(|_| score(&net, &norm, None, &eval, cfg, device));
+    let metrics = score(&net, &norm, calibration.as_ref(), &eval, cfg, device);
+    let validation =
+        (!val.is_empty()).then(|| score(&net, &norm, calibration.as_ref(), &val, cfg, device));
     let convergence = convergence(&val_losses, recipe.plateau_tolerance, stopped_early);
     let baselines = if cfg.class_thresholds.is_empty() {
         let train_mean = read_rows(&shards.files, train_rows, 20_000)?.mean_quality();
@@ -571,6 +586,8 @@ pub fn train(
         convergence,
         metrics,
         validation,
+        calibration,
+        uncalibrated: raw,
         baselines,
         input: "patch: [batch, 3, 11, 11] float32, channels x, y, z in mm relative to the grasp centre (schema column `patch`), transformed as `normalization.input` says (suction_train::input) and standardised per channel with `normalization`".into(),
         output: match (cfg.class_thresholds.is_empty(), recipe.head) {

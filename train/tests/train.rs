@@ -117,6 +117,21 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
             );
         }
     }
+    // The presets calibrate on the validation split, and the map (strictly rising) leaves
+    // every ranking metric as the network's own predictions had it; the saved model above
+    // scored through the same map.
+    assert!(card.calibration.is_some(), "the tiny preset calibrates");
+    let raw = card.uncalibrated.as_ref().expect("metrics before calibration");
+    for (what, a, b) in [
+        ("spearman", raw.spearman, m.spearman),
+        ("sealed", raw.spearman_sealed, m.spearman_sealed),
+        ("fully sealed", raw.spearman_fully_sealed, m.spearman_fully_sealed),
+        ("top-10", raw.top10_precision, m.top10_precision),
+        ("regret", raw.regret_at_1, m.regret_at_1),
+        ("seal AUC", raw.seal_auc, m.seal_auc),
+    ] {
+        assert!((a - b).abs() < 1e-3, "{what}: {a} before calibration, {b} after");
+    }
     // The card carries the planner metrics, the validation split, convergence and baselines.
     assert!(m.seal_auc > 0.7, "seal AUC {}", m.seal_auc);
     assert!(card.validation.is_some(), "validation metrics");
