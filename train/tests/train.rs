@@ -97,16 +97,19 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
     assert_eq!(again.rows, m.rows);
     assert!((again.mse - m.mse).abs() < 1e-6 * m.mse.max(1.0));
     assert!((again.spearman_fully_sealed - m.spearman_fully_sealed).abs() < 1e-9);
-    // Averaged over the 8 symmetries, the score of a patch is the mean of its 8 views' plain
-    // scores, and the same for every view: the averaged model is exactly invariant.
+    // Averaged over the 8 symmetries, the network's score of a patch is the mean of its 8
+    // views' plain scores, and the same for every view: the averaged model is exactly
+    // invariant. The calibration then maps that mean.
     let per = suction_schema::PATCH_LEN;
     let first = &eval.patches[..4 * per];
     let views: Vec<f32> = (0..8u8)
         .flat_map(|g| first.chunks_exact(per).flat_map(move |p| apply_symmetry(p, g)))
         .collect();
-    let plain = scorer.score(&views);
+    let plain = scorer.score_uncalibrated(&views);
     let scorer = scorer.with_symmetries(8);
-    let averaged = scorer.score(&views);
+    let averaged = scorer.score_uncalibrated(&views);
+    let calibrated = scorer.score(&views);
+    let map = scorer.calibration().expect("the tiny preset calibrates");
     for i in 0..4 {
         let mean = (0..8).map(|g| plain[g * 4 + i]).sum::<f32>() / 8.0;
         for g in 0..8 {
@@ -115,6 +118,7 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
                 (a - mean).abs() < 1e-3 * mean.abs().max(1.0),
                 "row {i} view {g}: {a} vs {mean}"
             );
+            assert_eq!(calibrated[g * 4 + i], map.apply(a), "row {i} view {g}");
         }
     }
     // The presets calibrate on the validation split, and the map (strictly rising) leaves
