@@ -105,6 +105,11 @@ impl Calibration {
         (knots.len() >= 2 && rising).then_some(Self { knots, f_n })
     }
 
+    /// [`Calibration::apply`] to every prediction in place.
+    pub fn apply_all(&self, pred: &mut [f32]) {
+        pred.iter_mut().for_each(|p| *p = self.apply(*p));
+    }
+
     /// The calibrated quality (N) of prediction `p` (N).
     pub fn apply(&self, p: f32) -> f32 {
         let k = &self.knots;

@@ -110,13 +110,12 @@ pub fn evaluate_run(
     }
     let f_n = shards.metric.normal_force() as f32;
     let opts = eval_options(&scorer.card.config, f_n);
-    let raw = scorer.score_uncalibrated(&ex.patches);
-    let (pred, uncalibrated) = match scorer.calibration() {
-        Some(c) => {
-            (raw.iter().map(|&p| c.apply(p)).collect(), Some(evaluate(&raw, &ex.truth(), &opts)))
-        }
-        None => (raw, None),
-    };
+    let mut pred = scorer.score_uncalibrated(&ex.patches);
+    let uncalibrated = scorer.calibration().map(|c| {
+        let raw = evaluate(&pred, &ex.truth(), &opts);
+        c.apply_all(&mut pred);
+        raw
+    });
     let metrics = evaluate(&pred, &ex.truth(), &opts);
     let ms_per_2000 = time_scoring(&scorer, &ex.patches, 2000, 5);
     // The mean predictor answers with the mean of the data the model was trained on.

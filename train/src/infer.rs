@@ -101,7 +101,7 @@ impl Scorer {
     pub fn score(&self, patches: &[f32]) -> Vec<f32> {
         let mut pred = self.score_uncalibrated(patches);
         if let Some(c) = self.calibration() {
-            pred.iter_mut().for_each(|p| *p = c.apply(*p));
+            c.apply_all(&mut pred);
         }
         pred
     }

@@ -282,16 +282,11 @@ fn mean_loss(net: &GraspNet, head: Head, p: &Prepared, device: Device) -> f64 {
 fn score(
     net: &GraspNet,
     norm: &Normalization,
-    calibration: Option<&Calibration>,
     eval: &Examples,
     cfg: &TrainConfig,
     device: Device,
 ) -> Metrics {
-    let mut pred = predict(net, norm, &eval.patches, device);
-    if let Some(c) = calibration {
-        pred.iter_mut().for_each(|p| *p = c.apply(*p));
-    }
-    held_out_metrics(&pred, eval, cfg, norm.f_n)
+    held_out_metrics(&predict(net, norm, &eval.patches, device), eval, cfg, norm.f_n)
 }
 
 /// The metrics of predictions `pred` for the rows `ex` of a model trained with `cfg`: against
@@ -485,13 +480,13 @@ pub fn train(
         }
         bar.finish_and_clear();
         let secs = t0.elapsed().as_secs_f64();
-        let metrics = score(&net, &norm, None, &eval, cfg, device);
+        let metrics = score(&net, &norm, &eval, cfg, device);
         let (validation_loss, validation) = if val.is_empty() {
             (loss_sum / batches.max(1) as f64, None)
         } else {
             (
                 mean_loss(&net, recipe.head, &val_prepared, device),
-                Some(score(&net, &norm, None, &val, cfg, device)),
+                Some(score(&net, &norm, &val, cfg, device)),
             )
         };
         let best_so_far = val_losses.iter().copied().fold(f64::INFINITY, f64::min);
@@ -555,17 +550,20 @@ pub fn train(
     if best_epoch > 0 {
         vs.load(ckpt.join("best.safetensors")).map_err(TrainError::Torch)?;
     }
-    // The calibration is fitted on the validation rows' predictions, never on the test rows.
+    // The network scores each split once; the calibration is fitted on the validation rows'
+    // predictions, never on the test rows.
+    let (mut test_pred, mut val_pred) =
+        (predict(&net, &norm, &eval.patches, device), predict(&net, &norm, &val.patches, device));
     let calibration = (recipe.calibrate && cfg.class_thresholds.is_empty() && !val.is_empty())
-        .then(|| {
-            let pred = predict(&net, &norm, &val.patches, device);
-            Calibration::fit(&pred, &val.quality, cfg.relative_error_floor, f_n)
-        })
+        .then(|| Calibration::fit(&val_pred, &val.quality, cfg.relative_error_floor, f_n))
         .flatten();
-    let raw = calibration.as_ref().map(|_| score(&net, &norm, None, &eval, cfg, device));
-    let metrics = score(&net, &norm, calibration.as_ref(), &eval, cfg, device);
-    let validation =
-        (!val.is_empty()).then(|| score(&net, &norm, calibration.as_ref(), &val, cfg, device));
+    let raw = calibration.as_ref().map(|_| held_out_metrics(&test_pred, &eval, cfg, norm.f_n));
+    if let Some(c) = &calibration {
+        c.apply_all(&mut test_pred);
+        c.apply_all(&mut val_pred);
+    }
+    let metrics = held_out_metrics(&test_pred, &eval, cfg, norm.f_n);
+    let validation = (!val.is_empty()).then(|| held_out_metrics(&val_pred, &val, cfg, norm.f_n));
     let convergence = convergence(&val_losses, recipe.plateau_tolerance, stopped_early);
     let baselines = if cfg.class_thresholds.is_empty() {
         let train_mean = read_rows(&shards.files, train_rows, 20_000)?.mean_quality();
