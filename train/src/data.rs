@@ -369,12 +369,22 @@ impl Normalization {
     pub fn predict(&self, out: &[f32]) -> f32 {
         match self.head {
             Head::Quality => self.quality(out[0]),
-            Head::SealQuality => {
-                let p = 1.0 / (1.0 + (-out[0]).exp());
-                let q = self.quality(out[1]).clamp(0.0, self.f_n);
-                (1.0 - p) * self.f_n + p * q
-            }
+            Head::SealQuality => self.combine(1.0 / (1.0 + (-out[0]).exp()), out[1]),
         }
+    }
+
+    /// The seal head's quality `(1 − s) F_N + s q_s` (N) from a sealed share `s` and the
+    /// quality head's normalised value `y`: the prediction with `s = p̂`, the label with the
+    /// row's own `sealed_fraction` and target. The one definition the prediction, the
+    /// ranking term and the ranking pool share.
+    pub fn combine(&self, s: f32, y: f32) -> f32 {
+        (1.0 - s) * self.f_n + s * self.quality(y).clamp(0.0, self.f_n)
+    }
+
+    /// [`Normalization::combine`] on tensors, differentiable (the ranking term uses it).
+    pub fn combine_tensor(&self, s: &tch::Tensor, y: &tch::Tensor) -> tch::Tensor {
+        let f_n = f64::from(self.f_n);
+        (1.0 - s) * f_n + s * self.quality_tensor(y).clamp(0.0, f_n)
     }
 }
 

@@ -142,22 +142,15 @@ impl RankTerm {
             })
     }
 
-    /// The quality head's output (normalised target) back in newtons, clamped as
-    /// [`Normalization::predict`] does.
-    fn quality(&self, y: &Tensor) -> Tensor {
-        self.norm.quality_tensor(y).clamp(0.0, f64::from(self.norm.f_n))
-    }
-
     fn loss(&self, out: &Tensor, y: &Tensor, s: &Tensor) -> Tensor {
-        let f_n = f64::from(self.norm.f_n);
         // By default the seal probability enters the order but takes no gradient from it:
         // ranked through the seal head too, the term made the seal overconfident on the good
         // end (33 partly sealing rows among 500 predicted top-10 rows, against 6 without the
         // term, and picks that leak: regret@1 of 13 and 22 N in 2 of 50 groups).
         let p = out.select(1, 0).sigmoid();
         let p = if self.through_seal { p } else { p.detach() };
-        let pred: Tensor = (1.0 - &p) * f_n + &p * self.quality(&out.select(1, 1));
-        let truth: Tensor = (1.0 - s) * f_n + s * self.quality(y);
+        let pred = self.norm.combine_tensor(&p, &out.select(1, 1));
+        let truth = self.norm.combine_tensor(s, y);
         let (z, t) = (pred.log1p(), truth.log1p());
         // [i, j]: row i should rank ahead of row j.
         let gap = t.unsqueeze(0) - t.unsqueeze(1);
@@ -200,8 +193,7 @@ impl RankPool {
         }
         for i in 0..rows {
             let s = batch.s[i];
-            let truth = (1.0 - s) * norm.f_n + s * norm.quality(batch.y[i]).clamp(0.0, norm.f_n);
-            if f64::from(truth) >= RANK_POOL_BELOW {
+            if f64::from(norm.combine(s, batch.y[i])) >= RANK_POOL_BELOW {
                 continue;
             }
             let patch = &batch.x[i * PATCH_LEN..(i + 1) * PATCH_LEN];
