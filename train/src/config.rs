@@ -13,12 +13,45 @@ pub struct ModelConfig {
     pub kernel: i64,
     /// ResNet units `u` (depth = 3 + 2u; u = 2 is the paper's 7 layers).
     pub units: i64,
+    /// How the last layer reads the reduced features (the paper leaves it open).
+    #[serde(default, skip_serializing_if = "Readout::is_mean")]
+    pub readout: Readout,
 }
 
 impl Default for ModelConfig {
     /// The paper's final model: c = 4, k = 3, u = 2.
     fn default() -> Self {
-        Self { width: 4, kernel: 3, units: 2 }
+        Self { width: 4, kernel: 3, units: 2, readout: Readout::Mean }
+    }
+}
+
+/// `c=2, k=3, u=2`, and the readout when it is not the mean.
+impl std::fmt::Display for ModelConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "c={}, k={}, u={}", self.width, self.kernel, self.units)?;
+        match self.readout {
+            Readout::Mean => Ok(()),
+            Readout::Flatten => write!(f, ", flatten readout"),
+        }
+    }
+}
+
+/// How the network's linear layer reads the 31 positions the 1D reduction leaves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Readout {
+    /// The mean over the positions: where a feature sits reaches the output only through the
+    /// patch's x, y channels.
+    #[default]
+    Mean,
+    /// Every position's features: the layer knows where on the patch a feature sits, and the
+    /// seal depends on the surface under the cup's ring, not on the centre.
+    Flatten,
+}
+
+impl Readout {
+    fn is_mean(&self) -> bool {
+        *self == Readout::Mean
     }
 }
 
@@ -334,7 +367,7 @@ impl TrainConfig {
             // The ranking pool costs ~16 % more per example, so 10 epochs instead of 12 keep
             // `make train` inside 45 minutes on 2 cores (train/README.md, rows J and K).
             "default" => Some(Self {
-                model: ModelConfig { width: 2, kernel: 3, units: 2 },
+                model: ModelConfig { width: 2, kernel: 3, units: 2, readout: Readout::Flatten },
                 epochs: 10,
                 examples_per_epoch: 400_000,
                 lr: 0.001,
@@ -344,7 +377,7 @@ impl TrainConfig {
                 ..base
             }),
             "tiny" => Some(Self {
-                model: ModelConfig { width: 1, kernel: 3, units: 2 },
+                model: ModelConfig { width: 1, kernel: 3, units: 2, readout: Readout::Mean },
                 epochs: 4,
                 examples_per_epoch: 0,
                 batch_size: 64,
@@ -494,6 +527,20 @@ impl TrainConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_model_section_without_readout_is_the_mean_readout() {
+        // Run folders written before the field existed still load as the model they hold.
+        let old: ModelConfig = toml::from_str("width = 2\nkernel = 3\nunits = 2").unwrap();
+        assert_eq!(old.readout, Readout::Mean);
+        assert!(!toml::to_string(&old).unwrap().contains("readout"));
+        let mut flat = TrainConfig::preset("default").unwrap();
+        flat.model.readout = Readout::Flatten;
+        let text = toml::to_string(&flat).unwrap();
+        assert!(text.contains("readout = \"flatten\""), "{text}");
+        assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap().model, flat.model);
+        assert_eq!(flat.model.to_string(), "c=2, k=3, u=2, flatten readout");
+    }
 
     #[test]
     fn schedule_text_names_the_schedule_in_use() {

@@ -245,6 +245,11 @@ fn default_f_n() -> f32 {
     35.0
 }
 
+/// The seal head's probability that a row seals, from its logit.
+pub fn seal_probability(logit: f32) -> f32 {
+    1.0 / (1.0 + (-logit).exp())
+}
+
 /// The mean quality of the sealed rotations, from the label and the sealed share: the label
 /// is `(1 − s) F_N + s q_s`. `F_N` when nothing sealed.
 pub fn sealed_quality(q: f32, sealed_fraction: f32, f_n: f32) -> f32 {
@@ -369,7 +374,7 @@ impl Normalization {
     pub fn predict(&self, out: &[f32]) -> f32 {
         match self.head {
             Head::Quality => self.quality(out[0]),
-            Head::SealQuality => self.combine(1.0 / (1.0 + (-out[0]).exp()), out[1]),
+            Head::SealQuality => self.combine(seal_probability(out[0]), out[1]),
         }
     }
 
@@ -539,5 +544,8 @@ mod tests {
         assert!((n.predict(&[-30.0, y]) - 35.0).abs() < 1e-4);
         // Even odds: halfway between.
         assert!((n.predict(&[0.0, y]) - 18.0).abs() < 1e-4);
+        // A row's own share and target give back its label (the head diagnostic's truth).
+        let q = 0.25 * 35.0 + 0.75 * 2.0;
+        assert!((n.combine(0.75, n.target(q, 0.75)) - q).abs() < 1e-4);
     }
 }

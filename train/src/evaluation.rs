@@ -5,8 +5,8 @@
 use crate::Scorer;
 use crate::TrainError;
 use crate::baselines::{BaselineResult, run_baselines};
-use crate::data::{Rows, ShardSet, read_rows};
-use crate::metrics::{Metrics, evaluate};
+use crate::data::{Examples, Rows, ShardSet, read_rows};
+use crate::metrics::{EvalOptions, Metrics, evaluate};
 use crate::run::eval_options;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -36,10 +36,47 @@ pub struct Evaluation {
     pub symmetries: u8,
     /// The baselines.
     pub baselines: Vec<BaselineResult>,
+    /// Which of the two heads limits the model (`suction-train evaluate --heads`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heads: Option<HeadOracle>,
     /// The model's prediction (N) for each scored row, in the order the rows were read (the
     /// dataset's shard order), beside its label: see [`Evaluation::write_predictions`].
     #[serde(skip)]
     pub predictions: Vec<ScoredRow>,
+}
+
+/// The seal-head model scored with one of its heads replaced by the truth, before the
+/// calibration, on the same rows: what each head costs the ranking.
+///
+/// The prediction is `(1 − s) F_N + s q_s` ([`crate::data::Normalization::combine`]) with
+/// either the row's own `sealed_fraction` for `s` and the quality head's `q̂_s`, or the seal
+/// probability `p̂` and the row's own `q_s`. The closer a row comes to the model's, the less
+/// the exact head would have helped.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct HeadOracle {
+    /// The true sealed share in place of the seal probability.
+    pub true_seal: Metrics,
+    /// The true sealed quality in place of the quality head's, on the rows that seal at all
+    /// (where `q_s` exists; the others keep the head's value, weighted by `p̂`).
+    pub true_quality: Metrics,
+}
+
+/// [`HeadOracle`] for `scorer` on `ex`; `None` when the model has no seal head.
+pub fn head_oracle(scorer: &Scorer, ex: &Examples, opts: &EvalOptions) -> Option<HeadOracle> {
+    let heads = scorer.seal_heads(&ex.patches)?;
+    let norm = &scorer.card.normalization;
+    let (q, s) = (&ex.quality, &ex.sealed_fraction);
+    let true_seal: Vec<f32> =
+        heads.iter().enumerate().map(|(i, &(_, y))| norm.combine(s[i], y)).collect();
+    let true_quality: Vec<f32> = heads
+        .iter()
+        .enumerate()
+        .map(|(i, &(p, y))| norm.combine(p, if s[i] > 0.0 { norm.target(q[i], s[i]) } else { y }))
+        .collect();
+    Some(HeadOracle {
+        true_seal: evaluate(&true_seal, &ex.truth(), opts),
+        true_quality: evaluate(&true_quality, &ex.truth(), opts),
+    })
 }
 
 /// One scored row: its label and the model's prediction.
@@ -98,6 +135,7 @@ pub fn evaluate_run(
     limit: u64,
     device: tch::Device,
     symmetries: u8,
+    heads: bool,
 ) -> Result<Evaluation, TrainError> {
     let scorer = Scorer::load(run, device)?.with_symmetries(symmetries);
     if scorer.is_classifier() {
@@ -126,6 +164,7 @@ pub fn evaluate_run(
         Err(_) => ex.mean_quality(),
     };
     let baselines = run_baselines(&ex, &shards.metric, train_mean, &opts);
+    let heads = if heads { head_oracle(&scorer, &ex, &opts) } else { None };
     Ok(Evaluation {
         model: run.display().to_string(),
         dataset: data.display().to_string(),
@@ -139,6 +178,7 @@ pub fn evaluate_run(
         ms_per_2000,
         symmetries: scorer.symmetries(),
         baselines,
+        heads,
         predictions: (0..ex.len())
             .map(|i| ScoredRow {
                 quality: ex.quality[i],
@@ -218,6 +258,12 @@ pub fn table(
         s += &table_row(&format!("baseline: {}", b.name), &b.metrics, ms);
     }
     s
+}
+
+/// [`HeadOracle`] as two rows of the metrics table, under [`TABLE_HEADER`].
+pub fn head_rows(h: &HeadOracle) -> String {
+    table_row("model, true seal share (diagnostic)", &h.true_seal, None)
+        + &table_row("model, true sealed quality (diagnostic)", &h.true_quality, None)
 }
 
 #[cfg(test)]

@@ -4,8 +4,8 @@
 use crate::TrainError;
 use crate::calibration::Calibration;
 use crate::card::ModelCard;
-use crate::config::DeviceChoice;
-use crate::data::Normalization;
+use crate::config::{DeviceChoice, Head};
+use crate::data::{Normalization, seal_probability};
 use crate::model::GraspNet;
 use std::path::Path;
 use tch::nn::{Module, VarStore};
@@ -29,26 +29,33 @@ fn outputs(net: &GraspNet, x: &[f32], device: Device) -> Vec<f32> {
     Vec::<f32>::try_from(y.to_device(Device::Cpu).to_kind(Kind::Float)).unwrap_or_default()
 }
 
-/// Predicts qualities (N) for flattened raw patches; for a classifier, the arg-max level.
-pub fn predict(net: &GraspNet, norm: &Normalization, patches: &[f32], device: Device) -> Vec<f32> {
+/// The network's raw outputs for flattened raw patches: `net.outputs()` values per row.
+fn raw_outputs(net: &GraspNet, norm: &Normalization, patches: &[f32], device: Device) -> Vec<f32> {
     let n = patches.len() / suction_schema::PATCH_LEN;
-    let k = net.outputs() as usize;
-    let mut out = Vec::with_capacity(n);
+    let mut out = Vec::with_capacity(n * net.outputs() as usize);
     tch::no_grad(|| {
         for chunk in patches.chunks(4096 * suction_schema::PATCH_LEN) {
             let mut x = chunk.to_vec();
             norm.patches(&mut x);
-            let y = outputs(net, &x, device);
-            if net.is_classifier() {
-                out.extend(y.chunks_exact(k).map(|r| {
-                    r.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |m| m.0) as f32
-                }));
-            } else {
-                out.extend(y.chunks_exact(k).map(|r| norm.predict(r)));
-            }
+            out.extend(outputs(net, &x, device));
         }
     });
     out
+}
+
+/// Predicts qualities (N) for flattened raw patches; for a classifier, the arg-max level.
+pub fn predict(net: &GraspNet, norm: &Normalization, patches: &[f32], device: Device) -> Vec<f32> {
+    let k = net.outputs() as usize;
+    let y = raw_outputs(net, norm, patches, device);
+    if net.is_classifier() {
+        y.chunks_exact(k)
+            .map(|r| {
+                r.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |m| m.0) as f32
+            })
+            .collect()
+    } else {
+        y.chunks_exact(k).map(|r| norm.predict(r)).collect()
+    }
 }
 
 /// A trained model, ready to score patches.
@@ -131,6 +138,17 @@ impl Scorer {
     /// Whether the model is a classifier into quality levels.
     pub fn is_classifier(&self) -> bool {
         self.net.is_classifier()
+    }
+
+    /// The seal head's two values for each of the flattened raw patches, one view, before
+    /// the calibration: the seal probability `p̂` and the quality head's normalised output
+    /// (what [`Normalization::combine`] takes). `None` for a model without a seal head.
+    pub fn seal_heads(&self, patches: &[f32]) -> Option<Vec<(f32, f32)>> {
+        if self.is_classifier() || self.norm.head != Head::SealQuality {
+            return None;
+        }
+        let y = raw_outputs(&self.net, &self.norm, patches, self.device);
+        Some(y.chunks_exact(2).map(|r| (seal_probability(r[0]), r[1])).collect())
     }
 }
 

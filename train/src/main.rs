@@ -98,6 +98,10 @@ enum Command {
         /// (`row,quality,sealed_fraction,prediction`, rows in shard order).
         #[arg(long)]
         predictions: Option<PathBuf>,
+        /// Also score the model with each of its two heads replaced by the truth (seal-head
+        /// models): which head limits the ranking. One more pass over the rows.
+        #[arg(long)]
+        heads: bool,
     },
     /// Training throughput and the time to score 2,000 candidates, for c = 1, 2, 4, 8.
     Bench {
@@ -150,11 +154,9 @@ fn run(cli: Cli) -> Result<()> {
             }
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&cfg.name));
             eprintln!(
-                "training {} (c={}, k={}, u={}) on {} into {}, device {:?}",
+                "training {} ({}) on {} into {}, device {:?}",
                 cfg.name,
-                cfg.model.width,
-                cfg.model.kernel,
-                cfg.model.units,
+                cfg.model,
                 data.display(),
                 out.display(),
                 suction_train::infer::device(cfg.device)?
@@ -192,10 +194,7 @@ fn run(cli: Cli) -> Result<()> {
                         card.epochs,
                         card.convergence.reason
                     );
-                    let name = format!(
-                        "model (c={}, k={}, u={})",
-                        cfg.model.width, cfg.model.kernel, cfg.model.units
-                    );
+                    let name = format!("model ({})", cfg.model);
                     writeln!(
                         std::io::stdout().lock(),
                         "held-out test split of {} ({} rows, {} groups of 2,000):\n\n{}",
@@ -215,7 +214,7 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Evaluate { model, data, rows, examples, out, symmetries, predictions } => {
+        Command::Evaluate { model, data, rows, examples, out, symmetries, predictions, heads } => {
             if ![1, 2, 4, 8].contains(&symmetries) {
                 anyhow::bail!("--symmetries {symmetries}: expected 1, 2, 4 or 8");
             }
@@ -231,6 +230,7 @@ fn run(cli: Cli) -> Result<()> {
                 examples,
                 tch::Device::cuda_if_available(),
                 symmetries,
+                heads,
             )?;
             let out = out.unwrap_or_else(|| evaluation_file(&model, &data));
             suction_schema::write_atomic(&out, &serde_json::to_vec_pretty(&ev)?)
@@ -253,6 +253,17 @@ fn run(cli: Cli) -> Result<()> {
                     &ev.baselines
                 )
             )?;
+            match &ev.heads {
+                Some(h) => writeln!(
+                    std::io::stdout().lock(),
+                    "\nThe model with one head replaced by the truth (before calibration): \
+                     what an exact head would add.\n\n{}{}",
+                    suction_train::evaluation::TABLE_HEADER,
+                    suction_train::evaluation::head_rows(h)
+                )?,
+                None if heads => eprintln!("--heads: the model has no seal head; nothing to split"),
+                None => {}
+            }
             eprintln!("wrote {}", out.display());
             Ok(())
         }

@@ -8,16 +8,20 @@
 //!    shortcuts;
 //! 3. two 1D convolutions over the 121 grid positions taken as a sequence (kernel 3, stride
 //!    2: 121 → 61 → 31 positions, `32c → 32c → 16c` channels) reduce the dimensions;
-//! 4. the mean over positions and a linear layer give the scalar (or, for the classifier of
-//!    the evaluation, one logit per quality level).
+//! 4. the mean over positions (or, with `readout = "flatten"`, every position's features)
+//!    and a linear layer give the scalar (or, for the classifier of the evaluation, one logit
+//!    per quality level).
 //!
 //! For u = 2 the widths are `c × [16, 16, 32, 32, 32, 32, 16]`, the paper's list; the paper
 //! leaves the 1D reduction and the head open, and these are our choices. ReLU everywhere,
 //! no batch normalisation (the model is shallow, and inference then has no train/eval state).
 
-use crate::config::ModelConfig;
+use crate::config::{ModelConfig, Readout};
 use tch::Tensor;
 use tch::nn::{self, Module};
+
+/// Positions the two stride-2 1D convolutions leave of the 121 cells: 121 → 61 → 31.
+const REDUCED_POSITIONS: i64 = 31;
 
 #[derive(Debug)]
 struct Unit {
@@ -33,6 +37,7 @@ pub struct GraspNet {
     units: Vec<Unit>,
     reduce: [nn::Conv1D; 2],
     head: nn::Linear,
+    readout: Readout,
     outputs: i64,
     classifier: bool,
 }
@@ -76,8 +81,12 @@ impl GraspNet {
             nn::conv1d(root / "reduce0", 32 * c, 32 * c, 3, red),
             nn::conv1d(root / "reduce1", 32 * c, 16 * c, 3, red),
         ];
-        let head = nn::linear(root / "head", 16 * c, outputs, Default::default());
-        Self { input, units, reduce, head, outputs, classifier: outputs > 1 }
+        let inputs = match cfg.readout {
+            Readout::Mean => 16 * c,
+            Readout::Flatten => 16 * c * REDUCED_POSITIONS,
+        };
+        let head = nn::linear(root / "head", inputs, outputs, Default::default());
+        Self { input, units, reduce, head, readout: cfg.readout, outputs, classifier: outputs > 1 }
     }
 }
 
@@ -98,7 +107,11 @@ impl Module for GraspNet {
         for r in &self.reduce {
             s = r.forward(&s).relu();
         }
-        let y = self.head.forward(&s.mean_dim(Some([2i64].as_slice()), false, tch::Kind::Float));
+        let features = match self.readout {
+            Readout::Mean => s.mean_dim(Some([2i64].as_slice()), false, tch::Kind::Float),
+            Readout::Flatten => s.flatten(1, -1),
+        };
+        let y = self.head.forward(&features);
         if self.outputs == 1 { y.squeeze_dim(1) } else { y }
     }
 }

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 use std::sync::OnceLock;
-use suction_train::config::Recipe;
+use suction_train::config::{Readout, Recipe};
 use suction_train::input::apply_symmetry;
 use suction_train::model::{GraspNet, parameter_count};
 use suction_train::{ModelConfig, TrainConfig, TrainOptions, train};
@@ -26,7 +26,10 @@ fn expected_parameters(c: i64, k: i64, u: i64) -> i64 {
 fn output_shape_and_parameter_counts() {
     for (c, k, u) in [(1, 3, 2), (2, 5, 2), (4, 3, 2), (1, 7, 3), (2, 3, 5)] {
         let vs = VarStore::new(Device::Cpu);
-        let net = GraspNet::new(&vs.root(), &ModelConfig { width: c, kernel: k, units: u });
+        let net = GraspNet::new(
+            &vs.root(),
+            &ModelConfig { width: c, kernel: k, units: u, readout: Readout::Mean },
+        );
         let y = net.forward(&Tensor::randn([5, 3, 11, 11], (Kind::Float, Device::Cpu)));
         assert_eq!(y.size(), [5], "c={c} k={k} u={u}");
         assert_eq!(parameter_count(&vs), expected_parameters(c, k, u), "c={c} k={k} u={u}");
@@ -35,10 +38,29 @@ fn output_shape_and_parameter_counts() {
 }
 
 #[test]
+fn the_flatten_readout_reads_every_position() {
+    // The linear layer sees 16c features at each of the 31 positions the 1D reduction leaves,
+    // instead of their mean: 30 × 16c more weights per output.
+    for (c, outputs) in [(1, 1), (2, 2)] {
+        let vs = VarStore::new(Device::Cpu);
+        let cfg = ModelConfig { width: c, kernel: 3, units: 2, readout: Readout::Flatten };
+        let net = GraspNet::with_outputs(&vs.root(), &cfg, outputs);
+        let y = net.forward(&Tensor::randn([5, 3, 11, 11], (Kind::Float, Device::Cpu)));
+        let shape: Vec<i64> = if outputs == 1 { vec![5] } else { vec![5, outputs] };
+        assert_eq!(y.size(), shape, "c={c}");
+        let mean_readout = expected_parameters(c, 3, 2) + (outputs - 1) * (16 * c + 1);
+        assert_eq!(parameter_count(&vs), mean_readout + outputs * 30 * 16 * c, "c={c}");
+    }
+}
+
+#[test]
 fn one_step_lowers_the_loss_on_a_fixed_batch() {
     tch::manual_seed(1);
     let vs = VarStore::new(Device::Cpu);
-    let net = GraspNet::new(&vs.root(), &ModelConfig { width: 1, kernel: 3, units: 2 });
+    let net = GraspNet::new(
+        &vs.root(),
+        &ModelConfig { width: 1, kernel: 3, units: 2, readout: Readout::Mean },
+    );
     let x = Tensor::randn([32, 3, 11, 11], (Kind::Float, Device::Cpu));
     let y = Tensor::randn([32], (Kind::Float, Device::Cpu));
     let mut params = vs.trainable_variables();
@@ -97,6 +119,18 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
     assert_eq!(again.rows, m.rows);
     assert!((again.mse - m.mse).abs() < 1e-6 * m.mse.max(1.0));
     assert!((again.spearman_fully_sealed - m.spearman_fully_sealed).abs() < 1e-9);
+    // The head diagnostic recombines the heads exactly as the prediction does, and with the
+    // true sealed share every row that never seals scores F_N: they separate from the rest.
+    let heads = scorer.seal_heads(&eval.patches).expect("the tiny preset has a seal head");
+    let norm = &scorer.card.normalization;
+    let raw = scorer.score_uncalibrated(&eval.patches);
+    for (&(p, y), r) in heads.iter().zip(&raw) {
+        assert!((0.0..=1.0).contains(&p));
+        assert!((norm.combine(p, y) - r).abs() < 1e-4 * r.abs().max(1.0));
+    }
+    let oracle = suction_train::evaluation::head_oracle(&scorer, &eval, &opts).unwrap();
+    assert_eq!(oracle.true_seal.rows, m.rows);
+    assert!(oracle.true_seal.seal_auc > 0.99, "{}", oracle.true_seal.seal_auc);
     // Averaged over the 8 symmetries, the network's score of a patch is the mean of its 8
     // views' plain scores, and the same for every view: the averaged model is exactly
     // invariant. The calibration then maps that mean.
