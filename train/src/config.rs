@@ -365,7 +365,9 @@ impl TrainConfig {
         match name {
             "paper" => Some(base),
             // The ranking pool costs ~16 % more per example, so 10 epochs instead of 12 keep
-            // `make train` inside 45 minutes on 2 cores (train/README.md, rows J and K).
+            // `make train` inside 45 minutes on 2 cores (train/README.md, rows J and K). The
+            // flatten readout ranks sealed grasps a little better (row N and the full-budget
+            // row after it).
             "default" => Some(Self {
                 model: ModelConfig { width: 2, kernel: 3, units: 2, readout: Readout::Flatten },
                 epochs: 10,
