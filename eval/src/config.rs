@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 use suction_schema::InvalidConfig;
-use suction_train::config::{Readout, Recipe};
+use suction_train::config::Recipe;
 use suction_train::{ModelConfig, TrainConfig};
 
 /// Fig. 9 of the paper: every width factor × every kernel size, at a fixed depth.
@@ -120,10 +120,10 @@ impl SweepConfig {
             train: TrainConfig { eval_examples: 20_000, ..TrainConfig::preset("paper")? },
             grid: GridConfig { widths: vec![1, 2, 4, 8], kernels: vec![3, 5, 7], units: 2 },
             depth: DepthConfig { units: vec![2, 3, 4, 5], width: 4, kernel: 3 },
-            reference: ModelConfig { width: 4, kernel: 3, units: 2, readout: Readout::Mean },
+            reference: ModelConfig::new(4, 3, 2),
             classifier: ClassifierConfig {
                 thresholds: vec![3.0, 10.0],
-                model: ModelConfig { width: 4, kernel: 3, units: 2, readout: Readout::Mean },
+                model: ModelConfig::new(4, 3, 2),
             },
             eval: EvalConfig { examples: 20_000, candidates: 2_000, timing_repeats: 10 },
             noise: NoiseConfig {
@@ -156,10 +156,10 @@ impl SweepConfig {
                 },
                 grid: GridConfig { widths: vec![1, 2, 4], kernels: vec![3, 5, 7], units: 2 },
                 depth: DepthConfig { units: vec![2, 3, 4, 5], width: 2, kernel: 3 },
-                reference: ModelConfig { width: 2, kernel: 3, units: 2, readout: Readout::Mean },
+                reference: ModelConfig::new(2, 3, 2),
                 classifier: ClassifierConfig {
                     thresholds: vec![3.0, 10.0],
-                    model: ModelConfig { width: 2, kernel: 3, units: 2, readout: Readout::Mean },
+                    model: ModelConfig::new(2, 3, 2),
                 },
                 eval: EvalConfig { examples: 20_000, ..paper.eval.clone() },
                 noise: NoiseConfig { scan_limit: 150_000, ..paper.noise.clone() },
@@ -174,10 +174,10 @@ impl SweepConfig {
                 },
                 grid: GridConfig { widths: vec![1], kernels: vec![3], units: 2 },
                 depth: DepthConfig { units: vec![3], width: 1, kernel: 3 },
-                reference: ModelConfig { width: 1, kernel: 3, units: 2, readout: Readout::Mean },
+                reference: ModelConfig::new(1, 3, 2),
                 classifier: ClassifierConfig {
                     thresholds: vec![3.0, 10.0],
-                    model: ModelConfig { width: 1, kernel: 3, units: 2, readout: Readout::Mean },
+                    model: ModelConfig::new(1, 3, 2),
                 },
                 // Limits that a test dataset never reaches, so a big dataset stays quick.
                 eval: EvalConfig { examples: 5_000, candidates: 2_000, timing_repeats: 2 },
@@ -260,22 +260,11 @@ impl SweepConfig {
         };
         for &width in &self.grid.widths {
             for &kernel in &self.grid.kernels {
-                add(
-                    ModelConfig { width, kernel, units: self.grid.units, readout: Readout::Mean },
-                    false,
-                );
+                add(ModelConfig::new(width, kernel, self.grid.units), false);
             }
         }
         for &units in &self.depth.units {
-            add(
-                ModelConfig {
-                    width: self.depth.width,
-                    kernel: self.depth.kernel,
-                    units,
-                    readout: Readout::Mean,
-                },
-                false,
-            );
+            add(ModelConfig::new(self.depth.width, self.depth.kernel, units), false);
         }
         add(self.reference, false);
         add(self.classifier.model, true);

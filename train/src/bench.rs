@@ -3,7 +3,6 @@
 //! inputs.
 
 use crate::ModelConfig;
-use crate::config::Readout;
 use crate::model::{GraspNet, parameter_count};
 use std::time::Instant;
 use tch::nn::{Module, VarStore};
@@ -23,10 +22,7 @@ pub struct WidthResult {
 /// `repeats` scorings of 2,000 random patches.
 pub fn width(c: i64, repeats: usize, steps: usize, device: tch::Device) -> WidthResult {
     let vs = VarStore::new(device);
-    let net = GraspNet::new(
-        &vs.root(),
-        &ModelConfig { width: c, kernel: 3, units: 2, readout: Readout::Mean },
-    );
+    let net = GraspNet::new(&vs.root(), &ModelConfig::new(c, 3, 2));
     let mut params = vs.trainable_variables();
     let mut adam = crate::adam::Adam::new(&params, [0.9, 0.999]);
     let x = tch::Tensor::randn(suction_schema::patch_shape(256), (tch::Kind::Float, device));

@@ -18,10 +18,17 @@ pub struct ModelConfig {
     pub readout: Readout,
 }
 
+impl ModelConfig {
+    /// Width `c`, kernel `k` and `u` units, with the mean readout.
+    pub const fn new(width: i64, kernel: i64, units: i64) -> Self {
+        Self { width, kernel, units, readout: Readout::Mean }
+    }
+}
+
 impl Default for ModelConfig {
     /// The paper's final model: c = 4, k = 3, u = 2.
     fn default() -> Self {
-        Self { width: 4, kernel: 3, units: 2, readout: Readout::Mean }
+        Self::new(4, 3, 2)
     }
 }
 
@@ -379,7 +386,7 @@ impl TrainConfig {
                 ..base
             }),
             "tiny" => Some(Self {
-                model: ModelConfig { width: 1, kernel: 3, units: 2, readout: Readout::Mean },
+                model: ModelConfig::new(1, 3, 2),
                 epochs: 4,
                 examples_per_epoch: 0,
                 batch_size: 64,

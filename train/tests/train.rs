@@ -26,10 +26,7 @@ fn expected_parameters(c: i64, k: i64, u: i64) -> i64 {
 fn output_shape_and_parameter_counts() {
     for (c, k, u) in [(1, 3, 2), (2, 5, 2), (4, 3, 2), (1, 7, 3), (2, 3, 5)] {
         let vs = VarStore::new(Device::Cpu);
-        let net = GraspNet::new(
-            &vs.root(),
-            &ModelConfig { width: c, kernel: k, units: u, readout: Readout::Mean },
-        );
+        let net = GraspNet::new(&vs.root(), &ModelConfig::new(c, k, u));
         let y = net.forward(&Tensor::randn([5, 3, 11, 11], (Kind::Float, Device::Cpu)));
         assert_eq!(y.size(), [5], "c={c} k={k} u={u}");
         assert_eq!(parameter_count(&vs), expected_parameters(c, k, u), "c={c} k={k} u={u}");
@@ -57,10 +54,7 @@ fn the_flatten_readout_reads_every_position() {
 fn one_step_lowers_the_loss_on_a_fixed_batch() {
     tch::manual_seed(1);
     let vs = VarStore::new(Device::Cpu);
-    let net = GraspNet::new(
-        &vs.root(),
-        &ModelConfig { width: 1, kernel: 3, units: 2, readout: Readout::Mean },
-    );
+    let net = GraspNet::new(&vs.root(), &ModelConfig::new(1, 3, 2));
     let x = Tensor::randn([32, 3, 11, 11], (Kind::Float, Device::Cpu));
     let y = Tensor::randn([32], (Kind::Float, Device::Cpu));
     let mut params = vs.trainable_variables();
