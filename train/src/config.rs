@@ -242,6 +242,16 @@ pub struct Recipe {
     /// overconfident on some that leak: `train/README.md` (ablation rows I and J).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub rank_through_seal: bool,
+    /// Weight of the seal head's BCE against the quality head's MSE (seal head only; `1`:
+    /// the plain sum).
+    #[serde(skip_serializing_if = "is_one")]
+    pub seal_weight: f64,
+    /// Weight of a per-row term on the combined prediction (seal head only; `0`: off): the
+    /// squared error of `ln(1 + q̂)` with `q̂ = (1 − p̂) F_N + p̂ q̂_s`, through both heads. The
+    /// BCE weighs a seal error the same whatever it costs the prediction; this term weighs it
+    /// by how far it moves the predicted quality on the log scale the ranking sees.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub combined_weight: f64,
     /// Rows added to every batch for the ranking term only, drawn from a pool of recent
     /// training rows that are good grasps (true quality below [`RANK_POOL_BELOW`]) (`0`: off).
     /// A batch of 256 holds about 2 rows below 0.5 N and 14 below 2 N, so it has few of the
@@ -275,6 +285,10 @@ fn is_zero(v: &f64) -> bool {
     *v == 0.0
 }
 
+fn is_one(v: &f64) -> bool {
+    *v == 1.0
+}
+
 fn is_default_rank_below(v: &f64) -> bool {
     *v == RANK_BELOW
 }
@@ -295,6 +309,8 @@ impl Default for Recipe {
             rank_weight: 0.0,
             rank_below: RANK_BELOW,
             rank_through_seal: false,
+            seal_weight: 1.0,
+            combined_weight: 0.0,
             rank_pool: 0,
             calibrate: false,
         }
@@ -318,6 +334,8 @@ impl Recipe {
             rank_weight: 1.0,
             rank_below: RANK_BELOW,
             rank_through_seal: false,
+            seal_weight: 1.0,
+            combined_weight: 0.0,
             rank_pool: 0,
             calibrate: true,
         }
@@ -346,8 +364,9 @@ impl suction_schema::preset::Preset for TrainConfig {
 }
 
 impl TrainConfig {
-    /// `paper`: 200 epochs over the 91 % split, decay at 100 and 150; `default`: a budget that
-    /// finishes within 45 minutes on 2 CPU cores, with the ranking pool; `tiny`: seconds, for
+    /// `paper`: 200 epochs over the 91 % split, decay at 100 and 150; `default`: a budget meant
+    /// for 45 minutes on 2 CPU cores (41 min in session 9; 94 on session 13's slower machine),
+    /// with the ranking pool and the combined term; `tiny`: seconds, for
     /// tests.
     pub fn preset(name: &str) -> Option<Self> {
         let base = Self {
@@ -373,8 +392,8 @@ impl TrainConfig {
             "paper" => Some(base),
             // The ranking pool costs ~16 % more per example, so 10 epochs instead of 12 keep
             // `make train` inside 45 minutes on 2 cores (train/README.md, rows J and K). The
-            // flatten readout ranks sealed grasps a little better (row N and the full-budget
-            // row after it).
+            // flatten readout and the combined term rank sealed grasps better (rows N and O,
+            // and the full-budget rows).
             "default" => Some(Self {
                 model: ModelConfig { width: 2, kernel: 3, units: 2, readout: Readout::Flatten },
                 epochs: 10,
@@ -382,7 +401,7 @@ impl TrainConfig {
                 lr: 0.001,
                 lr_milestones: vec![],
                 eval_examples: 30_000,
-                recipe: Recipe { rank_pool: 32, ..Recipe::ranking() },
+                recipe: Recipe { rank_pool: 32, combined_weight: 1.0, ..Recipe::ranking() },
                 ..base
             }),
             "tiny" => Some(Self {
@@ -444,11 +463,14 @@ impl TrainConfig {
                 format!("must be in [0, 0.5), got {}", r.validation_fraction),
             ));
         }
-        if !(r.rank_weight >= 0.0 && r.rank_weight.is_finite()) {
-            return Err(InvalidConfig::new(
-                "recipe.rank_weight",
-                format!("must be finite and >= 0, got {}", r.rank_weight),
-            ));
+        for (field, v) in [
+            ("recipe.rank_weight", r.rank_weight),
+            ("recipe.seal_weight", r.seal_weight),
+            ("recipe.combined_weight", r.combined_weight),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(InvalidConfig::new(field, format!("must be finite and >= 0, got {v}")));
+            }
         }
         if r.rank_pool > 0 && (r.rank_weight == 0.0 || r.head != Head::SealQuality) {
             return Err(InvalidConfig::new(
@@ -549,6 +571,24 @@ mod tests {
         assert!(text.contains("readout = \"flatten\""), "{text}");
         assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap().model, flat.model);
         assert_eq!(flat.model.to_string(), "c=2, k=3, u=2, flatten readout");
+    }
+
+    #[test]
+    fn the_seal_loss_weights_default_to_the_plain_sum_and_reject_bad_values() {
+        // A recipe written before the fields existed means seal weight 1 and no combined term.
+        let old: Recipe = toml::from_str("head = \"seal-quality\"").unwrap();
+        assert_eq!((old.seal_weight, old.combined_weight), (1.0, 0.0));
+        let text = toml::to_string(&TrainConfig::preset("paper").unwrap()).unwrap();
+        assert!(!text.contains("seal_weight") && !text.contains("combined_weight"), "{text}");
+        for (field, v) in [("seal_weight", -1.0), ("combined_weight", f64::NAN)] {
+            let mut cfg = TrainConfig::preset("tiny").unwrap();
+            match field {
+                "seal_weight" => cfg.recipe.seal_weight = v,
+                _ => cfg.recipe.combined_weight = v,
+            }
+            let err = cfg.validate().unwrap_err().to_string();
+            assert!(err.contains(&format!("recipe.{field}")), "{err}");
+        }
     }
 
     #[test]

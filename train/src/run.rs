@@ -60,15 +60,40 @@ fn named_parameters(vs: &VarStore) -> Vec<(String, Tensor)> {
 /// Weight of the seal logit's L2 penalty (see [`loss`]).
 const LOGIT_PENALTY: f64 = 1e-4;
 
+/// The per-row terms of the training loss ([`loss`]): the head and the weights the recipe
+/// gives the seal head's terms.
+struct RowLoss {
+    head: Head,
+    seal_weight: f64,
+    combined_weight: f64,
+    norm: Normalization,
+}
+
+impl RowLoss {
+    fn for_recipe(r: &crate::config::Recipe, norm: Normalization) -> Self {
+        Self { head: r.head, seal_weight: r.seal_weight, combined_weight: r.combined_weight, norm }
+    }
+
+    /// The combined term (unweighted): the mean squared error of `ln(1 + q̂)` for the seal
+    /// head's outputs `out` (`[rows, 2]`) against the rows' labels, rebuilt from their
+    /// targets `y` and sealed shares `s`.
+    fn combined(&self, out: &Tensor, y: &Tensor, s: &Tensor) -> Tensor {
+        let pred = self.norm.combine_tensor(&out.select(1, 0).sigmoid(), &out.select(1, 1));
+        let truth = self.norm.combine_tensor(s, y);
+        (pred.log1p() - truth.log1p()).square().mean(Kind::Float)
+    }
+}
+
 /// The training loss of a batch (mean): MSE of the quality head; for the seal head, BCE of
-/// the seal logit on `sealed_fraction` plus the quality head's MSE weighted by it, plus the
-/// recipe's ranking term when it has one ([`RankTerm`]); cross entropy for a classifier.
+/// the seal logit on `sealed_fraction` (times the recipe's `seal_weight`) plus the quality
+/// head's MSE weighted by it, plus the recipe's combined term (`combined_weight`) and its
+/// ranking term ([`RankTerm`]) when it has them; cross entropy for a classifier.
 ///
 /// The last `extra` rows of `x`, `y`, `s` (the ranking pool's, [`RankPool`]) enter the
 /// ranking term only.
 fn loss(
     net: &GraspNet,
-    head: Head,
+    terms: &RowLoss,
     rank: Option<&RankTerm>,
     x: &Tensor,
     y: &Tensor,
@@ -82,7 +107,7 @@ fn loss(
     if net.is_classifier() {
         return out.cross_entropy_for_logits(&y.to_kind(Kind::Int64));
     }
-    match head {
+    match terms.head {
         Head::Quality => out.mse_loss(y, tch::Reduction::Mean),
         Head::SealQuality => {
             let logit = out.select(1, 0);
@@ -94,13 +119,16 @@ fn loss(
                 tch::Reduction::Mean,
             );
             let w = s.sum(Kind::Float).clamp_min(1.0);
-            let mse = ((q - y).square() * s).sum(Kind::Float) / w;
+            let mse = ((&q - y).square() * s).sum(Kind::Float) / w;
             // Half the rows never seal (s = 0), so BCE alone drives their logits towards −∞:
             // past about −87 the gradients are denormal floats, which the CPU computes many
             // times slower (throughput fell from 2,500 to 1,100 examples/s over a run). A small
             // penalty holds the logits near ±7 (p̂ ≈ 1e-3: under 0.05 N of prediction error).
             let penalty = logit.square().mean(Kind::Float) * LOGIT_PENALTY;
-            let total = bce + mse + penalty;
+            let mut total = bce * terms.seal_weight + mse + penalty;
+            if terms.combined_weight > 0.0 {
+                total += terms.combined(&out, y, s) * terms.combined_weight;
+            }
             match rank {
                 Some(r) => total + r.loss(&all, y_all, s_all) * r.weight,
                 None => total,
@@ -251,7 +279,7 @@ fn prepare(ex: &Examples, norm: &Normalization, cfg: &TrainConfig) -> Prepared {
 
 /// The mean per-row training loss over prepared rows (no gradients; without the pairwise
 /// ranking term, which depends on how rows are batched).
-fn mean_loss(net: &GraspNet, head: Head, p: &Prepared, device: Device) -> f64 {
+fn mean_loss(net: &GraspNet, terms: &RowLoss, p: &Prepared, device: Device) -> f64 {
     const B: usize = 4096;
     let (mut sum, mut n) = (0.0, 0usize);
     tch::no_grad(|| {
@@ -263,7 +291,7 @@ fn mean_loss(net: &GraspNet, head: Head, p: &Prepared, device: Device) -> f64 {
                 .to_device(device);
             let yt = Tensor::from_slice(&p.y[range.clone()]).to_device(device);
             let st = Tensor::from_slice(&p.s[range]).to_device(device);
-            sum += loss(net, head, None, &xt, &yt, &st, 0).double_value(&[]) * b as f64;
+            sum += loss(net, terms, None, &xt, &yt, &st, 0).double_value(&[]) * b as f64;
             n += b;
         }
     });
@@ -383,6 +411,7 @@ pub fn train(
     };
     let val_prepared = prepare(&val, &norm, cfg);
     let rank = RankTerm::for_recipe(cfg, norm);
+    let row_loss = RowLoss::for_recipe(&recipe, norm);
 
     let mut vs = VarStore::new(device);
     let net = {
@@ -458,7 +487,7 @@ pub fn train(
             for p in params.iter_mut() {
                 p.zero_grad();
             }
-            let l = loss(&net, recipe.head, rank.as_ref(), &x, &y, &s, extra);
+            let l = loss(&net, &row_loss, rank.as_ref(), &x, &y, &s, extra);
             l.backward();
             if recipe.grad_clip > 0.0 {
                 clip_grad_norm(&params, recipe.grad_clip);
@@ -477,7 +506,7 @@ pub fn train(
             (loss_sum / batches.max(1) as f64, None)
         } else {
             (
-                mean_loss(&net, recipe.head, &val_prepared, device),
+                mean_loss(&net, &row_loss, &val_prepared, device),
                 Some(score(&net, &norm, &val, cfg, device)),
             )
         };
@@ -641,6 +670,26 @@ mod tests {
         term()
             .loss(&outputs(pred), &Tensor::from_slice(&y), &Tensor::from_slice(&s))
             .double_value(&[])
+    }
+
+    #[test]
+    fn the_combined_term_weighs_a_seal_error_by_what_it_costs_the_prediction() {
+        let terms = RowLoss::for_recipe(&crate::config::Recipe::ranking(), term().norm);
+        let combined = |logit: f32, pred: f32, q: f32, s: f32| {
+            let out = Tensor::from_slice(&[logit, pred.ln_1p()]).reshape([1, 2]);
+            let y = [crate::data::sealed_quality(q, s, 35.0).ln_1p()];
+            terms
+                .combined(&out, &Tensor::from_slice(&y), &Tensor::from_slice(&[s]))
+                .double_value(&[])
+        };
+        // The exact prediction costs nothing: a full seal, and a half seal with its q_s.
+        assert!(combined(20.0, 1.0, 1.0, 1.0) < 1e-6);
+        assert!(combined(0.0, 3.0, 19.0, 0.5) < 1e-6);
+        // A 1 N grasp predicted to seal with p̂ = 0.5: ln(19) − ln(2) squared.
+        let half = combined(0.0, 1.0, 1.0, 1.0);
+        assert!((half - (19f64.ln() - 2f64.ln()).powi(2)).abs() < 1e-3, "{half}");
+        // The same seal error costs less where the sealed quality is worse anyway.
+        assert!(combined(0.0, 20.0, 20.0, 1.0) < half / 10.0);
     }
 
     #[test]
