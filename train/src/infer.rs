@@ -29,12 +29,18 @@ fn outputs(net: &GraspNet, x: &[f32], device: Device) -> Vec<f32> {
     Vec::<f32>::try_from(y.to_device(Device::Cpu).to_kind(Kind::Float)).unwrap_or_default()
 }
 
+/// Rows scored per forward pass. A c = 2 activation of 512 rows is 512 × 64 × 121 × 4 B =
+/// 16 MB, under glibc's 32 MB ceiling for heap allocations: 4,096-row chunks (127 MB) were
+/// mapped fresh from the kernel on every pass, and scoring spent almost as long in page
+/// faults as in the network (10,000 rows: 9.5 s with 7.3 s of system time; 5.9 s with 2.3 s).
+const SCORE_CHUNK: usize = 512;
+
 /// The network's raw outputs for flattened raw patches: `net.outputs()` values per row.
 fn raw_outputs(net: &GraspNet, norm: &Normalization, patches: &[f32], device: Device) -> Vec<f32> {
     let n = patches.len() / suction_schema::PATCH_LEN;
     let mut out = Vec::with_capacity(n * net.outputs() as usize);
     tch::no_grad(|| {
-        for chunk in patches.chunks(4096 * suction_schema::PATCH_LEN) {
+        for chunk in patches.chunks(SCORE_CHUNK * suction_schema::PATCH_LEN) {
             let mut x = chunk.to_vec();
             norm.patches(&mut x);
             out.extend(outputs(net, &x, device));

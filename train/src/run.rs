@@ -280,7 +280,8 @@ fn prepare(ex: &Examples, norm: &Normalization, cfg: &TrainConfig) -> Prepared {
 /// The mean per-row training loss over prepared rows (no gradients; without the pairwise
 /// ranking term, which depends on how rows are batched).
 fn mean_loss(net: &GraspNet, terms: &RowLoss, p: &Prepared, device: Device) -> f64 {
-    const B: usize = 4096;
+    // The scoring chunk's size, for the same reason (`SCORE_CHUNK` in infer.rs).
+    const B: usize = 512;
     let (mut sum, mut n) = (0.0, 0usize);
     tch::no_grad(|| {
         for (k, x) in p.x.chunks(B * suction_schema::PATCH_LEN).enumerate() {
