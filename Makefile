@@ -48,11 +48,18 @@ SWEEP_OUT  := $(or $(OUT),reports/$(PRESET))
 # Expanded by the shell when a recipe runs (after `venv` has made it).
 TORCH_LIB := $$(echo $(abspath $(VENV))/lib/python3*/site-packages/torch/lib)
 
+# glibc's malloc returns freed memory to the kernel after every large free and maps each
+# allocation over its (dynamic) mmap threshold fresh, so libtorch's per-step activations were
+# faulted in page by page: 20 % of a CPU training run went to page faults. Keeping freed
+# memory (no trimming) and a fixed 32 MB mmap threshold take training from 722 to 867
+# examples/s on 2 cores, with the same weights (train/README.md, "Speed").
+MALLOC_ENV := MALLOC_TRIM_THRESHOLD_=4294967295 MALLOC_MMAP_THRESHOLD_=33554432
+
 # libtorch for the `train` crate (tch): the venv's torch, or LIBTORCH if you set it.
 ifdef LIBTORCH
-  TORCH_ENV := LD_LIBRARY_PATH=$(LIBTORCH)/lib:$$LD_LIBRARY_PATH
+  TORCH_ENV := $(MALLOC_ENV) LD_LIBRARY_PATH=$(LIBTORCH)/lib:$$LD_LIBRARY_PATH
 else
-  TORCH_ENV = LIBTORCH_USE_PYTORCH=1 PATH=$(abspath $(VENV)/bin):$$PATH LD_LIBRARY_PATH=$(TORCH_LIB):$$LD_LIBRARY_PATH
+  TORCH_ENV = $(MALLOC_ENV) LIBTORCH_USE_PYTORCH=1 PATH=$(abspath $(VENV)/bin):$$PATH LD_LIBRARY_PATH=$(TORCH_LIB):$$LD_LIBRARY_PATH
 endif
 
 GEN_ARGS := --preset $(PRESET) --out $(DATA_OUT) \

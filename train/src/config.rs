@@ -348,7 +348,7 @@ pub fn level(q: f32, thresholds: &[f32]) -> usize {
 }
 
 /// Names of the presets.
-pub const PRESETS: [&str; 3] = ["paper", "default", "tiny"];
+pub const PRESETS: [&str; 4] = ["paper", "default", "full", "tiny"];
 
 impl suction_schema::preset::Preset for TrainConfig {
     const KIND: &'static str = "training";
@@ -364,10 +364,10 @@ impl suction_schema::preset::Preset for TrainConfig {
 }
 
 impl TrainConfig {
-    /// `paper`: 200 epochs over the 91 % split, decay at 100 and 150; `default`: a budget meant
-    /// for 45 minutes on 2 CPU cores (41 min in session 9; 94 on session 13's slower machine),
-    /// with the ranking pool and the combined term; `tiny`: seconds, for
-    /// tests.
+    /// `paper`: 200 epochs over the 91 % split, decay at 100 and 150; `default`: 1.8 M examples
+    /// (5 × 360,000), a budget meant for 45 minutes on 2 CPU cores, with the ranking pool and the
+    /// combined term; `full`: the same recipe over 4 M examples (10 × 400,000; 94 min on 2
+    /// cores), which ranks better; `tiny`: seconds, for tests.
     pub fn preset(name: &str) -> Option<Self> {
         let base = Self {
             name: name.into(),
@@ -390,19 +390,27 @@ impl TrainConfig {
         };
         match name {
             "paper" => Some(base),
-            // The ranking pool costs ~16 % more per example, so 10 epochs instead of 12 keep
-            // `make train` inside 45 minutes on 2 cores (train/README.md, rows J and K). The
-            // flatten readout and the combined term rank sealed grasps better (rows N and O,
-            // and the full-budget rows).
+            // The flatten readout and the combined term rank sealed grasps better (train/README
+            // rows N and O, and the full-budget rows). 1.8 M examples keep `make train` inside
+            // 45 minutes on a 2-core machine that trains ~800 examples/s: the cosine schedule
+            // is per batch, so a shorter run anneals earlier instead of stopping half-way.
             "default" => Some(Self {
                 model: ModelConfig { width: 2, kernel: 3, units: 2, readout: Readout::Flatten },
-                epochs: 10,
-                examples_per_epoch: 400_000,
+                epochs: 5,
+                examples_per_epoch: 360_000,
                 lr: 0.001,
                 lr_milestones: vec![],
                 eval_examples: 30_000,
                 recipe: Recipe { rank_pool: 32, combined_weight: 1.0, ..Recipe::ranking() },
                 ..base
+            }),
+            // Session 13's `default`: the budget at which every issue-9 target is met on both
+            // fresh datasets, for a machine or a GPU that has the time.
+            "full" => Some(Self {
+                name: name.into(),
+                epochs: 10,
+                examples_per_epoch: 400_000,
+                ..Self::preset("default")?
             }),
             "tiny" => Some(Self {
                 model: ModelConfig::new(1, 3, 2),
@@ -571,6 +579,26 @@ mod tests {
         assert!(text.contains("readout = \"flatten\""), "{text}");
         assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap().model, flat.model);
         assert_eq!(flat.model.to_string(), "c=2, k=3, u=2, flatten readout");
+    }
+
+    #[test]
+    fn every_preset_is_valid_and_full_is_default_with_a_longer_budget() {
+        for name in PRESETS {
+            let cfg = TrainConfig::preset(name).unwrap();
+            assert_eq!(cfg.name, name);
+            cfg.validate().unwrap();
+        }
+        let (d, f) =
+            (TrainConfig::preset("default").unwrap(), TrainConfig::preset("full").unwrap());
+        assert_eq!((f.epochs, f.examples_per_epoch), (10, 400_000));
+        assert!(d.epochs as u64 * d.examples_per_epoch < 2_000_000);
+        let f_as_d = TrainConfig {
+            name: d.name.clone(),
+            epochs: d.epochs,
+            examples_per_epoch: d.examples_per_epoch,
+            ..f
+        };
+        assert_eq!(toml::to_string(&f_as_d).unwrap(), toml::to_string(&d).unwrap());
     }
 
     #[test]

@@ -33,10 +33,15 @@ fn outputs(net: &GraspNet, x: &[f32], device: Device) -> Vec<f32> {
 /// 16 MB, under glibc's 32 MB ceiling for heap allocations: 4,096-row chunks (127 MB) were
 /// mapped fresh from the kernel on every pass, and scoring spent almost as long in page
 /// faults as in the network (10,000 rows: 9.5 s with 7.3 s of system time; 5.9 s with 2.3 s).
-const SCORE_CHUNK: usize = 512;
+pub(crate) const SCORE_CHUNK: usize = 512;
 
 /// The network's raw outputs for flattened raw patches: `net.outputs()` values per row.
-fn raw_outputs(net: &GraspNet, norm: &Normalization, patches: &[f32], device: Device) -> Vec<f32> {
+pub(crate) fn raw_outputs(
+    net: &GraspNet,
+    norm: &Normalization,
+    patches: &[f32],
+    device: Device,
+) -> Vec<f32> {
     let n = patches.len() / suction_schema::PATCH_LEN;
     let mut out = Vec::with_capacity(n * net.outputs() as usize);
     tch::no_grad(|| {
@@ -51,8 +56,13 @@ fn raw_outputs(net: &GraspNet, norm: &Normalization, patches: &[f32], device: De
 
 /// Predicts qualities (N) for flattened raw patches; for a classifier, the arg-max level.
 pub fn predict(net: &GraspNet, norm: &Normalization, patches: &[f32], device: Device) -> Vec<f32> {
+    predictions(net, norm, &raw_outputs(net, norm, patches, device))
+}
+
+/// The predictions (N, or the arg-max level of a classifier) of raw outputs `y` of `net`
+/// ([`raw_outputs`]).
+pub(crate) fn predictions(net: &GraspNet, norm: &Normalization, y: &[f32]) -> Vec<f32> {
     let k = net.outputs() as usize;
-    let y = raw_outputs(net, norm, patches, device);
     if net.is_classifier() {
         y.chunks_exact(k)
             .map(|r| {

@@ -16,7 +16,7 @@ use crate::config::{Head, RANK_POOL_BELOW, RANK_POOL_ROWS, TrainConfig, level};
 use crate::data::{
     Batch, Examples, Normalization, Rows, ShardSet, Stream, read_rows, train_batches,
 };
-use crate::infer::{device, predict};
+use crate::infer::{SCORE_CHUNK, device, predict, predictions, raw_outputs};
 use crate::metrics::{EvalOptions, Metrics, evaluate, evaluate_levels};
 use crate::model::{GraspNet, parameter_count};
 use rand::{RngExt, SeedableRng};
@@ -100,11 +100,23 @@ fn loss(
     s: &Tensor,
     extra: i64,
 ) -> Tensor {
-    let all = net.forward(x);
+    loss_of_outputs(&net.forward(x), net.is_classifier(), terms, rank, y, s, extra)
+}
+
+/// [`loss`] of the network's outputs `all` for a batch.
+fn loss_of_outputs(
+    all: &Tensor,
+    classifier: bool,
+    terms: &RowLoss,
+    rank: Option<&RankTerm>,
+    y: &Tensor,
+    s: &Tensor,
+    extra: i64,
+) -> Tensor {
     let rows = all.size()[0] - extra;
     let (out, y_all, s_all) = (all.narrow(0, 0, rows), y, s);
     let (y, s) = (&y.narrow(0, 0, rows), &s.narrow(0, 0, rows));
-    if net.is_classifier() {
+    if classifier {
         return out.cross_entropy_for_logits(&y.to_kind(Kind::Int64));
     }
     match terms.head {
@@ -130,7 +142,7 @@ fn loss(
                 total += terms.combined(&out, y, s) * terms.combined_weight;
             }
             match rank {
-                Some(r) => total + r.loss(&all, y_all, s_all) * r.weight,
+                Some(r) => total + r.loss(all, y_all, s_all) * r.weight,
                 None => total,
             }
         }
@@ -255,16 +267,13 @@ impl RankPool {
     }
 }
 
-/// Network-ready tensors of in-memory rows, for the validation loss.
-struct Prepared {
-    x: Vec<f32>,
+/// The training targets of in-memory rows, for the validation loss.
+struct Targets {
     y: Vec<f32>,
     s: Vec<f32>,
 }
 
-fn prepare(ex: &Examples, norm: &Normalization, cfg: &TrainConfig) -> Prepared {
-    let mut x = ex.patches.clone();
-    norm.patches(&mut x);
+fn targets(ex: &Examples, norm: &Normalization, cfg: &TrainConfig) -> Targets {
     let y = (0..ex.len())
         .map(|i| {
             if cfg.class_thresholds.is_empty() {
@@ -274,25 +283,27 @@ fn prepare(ex: &Examples, norm: &Normalization, cfg: &TrainConfig) -> Prepared {
             }
         })
         .collect();
-    Prepared { x, y, s: ex.sealed_fraction.clone() }
+    Targets { y, s: ex.sealed_fraction.clone() }
 }
 
-/// The mean per-row training loss over prepared rows (no gradients; without the pairwise
-/// ranking term, which depends on how rows are batched).
-fn mean_loss(net: &GraspNet, terms: &RowLoss, p: &Prepared, device: Device) -> f64 {
-    // The scoring chunk's size, for the same reason (`SCORE_CHUNK` in infer.rs).
-    const B: usize = 512;
+/// The mean per-row training loss of the network's raw outputs `out` ([`raw_outputs`]) for
+/// rows with targets `t` (without the pairwise ranking term, which depends on how rows are
+/// batched). It takes the outputs, not the rows, so that one forward pass over the
+/// validation split serves both its loss and its metrics.
+fn mean_loss(net: &GraspNet, terms: &RowLoss, out: &[f32], t: &Targets, device: Device) -> f64 {
+    // Per chunk of scored rows, so the sum matches a chunked forward pass's loss.
+    const B: usize = SCORE_CHUNK;
+    let k = net.outputs();
     let (mut sum, mut n) = (0.0, 0usize);
     tch::no_grad(|| {
-        for (k, x) in p.x.chunks(B * suction_schema::PATCH_LEN).enumerate() {
-            let b = x.len() / suction_schema::PATCH_LEN;
-            let range = k * B..k * B + b;
-            let xt = Tensor::from_slice(x)
-                .reshape(suction_schema::patch_shape(b as i64))
-                .to_device(device);
-            let yt = Tensor::from_slice(&p.y[range.clone()]).to_device(device);
-            let st = Tensor::from_slice(&p.s[range]).to_device(device);
-            sum += loss(net, terms, None, &xt, &yt, &st, 0).double_value(&[]) * b as f64;
+        for (c, o) in out.chunks(B * k as usize).enumerate() {
+            let b = o.len() / k as usize;
+            let range = c * B..c * B + b;
+            let ot = Tensor::from_slice(o).reshape([b as i64, k]).to_device(device);
+            let yt = Tensor::from_slice(&t.y[range.clone()]).to_device(device);
+            let st = Tensor::from_slice(&t.s[range]).to_device(device);
+            let l = loss_of_outputs(&ot, net.is_classifier(), terms, None, &yt, &st, 0);
+            sum += l.double_value(&[]) * b as f64;
             n += b;
         }
     });
@@ -410,7 +421,7 @@ pub fn train(
         Some(s) => s.normalization,
         None => Normalization::fit(&read_rows(&shards.files, train_rows, 20_000)?, &recipe, f_n),
     };
-    let val_prepared = prepare(&val, &norm, cfg);
+    let val_targets = targets(&val, &norm, cfg);
     let rank = RankTerm::for_recipe(cfg, norm);
     let row_loss = RowLoss::for_recipe(&recipe, norm);
 
@@ -506,9 +517,11 @@ pub fn train(
         let (validation_loss, validation) = if val.is_empty() {
             (loss_sum / batches.max(1) as f64, None)
         } else {
+            let out = raw_outputs(&net, &norm, &val.patches, device);
+            let pred = predictions(&net, &norm, &out);
             (
-                mean_loss(&net, &row_loss, &val_prepared, device),
-                Some(score(&net, &norm, &val, cfg, device)),
+                mean_loss(&net, &row_loss, &out, &val_targets, device),
+                Some(held_out_metrics(&pred, &val, cfg, norm.f_n)),
             )
         };
         let best_so_far = val_losses.iter().copied().fold(f64::INFINITY, f64::min);
@@ -671,6 +684,47 @@ mod tests {
         term()
             .loss(&outputs(pred), &Tensor::from_slice(&y), &Tensor::from_slice(&s))
             .double_value(&[])
+    }
+
+    #[test]
+    fn the_validation_loss_of_scored_outputs_equals_the_loss_of_a_forward_pass() {
+        // One forward pass serves the validation loss and metrics, so the loss computed from
+        // the scored outputs must be the loss of the network on those rows.
+        let mut cfg = TrainConfig::preset("default").unwrap();
+        cfg.model = crate::config::ModelConfig::new(1, 3, 1);
+        let vs = VarStore::new(Device::Cpu);
+        tch::manual_seed(3);
+        let net = GraspNet::for_config(&vs.root(), &cfg);
+        let norm = Normalization { input: InputMode::Mm, ..term().norm };
+        let rows = SCORE_CHUNK + 300;
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let ex = Examples {
+            patches: (0..rows * suction_schema::PATCH_LEN)
+                .map(|_| rng.random_range(-10.0f32..10.0))
+                .collect(),
+            quality: (0..rows).map(|i| if i % 3 == 0 { 35.0 } else { (i % 7) as f32 }).collect(),
+            sealed_fraction: (0..rows).map(|i| if i % 3 == 0 { 0.0 } else { 1.0 }).collect(),
+            ..Examples::default()
+        };
+        let terms = RowLoss::for_recipe(&cfg.recipe, norm);
+        let t = targets(&ex, &norm, &cfg);
+        let out = raw_outputs(&net, &norm, &ex.patches, Device::Cpu);
+        let from_outputs = mean_loss(&net, &terms, &out, &t, Device::Cpu);
+        let mut x = ex.patches.clone();
+        norm.patches(&mut x);
+        let direct = tch::no_grad(|| {
+            loss(
+                &net,
+                &terms,
+                None,
+                &Tensor::from_slice(&x).reshape(suction_schema::patch_shape(rows as i64)),
+                &Tensor::from_slice(&t.y),
+                &Tensor::from_slice(&t.s),
+                0,
+            )
+            .double_value(&[])
+        });
+        assert!((from_outputs - direct).abs() < 1e-5 * direct.abs(), "{from_outputs} vs {direct}");
     }
 
     #[test]
