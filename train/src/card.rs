@@ -116,6 +116,10 @@ pub struct EpochLog {
     pub examples: u64,
     /// Training throughput.
     pub examples_per_s: f64,
+    /// Data-parallel workers that trained the epoch ([`crate::parallel`]; 0 in logs written
+    /// before they existed).
+    #[serde(default)]
+    pub workers: usize,
     /// The training loss on the validation split.
     #[serde(default)]
     pub validation_loss: f64,

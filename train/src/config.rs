@@ -137,6 +137,11 @@ pub struct TrainConfig {
     pub device: DeviceChoice,
     /// CPU threads for libtorch (`0`: libtorch's default).
     pub threads: i32,
+    /// Data-parallel CPU workers, each training a slice of every batch on one libtorch thread
+    /// ([`crate::parallel`]; `0`: [`crate::parallel::auto_workers`], one per thread; `1`:
+    /// no split, libtorch's threads share each operation).
+    #[serde(default, skip_serializing_if = "is_zero_usize")]
+    pub workers: usize,
     /// Empty (the default): regression on the quality. Otherwise a classifier into
     /// `len + 1` ordered levels: level `ℓ(q)` = how many thresholds `q` reaches (`q >= t`), so
     /// `[3, 10]` gives level 0 for `q < 3 N`, 1 for `3 <= q < 10`, 2 for `q >= 10` (lower is
@@ -364,8 +369,8 @@ impl suction_schema::preset::Preset for TrainConfig {
 }
 
 impl TrainConfig {
-    /// `paper`: 200 epochs over the 91 % split, decay at 100 and 150; `default`: 1.8 M examples
-    /// (5 × 360,000), a budget meant for 45 minutes on 2 CPU cores, with the ranking pool and the
+    /// `paper`: 200 epochs over the 91 % split, decay at 100 and 150; `default`: 2 M examples
+    /// (5 × 400,000), a budget meant for 45 minutes on 2 CPU cores, with the ranking pool and the
     /// combined term; `full`: the same recipe over 4 M examples (10 × 400,000; 94 min on 2
     /// cores), which ranks better; `tiny`: seconds, for tests.
     pub fn preset(name: &str) -> Option<Self> {
@@ -385,19 +390,21 @@ impl TrainConfig {
             relative_error_floor: 1.0,
             device: DeviceChoice::Auto,
             threads: 0,
+            workers: 0,
             class_thresholds: Vec::new(),
             recipe: Recipe::ranking(),
         };
         match name {
             "paper" => Some(base),
             // The flatten readout and the combined term rank sealed grasps better (train/README
-            // rows N and O, and the full-budget rows). 1.8 M examples keep `make train` inside
-            // 45 minutes on a 2-core machine that trains ~800 examples/s: the cosine schedule
+            // rows N and O, and the full-budget rows). 2 M examples keep `make train` inside
+            // 45 minutes on a 2-core machine that trains ~900 examples/s with its two data-
+            // parallel workers (crate::parallel): the cosine schedule
             // is per batch, so a shorter run anneals earlier instead of stopping half-way.
             "default" => Some(Self {
                 model: ModelConfig { width: 2, kernel: 3, units: 2, readout: Readout::Flatten },
                 epochs: 5,
-                examples_per_epoch: 360_000,
+                examples_per_epoch: 400_000,
                 lr: 0.001,
                 lr_milestones: vec![],
                 eval_examples: 30_000,
@@ -591,7 +598,7 @@ mod tests {
         let (d, f) =
             (TrainConfig::preset("default").unwrap(), TrainConfig::preset("full").unwrap());
         assert_eq!((f.epochs, f.examples_per_epoch), (10, 400_000));
-        assert!(d.epochs as u64 * d.examples_per_epoch < 2_000_000);
+        assert!(d.epochs as u64 * d.examples_per_epoch < f.epochs as u64 * f.examples_per_epoch);
         let f_as_d = TrainConfig {
             name: d.name.clone(),
             epochs: d.epochs,
@@ -608,6 +615,12 @@ mod tests {
         assert_eq!((old.seal_weight, old.combined_weight), (1.0, 0.0));
         let text = toml::to_string(&TrainConfig::preset("paper").unwrap()).unwrap();
         assert!(!text.contains("seal_weight") && !text.contains("combined_weight"), "{text}");
+        // Nor does a config written before `workers` existed change its text (a run folder's
+        // config must read back as itself for `--resume`): 0, automatic, is left out.
+        assert!(!text.contains("workers"), "{text}");
+        let two = TrainConfig { workers: 2, ..TrainConfig::preset("paper").unwrap() };
+        let text = toml::to_string(&two).unwrap();
+        assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap().workers, 2, "{text}");
         for (field, v) in [("seal_weight", -1.0), ("combined_weight", f64::NAN)] {
             let mut cfg = TrainConfig::preset("tiny").unwrap();
             match field {

@@ -6,6 +6,7 @@
 //! - [`data`]: the shards as a shuffled, streamed training split and an in-memory test split.
 //! - [`input`]: the patch as the network sees it (cup radii, symmetries): one definition.
 //! - [`adam`]: Adam with checkpointable state and gradient clipping.
+//! - [`parallel`]: data-parallel training steps over CPU worker threads.
 //! - [`metrics`]: what a planner needs: ranking of sealed rows, top-10-of-2,000, regret@1,
 //!   seal AUC, and the error metrics of the paper.
 //! - [`baselines`]: the mean, plane-fit and patch-metric scorers beside every model.
@@ -28,6 +29,7 @@ pub mod infer;
 pub mod input;
 pub mod metrics;
 pub mod model;
+pub mod parallel;
 pub mod run;
 
 pub use card::{EpochLog, ModelCard};

@@ -47,6 +47,11 @@ enum Command {
         /// Override libtorch's CPU threads.
         #[arg(long)]
         threads: Option<i32>,
+        /// Override the data-parallel CPU workers (0: one per thread; 1: no split). Each
+        /// worker trains a slice of every batch on one thread: faster on a CPU than
+        /// libtorch's threads sharing each operation of this small network.
+        #[arg(long)]
+        workers: Option<usize>,
         /// Override the number of epochs.
         #[arg(long)]
         epochs: Option<u32>,
@@ -135,6 +140,7 @@ fn run(cli: Cli) -> Result<()> {
             resume,
             device,
             threads,
+            workers,
             epochs,
             stop_after,
         } => {
@@ -149,6 +155,9 @@ fn run(cli: Cli) -> Result<()> {
             }
             if let Some(t) = threads {
                 cfg.threads = t;
+            }
+            if let Some(w) = workers {
+                cfg.workers = w;
             }
             if let Some(e) = epochs {
                 cfg.epochs = e;
@@ -170,12 +179,13 @@ fn run(cli: Cli) -> Result<()> {
             let card = train(&cfg, &data, &out, opts, |e| {
                 let m = &e.metrics;
                 eprintln!(
-                    "epoch {:>3}: lr {:.2e}, train loss {:.4}, val loss {:.4}, {:.0} ex/s | test spearman {:.3} / sealed {:.3} / fully sealed {:.3}, top10 {:.2}, regret@1 {:.2} N, rel {:.3}, rmse {:.2} N",
+                    "epoch {:>3}: lr {:.2e}, train loss {:.4}, val loss {:.4}, {:.0} ex/s ({} workers) | test spearman {:.3} / sealed {:.3} / fully sealed {:.3}, top10 {:.2}, regret@1 {:.2} N, rel {:.3}, rmse {:.2} N",
                     e.epoch,
                     e.lr,
                     e.train_loss,
                     e.validation_loss,
                     e.examples_per_s,
+                    e.workers,
                     m.spearman,
                     m.spearman_sealed,
                     m.spearman_fully_sealed,

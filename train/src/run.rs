@@ -19,13 +19,14 @@ use crate::data::{
 use crate::infer::{SCORE_CHUNK, device, predict, predictions, raw_outputs};
 use crate::metrics::{EvalOptions, Metrics, evaluate, evaluate_levels};
 use crate::model::{GraspNet, parameter_count};
+use crate::parallel::{DataParallel, OneThread, auto_workers};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
 use suction_schema::PATCH_LEN;
-use tch::nn::{Module, VarStore};
+use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -57,10 +58,10 @@ fn named_parameters(vs: &VarStore) -> Vec<(String, Tensor)> {
     v
 }
 
-/// Weight of the seal logit's L2 penalty (see [`loss`]).
+/// Weight of the seal logit's L2 penalty (see [`loss_of_outputs`]).
 const LOGIT_PENALTY: f64 = 1e-4;
 
-/// The per-row terms of the training loss ([`loss`]): the head and the weights the recipe
+/// The per-row terms of the training loss ([`loss_of_outputs`]): the head and the weights the recipe
 /// gives the seal head's terms.
 struct RowLoss {
     head: Head,
@@ -87,23 +88,11 @@ impl RowLoss {
 /// The training loss of a batch (mean): MSE of the quality head; for the seal head, BCE of
 /// the seal logit on `sealed_fraction` (times the recipe's `seal_weight`) plus the quality
 /// head's MSE weighted by it, plus the recipe's combined term (`combined_weight`) and its
-/// ranking term ([`RankTerm`]) when it has them; cross entropy for a classifier.
+/// ranking term ([`RankTerm`]) when it has them; cross entropy for a classifier. `all`
+/// holds the network's outputs for a batch.
 ///
-/// The last `extra` rows of `x`, `y`, `s` (the ranking pool's, [`RankPool`]) enter the
+/// The last `extra` rows of `all`, `y`, `s` (the ranking pool's, [`RankPool`]) enter the
 /// ranking term only.
-fn loss(
-    net: &GraspNet,
-    terms: &RowLoss,
-    rank: Option<&RankTerm>,
-    x: &Tensor,
-    y: &Tensor,
-    s: &Tensor,
-    extra: i64,
-) -> Tensor {
-    loss_of_outputs(&net.forward(x), net.is_classifier(), terms, rank, y, s, extra)
-}
-
-/// [`loss`] of the network's outputs `all` for a batch.
 fn loss_of_outputs(
     all: &Tensor,
     classifier: bool,
@@ -310,17 +299,6 @@ fn mean_loss(net: &GraspNet, terms: &RowLoss, out: &[f32], t: &Targets, device: 
     sum / n.max(1) as f64
 }
 
-/// Held-out metrics: against the quality, or against the level for a classifier.
-fn score(
-    net: &GraspNet,
-    norm: &Normalization,
-    eval: &Examples,
-    cfg: &TrainConfig,
-    device: Device,
-) -> Metrics {
-    held_out_metrics(&predict(net, norm, &eval.patches, device), eval, cfg, norm.f_n)
-}
-
 /// The metrics of predictions `pred` for the rows `ex` of a model trained with `cfg`: against
 /// the quality for a regressor, against the quality level (the config's thresholds) for a
 /// classifier. Training's held-out report and the sweep both score through this, so a
@@ -426,15 +404,23 @@ pub fn train(
     let row_loss = RowLoss::for_recipe(&recipe, norm);
 
     let mut vs = VarStore::new(device);
-    let net = {
+    let threads = tch::get_num_threads();
+    let workers = match cfg.workers {
+        0 => auto_workers(device, threads, cfg.batch_size + recipe.rank_pool),
+        n => n,
+    };
+    let (net, names, mut parallel) = {
         // libtorch's generator is global: seed and initialise under a lock so concurrent
-        // runs in one process (tests, sweeps) cannot interleave their draws.
+        // runs in one process (tests, sweeps) cannot interleave their draws. The replicas'
+        // own draws come after the network's and are overwritten by its weights.
         static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
         let _guard = INIT.lock().unwrap_or_else(|e| e.into_inner());
         tch::manual_seed(cfg.seed as i64);
-        GraspNet::for_config(&vs.root(), cfg)
+        let net = GraspNet::for_config(&vs.root(), cfg);
+        let names: Vec<String> = named_parameters(&vs).into_iter().map(|(n, _)| n).collect();
+        let parallel = DataParallel::new(&vs, &names, workers, |p| GraspNet::for_config(p, cfg));
+        (net, names, parallel)
     };
-    let names: Vec<String> = named_parameters(&vs).into_iter().map(|(n, _)| n).collect();
     let mut adam = Adam::new(
         &named_parameters(&vs).into_iter().map(|(_, t)| t).collect::<Vec<_>>(),
         cfg.betas,
@@ -465,6 +451,9 @@ pub fn train(
         if cfg.examples_per_epoch > 0 { cfg.examples_per_epoch } else { shards.examples.max(1) };
 
     let mut epoch = start;
+    // The last epoch's predictions on the test and validation splits, kept for the final
+    // report when that epoch's weights are the ones kept.
+    let mut last_scored: Option<(u32, Vec<f32>, Vec<f32>)> = None;
     while epoch <= cfg.epochs && !stopped_early {
         let t0 = Instant::now();
         let rx = train_batches(Stream {
@@ -485,6 +474,7 @@ pub fn train(
         let mut lr = cfg.lr_at(epoch, 0.0);
         let mut pool =
             RankPool::new(if rank.is_some() { recipe.rank_pool } else { 0 }, cfg.seed, epoch);
+        let one_thread = (parallel.workers() > 1).then(OneThread::enter);
         for batch in rx {
             let mut batch = batch?;
             let b = batch.y.len() as i64;
@@ -499,8 +489,10 @@ pub fn train(
             for p in params.iter_mut() {
                 p.zero_grad();
             }
-            let l = loss(&net, &row_loss, rank.as_ref(), &x, &y, &s, extra);
-            l.backward();
+            let classifier = net.is_classifier();
+            let l = parallel.backward(&net, &params, &x, |out| {
+                loss_of_outputs(out, classifier, &row_loss, rank.as_ref(), &y, &s, extra)
+            });
             if recipe.grad_clip > 0.0 {
                 clip_grad_norm(&params, recipe.grad_clip);
             }
@@ -512,16 +504,19 @@ pub fn train(
             bar.set_position(examples);
         }
         bar.finish_and_clear();
+        drop(one_thread);
         let secs = t0.elapsed().as_secs_f64();
-        let metrics = score(&net, &norm, &eval, cfg, device);
-        let (validation_loss, validation) = if val.is_empty() {
-            (loss_sum / batches.max(1) as f64, None)
+        let test_pred = predict(&net, &norm, &eval.patches, device);
+        let metrics = held_out_metrics(&test_pred, &eval, cfg, norm.f_n);
+        let (validation_loss, validation, val_pred) = if val.is_empty() {
+            (loss_sum / batches.max(1) as f64, None, Vec::new())
         } else {
             let out = raw_outputs(&net, &norm, &val.patches, device);
             let pred = predictions(&net, &norm, &out);
             (
                 mean_loss(&net, &row_loss, &out, &val_targets, device),
                 Some(held_out_metrics(&pred, &val, cfg, norm.f_n)),
+                pred,
             )
         };
         let best_so_far = val_losses.iter().copied().fold(f64::INFINITY, f64::min);
@@ -532,10 +527,12 @@ pub fn train(
             train_loss: loss_sum / batches.max(1) as f64,
             examples,
             examples_per_s: examples as f64 / secs.max(1e-9),
+            workers: parallel.workers(),
             validation_loss,
             validation,
             metrics,
         };
+        last_scored = Some((epoch, test_pred, val_pred));
         append_logs(out, &entry)?;
         log(&entry);
         // Checkpoint: a complete folder renamed into place, with the best weights so far.
@@ -585,10 +582,16 @@ pub fn train(
     if best_epoch > 0 {
         vs.load(ckpt.join("best.safetensors")).map_err(TrainError::Torch)?;
     }
-    // The network scores each split once; the calibration is fitted on the validation rows'
-    // predictions, never on the test rows.
-    let (mut test_pred, mut val_pred) =
-        (predict(&net, &norm, &eval.patches, device), predict(&net, &norm, &val.patches, device));
+    // The kept weights' predictions on each split: the ones their epoch scored when these
+    // weights are the last epoch's (the common case), else a fresh pass. The calibration is
+    // fitted on the validation rows' predictions, never on the test rows.
+    let (mut test_pred, mut val_pred) = match last_scored {
+        Some((e, test, val)) if e == best_epoch => (test, val),
+        _ => (
+            predict(&net, &norm, &eval.patches, device),
+            predict(&net, &norm, &val.patches, device),
+        ),
+    };
     let calibration = (recipe.calibrate && cfg.class_thresholds.is_empty() && !val.is_empty())
         .then(|| Calibration::fit(&val_pred, &val.quality, cfg.relative_error_floor, f_n))
         .flatten();
@@ -656,6 +659,7 @@ fn progress_bar(on: bool, len: u64, epoch: u32, epochs: u32) -> indicatif::Progr
 mod tests {
     use super::*;
     use crate::config::{InputMode, Target};
+    use tch::nn::Module;
 
     fn term() -> RankTerm {
         let norm = Normalization {
@@ -713,11 +717,13 @@ mod tests {
         let mut x = ex.patches.clone();
         norm.patches(&mut x);
         let direct = tch::no_grad(|| {
-            loss(
-                &net,
+            loss_of_outputs(
+                &net.forward(
+                    &Tensor::from_slice(&x).reshape(suction_schema::patch_shape(rows as i64)),
+                ),
+                net.is_classifier(),
                 &terms,
                 None,
-                &Tensor::from_slice(&x).reshape(suction_schema::patch_shape(rows as i64)),
                 &Tensor::from_slice(&t.y),
                 &Tensor::from_slice(&t.s),
                 0,

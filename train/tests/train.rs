@@ -202,8 +202,14 @@ fn the_validation_split_is_carved_from_training_rows_by_id() {
 #[test]
 fn resume_after_a_stop_gives_the_same_weights() {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    // With the ranking pool, whose draws must also continue exactly.
-    let cfg = TrainConfig { epochs: 3, recipe: Recipe { rank_pool: 8, ..tiny().recipe }, ..tiny() };
+    // With the ranking pool, whose draws must also continue exactly, and two data-parallel
+    // workers (the path a CPU run takes by default on 2 cores).
+    let cfg = TrainConfig {
+        epochs: 3,
+        workers: 2,
+        recipe: Recipe { rank_pool: 8, ..tiny().recipe },
+        ..tiny()
+    };
     train(&cfg, dataset(), a.path(), TrainOptions::default(), |_| {}).unwrap().unwrap();
     let stopped = train(
         &cfg,
