@@ -137,9 +137,9 @@ pub struct TrainConfig {
     pub device: DeviceChoice,
     /// CPU threads for libtorch (`0`: libtorch's default).
     pub threads: i32,
-    /// Data-parallel CPU workers, each training a slice of every batch on one libtorch thread
-    /// ([`crate::parallel`]; `0`: [`crate::parallel::auto_workers`], one per thread; `1`:
-    /// no split, libtorch's threads share each operation).
+    /// Data-parallel CPU workers, each training a slice of every batch on its share of
+    /// libtorch's threads ([`crate::parallel`]; `0`: [`crate::parallel::auto_workers`], one
+    /// per thread up to 4; `1`: no split, all the threads share each operation).
     #[serde(default, skip_serializing_if = "is_zero_usize")]
     pub workers: usize,
     /// Empty (the default): regression on the quality. Otherwise a classifier into

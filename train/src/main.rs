@@ -47,9 +47,9 @@ enum Command {
         /// Override libtorch's CPU threads.
         #[arg(long)]
         threads: Option<i32>,
-        /// Override the data-parallel CPU workers (0: one per thread; 1: no split). Each
-        /// worker trains a slice of every batch on one thread: faster on a CPU than
-        /// libtorch's threads sharing each operation of this small network.
+        /// Override the data-parallel CPU workers (0: one per thread, up to 4; 1: no
+        /// split). Each worker trains a slice of every batch on its share of the threads,
+        /// instead of all the threads sharing each operation of this small network.
         #[arg(long)]
         workers: Option<usize>,
         /// Override the number of epochs.

@@ -1,10 +1,13 @@
 //! Data-parallel training steps on the CPU: each batch is split into row slices, one per
-//! worker thread, and every worker runs libtorch on a single thread.
+//! worker thread, and libtorch's threads are divided among the workers (one each on a
+//! 2-core machine).
 //!
 //! Why: the network is small (11 × 11 patches, 32–64 channels at c = 2), so libtorch's own
-//! intra-op threads scale poorly over a batch: on the 2-core CI machine one thread trains
-//! 426 examples/s and two 702, while two single-threaded processes side by side train 797
-//! together. Workers reach the second figure inside one process.
+//! intra-op threads share each operation poorly: on the 2-core machine one thread trained
+//! 426 examples/s and two 702–746, while two single-threaded processes side by side trained
+//! 797 together. Workers aim at that figure inside one process. What they gained there
+//! (train/README.md, "Data-parallel workers") lies inside the machine's run-to-run spread;
+//! on more cores they are untested.
 //!
 //! A step is exact, not an approximation: the workers run the forward pass of their slices,
 //! the loss (any function of the whole batch's outputs, the pairwise ranking term included)
@@ -26,8 +29,9 @@ use tch::{Device, Kind, Tensor};
 pub const MIN_ROWS_PER_WORKER: usize = 64;
 
 /// How many workers a CPU run uses when its config leaves `workers` at 0: one per libtorch
-/// thread, at most 4, and at most one per [`MIN_ROWS_PER_WORKER`] rows of a batch. A CUDA
-/// run uses one: the GPU parallelises the batch itself.
+/// thread, at most 4, and at most one per [`MIN_ROWS_PER_WORKER`] rows of a batch; the
+/// threads are divided among them ([`threads_per_worker`]). A CUDA run uses one: the GPU
+/// parallelises the batch itself.
 pub fn auto_workers(device: Device, threads: i32, batch_rows: usize) -> usize {
     if device != Device::Cpu {
         return 1;
@@ -35,20 +39,25 @@ pub fn auto_workers(device: Device, threads: i32, batch_rows: usize) -> usize {
     (threads.max(1) as usize).min(4).min(batch_rows / MIN_ROWS_PER_WORKER).max(1)
 }
 
-/// Sets libtorch to one intra-op thread until dropped, then restores the count it found:
-/// the workers' threads must not each start a team of libtorch's threads.
-pub struct OneThread(i32);
+/// libtorch's intra-op threads for each of `workers` workers sharing `threads`.
+pub fn threads_per_worker(threads: i32, workers: usize) -> i32 {
+    (threads / workers.max(1) as i32).max(1)
+}
 
-impl OneThread {
-    /// Switches to one thread.
-    pub fn enter() -> Self {
-        let threads = tch::get_num_threads();
-        tch::set_num_threads(1);
-        Self(threads)
+/// Sets libtorch's intra-op threads on this thread until dropped, then restores the count it
+/// found: the workers must share the machine's threads, not each start a full team.
+pub struct IntraOpThreads(i32);
+
+impl IntraOpThreads {
+    /// Switches to `threads` threads.
+    pub fn set(threads: i32) -> Self {
+        let before = tch::get_num_threads();
+        tch::set_num_threads(threads);
+        Self(before)
     }
 }
 
-impl Drop for OneThread {
+impl Drop for IntraOpThreads {
     fn drop(&mut self) {
         tch::set_num_threads(self.0);
     }
@@ -74,11 +83,11 @@ struct Worker {
 }
 
 impl Worker {
-    fn spawn(net: GraspNet, params: Vec<Tensor>) -> Self {
+    fn spawn(net: GraspNet, params: Vec<Tensor>, threads: i32) -> Self {
         let (jobs, inbox) = channel::<Job>();
         let (reply, replies) = channel::<Tensor>();
         let thread = std::thread::spawn(move || {
-            tch::set_num_threads(1);
+            tch::set_num_threads(threads);
             let mut last: Option<Tensor> = None;
             for job in inbox {
                 let answer = match job {
@@ -132,11 +141,13 @@ pub struct DataParallel {
 impl DataParallel {
     /// Replicas for `workers − 1` extra workers of the network in `vs`, built by `build` (the
     /// same constructor as the network's) and then pointed at `vs`'s weights, each on its own
-    /// thread. `names` orders the parameters as the caller's parameter list does.
+    /// thread with `threads` libtorch threads. `names` orders the parameters as the caller's
+    /// parameter list does.
     pub fn new(
         vs: &VarStore,
         names: &[String],
         workers: usize,
+        threads: i32,
         build: impl Fn(&tch::nn::Path) -> GraspNet,
     ) -> Self {
         let master = vs.variables();
@@ -153,7 +164,7 @@ impl DataParallel {
                     t.shallow_clone()
                 })
                 .collect();
-            out.workers.push(Worker::spawn(net, params));
+            out.workers.push(Worker::spawn(net, params, threads));
             out._stores.push(store);
         }
         out
@@ -168,8 +179,8 @@ impl DataParallel {
     /// of the whole batch's outputs, and leaves the batch's gradient in the gradients of
     /// `params` (the network's parameters, zeroed by the caller). Returns the loss.
     ///
-    /// The worker threads run libtorch on one intra-op thread; so should the caller, for
-    /// worker 0, while it trains ([`OneThread`]).
+    /// The worker threads run libtorch on their share of the threads; so should the caller,
+    /// for worker 0, while it trains ([`IntraOpThreads`], [`threads_per_worker`]).
     pub fn backward(
         &mut self,
         net: &GraspNet,
@@ -261,6 +272,9 @@ mod tests {
         assert_eq!(auto_workers(Device::Cpu, 16, 100), 1);
         assert_eq!(auto_workers(Device::Cpu, 0, 288), 1);
         assert_eq!(auto_workers(Device::Cuda(0), 8, 288), 1);
+        assert_eq!(threads_per_worker(2, 2), 1);
+        assert_eq!(threads_per_worker(16, 4), 4);
+        assert_eq!(threads_per_worker(3, 2), 1);
     }
 
     /// The split step's gradient is the whole batch's, for a loss that couples rows across
@@ -289,8 +303,8 @@ mod tests {
             (l, params.iter().map(|p| p.grad().copy()).collect::<Vec<_>>())
         };
         let threads = tch::get_num_threads();
-        let (l1, g1) = grads(&mut DataParallel::new(&vs, &names, 1, |p| GraspNet::new(p, &cfg)));
-        let mut dp = DataParallel::new(&vs, &names, 3, |p| GraspNet::new(p, &cfg));
+        let (l1, g1) = grads(&mut DataParallel::new(&vs, &names, 1, 1, |p| GraspNet::new(p, &cfg)));
+        let mut dp = DataParallel::new(&vs, &names, 3, 1, |p| GraspNet::new(p, &cfg));
         assert_eq!(dp.workers(), 3);
         let (l3, g3) = grads(&mut dp);
         tch::set_num_threads(threads);
@@ -307,7 +321,7 @@ mod tests {
                 let _ = p.shallow_clone().g_mul_scalar_(0.5);
             }
         });
-        let (l1, _) = grads(&mut DataParallel::new(&vs, &names, 1, |p| GraspNet::new(p, &cfg)));
+        let (l1, _) = grads(&mut DataParallel::new(&vs, &names, 1, 1, |p| GraspNet::new(p, &cfg)));
         let (l3, _) = grads(&mut dp);
         tch::set_num_threads(threads);
         let diff = (l1 - l3).abs() / l1.abs();

@@ -19,7 +19,7 @@ use crate::data::{
 use crate::infer::{SCORE_CHUNK, device, predict, predictions, raw_outputs};
 use crate::metrics::{EvalOptions, Metrics, evaluate, evaluate_levels};
 use crate::model::{GraspNet, parameter_count};
-use crate::parallel::{DataParallel, OneThread, auto_workers};
+use crate::parallel::{DataParallel, IntraOpThreads, auto_workers, threads_per_worker};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -418,7 +418,9 @@ pub fn train(
         tch::manual_seed(cfg.seed as i64);
         let net = GraspNet::for_config(&vs.root(), cfg);
         let names: Vec<String> = named_parameters(&vs).into_iter().map(|(n, _)| n).collect();
-        let parallel = DataParallel::new(&vs, &names, workers, |p| GraspNet::for_config(p, cfg));
+        let per_worker = threads_per_worker(threads, workers);
+        let parallel =
+            DataParallel::new(&vs, &names, workers, per_worker, |p| GraspNet::for_config(p, cfg));
         (net, names, parallel)
     };
     let mut adam = Adam::new(
@@ -474,7 +476,8 @@ pub fn train(
         let mut lr = cfg.lr_at(epoch, 0.0);
         let mut pool =
             RankPool::new(if rank.is_some() { recipe.rank_pool } else { 0 }, cfg.seed, epoch);
-        let one_thread = (parallel.workers() > 1).then(OneThread::enter);
+        let shared_threads = (parallel.workers() > 1)
+            .then(|| IntraOpThreads::set(threads_per_worker(threads, parallel.workers())));
         for batch in rx {
             let mut batch = batch?;
             let b = batch.y.len() as i64;
@@ -504,7 +507,7 @@ pub fn train(
             bar.set_position(examples);
         }
         bar.finish_and_clear();
-        drop(one_thread);
+        drop(shared_threads);
         let secs = t0.elapsed().as_secs_f64();
         let test_pred = predict(&net, &norm, &eval.patches, device);
         let metrics = held_out_metrics(&test_pred, &eval, cfg, norm.f_n);
