@@ -61,8 +61,8 @@ fn named_parameters(vs: &VarStore) -> Vec<(String, Tensor)> {
 /// Weight of the seal logit's L2 penalty (see [`loss_of_outputs`]).
 const LOGIT_PENALTY: f64 = 1e-4;
 
-/// The per-row terms of the training loss ([`loss_of_outputs`]): the head and the weights the recipe
-/// gives the seal head's terms.
+/// The per-row terms of the training loss ([`loss_of_outputs`]): the head and the weights
+/// the recipe gives the seal head's terms.
 struct RowLoss {
     head: Head,
     seal_weight: f64,
