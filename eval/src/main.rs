@@ -370,6 +370,7 @@ fn model_note(cfg: &suction_picking::BenchConfig, model: Option<&suction_train::
             let fresh = suction_train::evaluation::other_dataset_evaluations(
                 Path::new(run),
                 &m.card.dataset_manifest_sha256,
+                m.symmetries(),
             );
             model_text(run, &m.card, fresh.first())
         }

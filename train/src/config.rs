@@ -270,6 +270,13 @@ pub struct Recipe {
     /// that the ranking term bends, and changes no ranking metric.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub calibrate: bool,
+    /// The model scores a patch as the mean of its predictions over this many symmetries of
+    /// the patch (1, 2, 4 or 8; see `crate::infer::symmetry_views`), which leave the label
+    /// unchanged: the final report, `suction-train evaluate`, the planner and the picking
+    /// benchmark all score so ([`crate::Scorer::load`]). Training and the per-epoch metrics
+    /// use one view. `n` views cost `n` times the scoring time.
+    #[serde(skip_serializing_if = "is_one_u8")]
+    pub score_symmetries: u8,
 }
 
 /// Rows of the ranking pool ([`Recipe::rank_pool`]) have a true quality below this (N).
@@ -278,6 +285,10 @@ pub const RANK_POOL_BELOW: f64 = 2.0;
 /// Rows the ranking pool holds: the most recent good rows of the epoch, about 1,200 batches'
 /// worth at the paper preset's mix.
 pub const RANK_POOL_ROWS: usize = 4096;
+
+fn is_one_u8(v: &u8) -> bool {
+    *v == 1
+}
 
 fn is_zero_usize(v: &usize) -> bool {
     *v == 0
@@ -318,6 +329,7 @@ impl Default for Recipe {
             combined_weight: 0.0,
             rank_pool: 0,
             calibrate: false,
+            score_symmetries: 1,
         }
     }
 }
@@ -343,6 +355,7 @@ impl Recipe {
             combined_weight: 0.0,
             rank_pool: 0,
             calibrate: true,
+            score_symmetries: 1,
         }
     }
 }
@@ -509,6 +522,12 @@ impl TrainConfig {
                 "needs a validation split to fit on (validation_fraction > 0)",
             ));
         }
+        if !matches!(r.score_symmetries, 1 | 2 | 4 | 8) {
+            return Err(InvalidConfig::new(
+                "recipe.score_symmetries",
+                format!("must be 1, 2, 4 or 8, got {}", r.score_symmetries),
+            ));
+        }
         if !(r.rank_below > 0.0 && r.rank_below.is_finite()) {
             return Err(InvalidConfig::new(
                 "recipe.rank_below",
@@ -618,9 +637,16 @@ mod tests {
         // Nor does a config written before `workers` existed change its text (a run folder's
         // config must read back as itself for `--resume`): 0, automatic, is left out.
         assert!(!text.contains("workers"), "{text}");
+        // Nor one written before `score_symmetries`: one view, left out.
+        assert!(!text.contains("score_symmetries"), "{text}");
+        assert_eq!(old.score_symmetries, 1);
         let two = TrainConfig { workers: 2, ..TrainConfig::preset("paper").unwrap() };
         let text = toml::to_string(&two).unwrap();
         assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap().workers, 2, "{text}");
+        let mut three = TrainConfig::preset("tiny").unwrap();
+        three.recipe.score_symmetries = 3;
+        let err = three.validate().unwrap_err().to_string();
+        assert!(err.contains("recipe.score_symmetries"), "{err}");
         for (field, v) in [("seal_weight", -1.0), ("combined_weight", f64::NAN)] {
             let mut cfg = TrainConfig::preset("tiny").unwrap();
             match field {

@@ -127,17 +127,22 @@ pub fn time_scoring(scorer: &Scorer, patches: &[f32], n: usize, repeats: usize) 
 }
 
 /// Scores up to `limit` rows (`0`: all) of `data` selected by `rows` with the model in `run`
-/// and with every baseline.
+/// and with every baseline; each prediction averaged over `symmetries` views of the patch, or
+/// as the model's recipe says (`None`).
 pub fn evaluate_run(
     run: &Path,
     data: &Path,
     rows: Rows,
     limit: u64,
     device: tch::Device,
-    symmetries: u8,
+    symmetries: Option<u8>,
     heads: bool,
 ) -> Result<Evaluation, TrainError> {
-    let scorer = Scorer::load(run, device)?.with_symmetries(symmetries);
+    let scorer = Scorer::load(run, device)?;
+    let scorer = match symmetries {
+        Some(n) => scorer.with_symmetries(n),
+        None => scorer,
+    };
     if scorer.is_classifier() {
         return Err(TrainError::NotARegressor { run: run.into() });
     }
@@ -199,11 +204,16 @@ pub fn evaluation_file(run: &Path, data: &Path) -> std::path::PathBuf {
     run.join(format!("evaluation-{name}.json"))
 }
 
-/// The evaluations stored in a run folder (`evaluation-*.json`) that scored the model, one
-/// view per row, on a dataset other than the one it was trained on (another manifest): the
+/// The evaluations stored in a run folder (`evaluation-*.json`) that scored the model as it
+/// scores (averaged over its `symmetries` views of each patch, [`Scorer::symmetries`]) on a
+/// dataset other than the one it was trained on (another manifest): the
 /// fresh-seed check of `train/README.md`. Most rows first; unreadable files are skipped (the
 /// folder is the user's, and a half-written file must not stop a report).
-pub fn other_dataset_evaluations(run: &Path, trained_on_sha256: &str) -> Vec<Evaluation> {
+pub fn other_dataset_evaluations(
+    run: &Path,
+    trained_on_sha256: &str,
+    symmetries: u8,
+) -> Vec<Evaluation> {
     let Ok(dir) = std::fs::read_dir(run) else { return Vec::new() };
     let mut found: Vec<Evaluation> = dir
         .filter_map(|e| e.ok())
@@ -212,7 +222,7 @@ pub fn other_dataset_evaluations(run: &Path, trained_on_sha256: &str) -> Vec<Eva
             n.starts_with("evaluation-") && n.ends_with(".json")
         })
         .filter_map(|e| serde_json::from_slice::<Evaluation>(&std::fs::read(e.path()).ok()?).ok())
-        .filter(|e| e.symmetries == 1 && e.dataset_manifest_sha256 != trained_on_sha256)
+        .filter(|e| e.symmetries == symmetries && e.dataset_manifest_sha256 != trained_on_sha256)
         .collect();
     found.sort_by(|a, b| b.metrics.rows.cmp(&a.metrics.rows).then(a.dataset.cmp(&b.dataset)));
     found
@@ -294,12 +304,14 @@ mod tests {
         write(d, "evaluation-sym.json", "shards/seed9", "other9", 900_000, 8);
         write(d, "notes.json", "shards/seed10", "other10", 900_000, 1);
         std::fs::write(d.join("evaluation-broken.json"), b"{ half a file").unwrap();
-        let found = other_dataset_evaluations(d, "trained");
+        let found = other_dataset_evaluations(d, "trained", 1);
         let names: Vec<_> = found.iter().map(|e| e.dataset.as_str()).collect();
-        // The training set's own split, symmetry-averaged scoring, other files and a broken
-        // file are left out; the largest evaluation comes first.
+        // The training set's own split, scoring other than the model's (8 views), other
+        // files and a broken file are left out; the largest evaluation comes first.
         assert_eq!(names, ["shards/seed8", "shards/seed7"]);
-        assert!(other_dataset_evaluations(&d.join("missing"), "trained").is_empty());
+        let eight = other_dataset_evaluations(d, "trained", 8);
+        assert_eq!(eight.iter().map(|e| e.dataset.as_str()).collect::<Vec<_>>(), ["shards/seed9"]);
+        assert!(other_dataset_evaluations(&d.join("missing"), "trained", 1).is_empty());
         assert_eq!(
             evaluation_file(Path::new("runs/a"), Path::new("shards/ycb-seed7/")),
             Path::new("runs/a/evaluation-ycb-seed7.json")

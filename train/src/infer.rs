@@ -74,6 +74,43 @@ pub(crate) fn predictions(net: &GraspNet, norm: &Normalization, y: &[f32]) -> Ve
     }
 }
 
+/// The symmetries ([`crate::input::apply_symmetry`]) a prediction averaged over `n` views
+/// uses: 2 the mirror, 4 the quarter turns, 8 all; anything else one view.
+pub fn symmetry_views(n: u8) -> &'static [u8] {
+    match n {
+        2 => &[0, 4],
+        4 => &[0, 1, 2, 3],
+        8 => &[0, 1, 2, 3, 4, 5, 6, 7],
+        _ => &[0],
+    }
+}
+
+/// [`predict`] averaged over `n` symmetric views of each patch ([`symmetry_views`]), which
+/// the label does not change. A classifier's levels are not averaged: it scores one view.
+pub(crate) fn predict_views(
+    net: &GraspNet,
+    norm: &Normalization,
+    patches: &[f32],
+    device: Device,
+    n: u8,
+) -> Vec<f32> {
+    let views = symmetry_views(n);
+    if net.is_classifier() || views.len() == 1 {
+        return predict(net, norm, patches, device);
+    }
+    let mut sum = vec![0f32; patches.len() / suction_schema::PATCH_LEN];
+    for &g in views {
+        let turned: Vec<f32> = patches
+            .chunks_exact(suction_schema::PATCH_LEN)
+            .flat_map(|p| crate::input::apply_symmetry(p, g))
+            .collect();
+        for (s, v) in sum.iter_mut().zip(predict(net, norm, &turned, device)) {
+            *s += v;
+        }
+    }
+    sum.iter().map(|s| s / views.len() as f32).collect()
+}
+
 /// A trained model, ready to score patches.
 pub struct Scorer {
     _vs: VarStore,
@@ -86,7 +123,9 @@ pub struct Scorer {
 }
 
 impl Scorer {
-    /// Loads `model.json` and `model.safetensors` from a run folder.
+    /// Loads `model.json` and `model.safetensors` from a run folder. It scores as its
+    /// recipe says: averaged over `[recipe] score_symmetries` views (1 for models made
+    /// before that field).
     pub fn load(run: &Path, device: Device) -> Result<Self, TrainError> {
         let card_path = run.join("model.json");
         let text = std::fs::read(&card_path).map_err(|e| TrainError::io(&card_path, e))?;
@@ -95,13 +134,15 @@ impl Scorer {
         let mut vs = VarStore::new(device);
         let net = GraspNet::for_config(&vs.root(), &card.config);
         vs.load(run.join("model.safetensors")).map_err(TrainError::Torch)?;
-        Ok(Self { _vs: vs, net, norm: card.normalization, device, symmetries: 1, card })
+        let symmetries = card.config.recipe.score_symmetries;
+        Ok(Self { _vs: vs, net, norm: card.normalization, device, symmetries, card })
     }
 
-    /// Averages each prediction over `n` symmetries of the patch (1: off; 2: and its mirror;
-    /// 4: the quarter turns; 8: all), which the label does not change (see
-    /// [`crate::input::apply_symmetry`]): a little steadier ranking for `n` times the scoring
-    /// time. A classifier's levels are not averaged: it always scores once.
+    /// Averages each prediction over `n` symmetries of the patch instead of the model's own
+    /// `score_symmetries` (1: off; 2: and its mirror; 4: the quarter turns; 8: all), which
+    /// the label does not change (see [`crate::input::apply_symmetry`]): a steadier ranking
+    /// for `n` times the scoring time. A classifier's levels are not averaged: it always
+    /// scores once.
     pub fn with_symmetries(mut self, n: u8) -> Self {
         self.symmetries = n;
         self
@@ -132,23 +173,7 @@ impl Scorer {
     /// [`Scorer::score`] before the calibration: the mean over the symmetric views of the
     /// network's own predictions.
     pub fn score_uncalibrated(&self, patches: &[f32]) -> Vec<f32> {
-        let views: &[u8] = match self.symmetries() {
-            2 => &[0, 4],
-            4 => &[0, 1, 2, 3],
-            8 => &[0, 1, 2, 3, 4, 5, 6, 7],
-            _ => return predict(&self.net, &self.norm, patches, self.device),
-        };
-        let mut sum = vec![0f32; patches.len() / suction_schema::PATCH_LEN];
-        for &g in views {
-            let turned: Vec<f32> = patches
-                .chunks_exact(suction_schema::PATCH_LEN)
-                .flat_map(|p| crate::input::apply_symmetry(p, g))
-                .collect();
-            for (s, v) in sum.iter_mut().zip(predict(&self.net, &self.norm, &turned, self.device)) {
-                *s += v;
-            }
-        }
-        sum.iter().map(|s| s / views.len() as f32).collect()
+        predict_views(&self.net, &self.norm, patches, self.device, self.symmetries())
     }
 
     /// Whether the model is a classifier into quality levels.

@@ -97,9 +97,10 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
         /// Average each prediction over this many symmetries of the patch (1, 2, 4 or 8):
-        /// steadier ranking for that many times the scoring time.
-        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=8))]
-        symmetries: u8,
+        /// steadier ranking for that many times the scoring time. Default: as the model
+        /// scores (its `[recipe] score_symmetries`).
+        #[arg(long, value_parser = clap::value_parser!(u8).range(1..=8))]
+        symmetries: Option<u8>,
         /// Also write every scored row's label and prediction to this CSV file
         /// (`row,quality,sealed_fraction,prediction`, rows in shard order).
         #[arg(long)]
@@ -226,8 +227,8 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Evaluate { model, data, rows, examples, out, symmetries, predictions, heads } => {
-            if ![1, 2, 4, 8].contains(&symmetries) {
-                anyhow::bail!("--symmetries {symmetries}: expected 1, 2, 4 or 8");
+            if let Some(n) = symmetries.filter(|n| ![1, 2, 4, 8].contains(n)) {
+                anyhow::bail!("--symmetries {n}: expected 1, 2, 4 or 8");
             }
             let which = if rows == "all" {
                 suction_train::data::Rows::All

@@ -16,7 +16,7 @@ use crate::config::{Head, RANK_POOL_BELOW, RANK_POOL_ROWS, TrainConfig, level};
 use crate::data::{
     Batch, Examples, Normalization, Rows, ShardSet, Stream, read_rows, train_batches,
 };
-use crate::infer::{SCORE_CHUNK, device, predict, predictions, raw_outputs};
+use crate::infer::{SCORE_CHUNK, device, predict, predict_views, predictions, raw_outputs};
 use crate::metrics::{EvalOptions, Metrics, evaluate, evaluate_levels};
 use crate::model::{GraspNet, parameter_count};
 use crate::parallel::{DataParallel, IntraOpThreads, auto_workers, threads_per_worker};
@@ -585,14 +585,16 @@ pub fn train(
     if best_epoch > 0 {
         vs.load(ckpt.join("best.safetensors")).map_err(TrainError::Torch)?;
     }
-    // The kept weights' predictions on each split: the ones their epoch scored when these
-    // weights are the last epoch's (the common case), else a fresh pass. The calibration is
-    // fitted on the validation rows' predictions, never on the test rows.
+    // The kept weights' predictions on each split, as the model scores (averaged over
+    // `score_symmetries` views): the ones their epoch scored when these weights are the last
+    // epoch's and the model scores one view (the common case), else a fresh pass. The
+    // calibration is fitted on the validation rows' predictions, never on the test rows.
+    let views = recipe.score_symmetries;
     let (mut test_pred, mut val_pred) = match last_scored {
-        Some((e, test, val)) if e == best_epoch => (test, val),
+        Some((e, test, val)) if e == best_epoch && views == 1 => (test, val),
         _ => (
-            predict(&net, &norm, &eval.patches, device),
-            predict(&net, &norm, &val.patches, device),
+            predict_views(&net, &norm, &eval.patches, device, views),
+            predict_views(&net, &norm, &val.patches, device, views),
         ),
     };
     let calibration = (recipe.calibrate && cfg.class_thresholds.is_empty() && !val.is_empty())

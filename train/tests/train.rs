@@ -310,3 +310,67 @@ fn the_ranking_term_is_checked_and_absent_from_older_configs() {
     }
     assert!(!text.contains("rank_pool"), "a config without the pool does not write it");
 }
+
+/// Copies the run folder `from` (files and the checkpoint folder) to `to`.
+fn copy_run(from: &Path, to: &Path) {
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            std::fs::create_dir_all(&target).unwrap();
+            copy_run(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), target).unwrap();
+        }
+    }
+}
+
+#[test]
+fn a_model_scores_over_its_recipes_symmetries_everywhere() {
+    let (one, four, refit) =
+        (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let cfg = TrainConfig { epochs: 2, ..tiny() };
+    let mut cfg4 = cfg.clone();
+    cfg4.recipe.score_symmetries = 4;
+    train(&cfg, dataset(), one.path(), TrainOptions::default(), |_| {}).unwrap().unwrap();
+    let card4 =
+        train(&cfg4, dataset(), four.path(), TrainOptions::default(), |_| {}).unwrap().unwrap();
+    // The loaded model scores as its recipe says, and its card's test metrics are that
+    // scoring's: the final report, `evaluate`, the planner and the benchmark agree.
+    let scorer = suction_train::Scorer::load(four.path(), Device::Cpu).unwrap();
+    assert_eq!(scorer.symmetries(), 4);
+    assert_eq!(suction_train::Scorer::load(one.path(), Device::Cpu).unwrap().symmetries(), 1);
+    let shards = suction_train::data::ShardSet::open(dataset()).unwrap();
+    let eval = suction_train::data::read_test(&shards.files, 0).unwrap();
+    let opts = suction_train::run::eval_options(&cfg4, 35.0);
+    let m = suction_train::metrics::evaluate(&scorer.score(&eval.patches), &eval.truth(), &opts);
+    assert!((m.mse - card4.metrics.mse).abs() < 1e-6 * m.mse.max(1.0), "{m:?}");
+    assert_eq!(m.top10_precision, card4.metrics.top10_precision);
+    let one_view = scorer.with_symmetries(1);
+    let m1 = suction_train::metrics::evaluate(&one_view.score(&eval.patches), &eval.truth(), &opts);
+    assert_ne!(m1.mse, m.mse, "one view and four score differently");
+    // Training is the same whatever the model scores with; so a finished run copied, its
+    // config set to 4 views and resumed, re-does only the final report, and gives the model
+    // trained with 4 views from the start.
+    copy_run(one.path(), refit.path());
+    let cfg_path = refit.path().join("config.toml");
+    std::fs::write(&cfg_path, toml::to_string(&cfg4).unwrap()).unwrap();
+    let again = train(
+        &cfg4,
+        dataset(),
+        refit.path(),
+        TrainOptions { resume: true, ..Default::default() },
+        |_| {},
+    )
+    .unwrap()
+    .unwrap();
+    assert_eq!(again.metrics.mse, card4.metrics.mse);
+    assert_eq!(again.calibration, card4.calibration);
+    let w4 = Tensor::read_safetensors(four.path().join("model.safetensors")).unwrap();
+    let wr = Tensor::read_safetensors(refit.path().join("model.safetensors")).unwrap();
+    assert_eq!(w4.len(), wr.len());
+    for (name, t) in &w4 {
+        let u = &wr.iter().find(|(n, _)| n == name).unwrap().1;
+        assert!(t.equal(u), "{name} differs");
+    }
+}
