@@ -522,7 +522,7 @@ impl TrainConfig {
                 "needs a validation split to fit on (validation_fraction > 0)",
             ));
         }
-        if !matches!(r.score_symmetries, 1 | 2 | 4 | 8) {
+        if !crate::infer::VIEW_COUNTS.contains(&r.score_symmetries) {
             return Err(InvalidConfig::new(
                 "recipe.score_symmetries",
                 format!("must be 1, 2, 4 or 8, got {}", r.score_symmetries),

@@ -74,6 +74,9 @@ pub(crate) fn predictions(net: &GraspNet, norm: &Normalization, y: &[f32]) -> Ve
     }
 }
 
+/// The view counts a model can average its predictions over ([`symmetry_views`]).
+pub const VIEW_COUNTS: [u8; 4] = [1, 2, 4, 8];
+
 /// The symmetries ([`crate::input::apply_symmetry`]) a prediction averaged over `n` views
 /// uses: 2 the mirror, 4 the quarter turns, 8 all; anything else one view.
 pub fn symmetry_views(n: u8) -> &'static [u8] {
@@ -100,11 +103,16 @@ pub(crate) fn predict_views(
     }
     let mut sum = vec![0f32; patches.len() / suction_schema::PATCH_LEN];
     for &g in views {
-        let turned: Vec<f32> = patches
-            .chunks_exact(suction_schema::PATCH_LEN)
-            .flat_map(|p| crate::input::apply_symmetry(p, g))
-            .collect();
-        for (s, v) in sum.iter_mut().zip(predict(net, norm, &turned, device)) {
+        let pred = if g == 0 {
+            predict(net, norm, patches, device)
+        } else {
+            let turned: Vec<f32> = patches
+                .chunks_exact(suction_schema::PATCH_LEN)
+                .flat_map(|p| crate::input::apply_symmetry(p, g))
+                .collect();
+            predict(net, norm, &turned, device)
+        };
+        for (s, v) in sum.iter_mut().zip(pred) {
             *s += v;
         }
     }

@@ -227,7 +227,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Evaluate { model, data, rows, examples, out, symmetries, predictions, heads } => {
-            if let Some(n) = symmetries.filter(|n| ![1, 2, 4, 8].contains(n)) {
+            if let Some(n) = symmetries.filter(|n| !suction_train::infer::VIEW_COUNTS.contains(n)) {
                 anyhow::bail!("--symmetries {n}: expected 1, 2, 4 or 8");
             }
             let which = if rows == "all" {

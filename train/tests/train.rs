@@ -225,13 +225,7 @@ fn resume_after_a_stop_gives_the_same_weights() {
     train(&cfg, dataset(), b.path(), TrainOptions { resume: true, ..Default::default() }, |_| {})
         .unwrap()
         .unwrap();
-    let wa = Tensor::read_safetensors(a.path().join("model.safetensors")).unwrap();
-    let wb = Tensor::read_safetensors(b.path().join("model.safetensors")).unwrap();
-    assert_eq!(wa.len(), wb.len());
-    for (name, t) in &wa {
-        let u = &wb.iter().find(|(n, _)| n == name).unwrap().1;
-        assert!(t.equal(u), "{name} differs after resume");
-    }
+    assert_same_weights(a.path(), b.path(), "after resume");
     let log_a = std::fs::read_to_string(a.path().join("metrics.csv")).unwrap();
     let log_b = std::fs::read_to_string(b.path().join("metrics.csv")).unwrap();
     let strip = |s: &str| {
@@ -311,6 +305,17 @@ fn the_ranking_term_is_checked_and_absent_from_older_configs() {
     assert!(!text.contains("rank_pool"), "a config without the pool does not write it");
 }
 
+/// Asserts that the run folders `a` and `b` saved the same weights, tensor by tensor.
+fn assert_same_weights(a: &Path, b: &Path, what: &str) {
+    let wa = Tensor::read_safetensors(a.join("model.safetensors")).unwrap();
+    let wb = Tensor::read_safetensors(b.join("model.safetensors")).unwrap();
+    assert_eq!(wa.len(), wb.len());
+    for (name, t) in &wa {
+        let u = &wb.iter().find(|(n, _)| n == name).unwrap().1;
+        assert!(t.equal(u), "{name} differs {what}");
+    }
+}
+
 /// Copies the run folder `from` (files and the checkpoint folder) to `to`.
 fn copy_run(from: &Path, to: &Path) {
     for e in std::fs::read_dir(from).unwrap() {
@@ -366,11 +371,5 @@ fn a_model_scores_over_its_recipes_symmetries_everywhere() {
     .unwrap();
     assert_eq!(again.metrics.mse, card4.metrics.mse);
     assert_eq!(again.calibration, card4.calibration);
-    let w4 = Tensor::read_safetensors(four.path().join("model.safetensors")).unwrap();
-    let wr = Tensor::read_safetensors(refit.path().join("model.safetensors")).unwrap();
-    assert_eq!(w4.len(), wr.len());
-    for (name, t) in &w4 {
-        let u = &wr.iter().find(|(n, _)| n == name).unwrap().1;
-        assert!(t.equal(u), "{name} differs");
-    }
+    assert_same_weights(four.path(), refit.path(), "between the re-finalised and the 4-view run");
 }
