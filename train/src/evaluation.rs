@@ -61,10 +61,14 @@ pub struct HeadOracle {
     pub true_quality: Metrics,
 }
 
-/// [`HeadOracle`] for `scorer` on `ex`; `None` when the model has no seal head.
-pub fn head_oracle(scorer: &Scorer, ex: &Examples, opts: &EvalOptions) -> Option<HeadOracle> {
-    let heads = scorer.seal_heads(&ex.patches)?;
-    let norm = &scorer.card.normalization;
+/// [`HeadOracle`] on `ex` from the seal heads' outputs ([`Scorer::seal_heads`]) of a model
+/// with normalisation `norm`.
+pub fn head_oracle(
+    heads: &[(f32, f32)],
+    norm: &crate::data::Normalization,
+    ex: &Examples,
+    opts: &EvalOptions,
+) -> HeadOracle {
     let (q, s) = (&ex.quality, &ex.sealed_fraction);
     let true_seal: Vec<f32> =
         heads.iter().enumerate().map(|(i, &(_, y))| norm.combine(s[i], y)).collect();
@@ -73,10 +77,10 @@ pub fn head_oracle(scorer: &Scorer, ex: &Examples, opts: &EvalOptions) -> Option
         .enumerate()
         .map(|(i, &(p, y))| norm.combine(p, if s[i] > 0.0 { norm.target(q[i], s[i]) } else { y }))
         .collect();
-    Some(HeadOracle {
+    HeadOracle {
         true_seal: evaluate(&true_seal, &ex.truth(), opts),
         true_quality: evaluate(&true_quality, &ex.truth(), opts),
-    })
+    }
 }
 
 /// One scored row: its label and the model's prediction.
@@ -88,16 +92,21 @@ pub struct ScoredRow {
     pub sealed_fraction: f32,
     /// The model's prediction (N).
     pub prediction: f32,
+    /// The seal head's probability `p̂` (one view), when the model has a seal head and the
+    /// heads were scored (`--heads`).
+    pub seal_probability: Option<f32>,
 }
 
 impl Evaluation {
-    /// Writes the scored rows as CSV (`row,quality,sealed_fraction,prediction`; `row` counts
-    /// the selected rows in shard order), for analysis beyond the summary metrics.
+    /// Writes the scored rows as CSV (`row,quality,sealed_fraction,prediction,seal_probability`;
+    /// `row` counts the selected rows in shard order; the last column is empty unless the
+    /// heads were scored), for analysis beyond the summary metrics.
     pub fn write_predictions(&self, path: &Path) -> Result<(), TrainError> {
         use std::fmt::Write;
-        let mut text = String::from("row,quality,sealed_fraction,prediction\n");
+        let mut text = String::from("row,quality,sealed_fraction,prediction,seal_probability\n");
         for (i, r) in self.predictions.iter().enumerate() {
-            let _ = writeln!(text, "{i},{},{},{}", r.quality, r.sealed_fraction, r.prediction);
+            let p = r.seal_probability.map_or(String::new(), |p| p.to_string());
+            let _ = writeln!(text, "{i},{},{},{},{p}", r.quality, r.sealed_fraction, r.prediction);
         }
         suction_schema::write_atomic(path, text.as_bytes()).map_err(|e| TrainError::io(path, e))
     }
@@ -169,7 +178,8 @@ pub fn evaluate_run(
         Err(_) => ex.mean_quality(),
     };
     let baselines = run_baselines(&ex, &shards.metric, train_mean, &opts);
-    let heads = if heads { head_oracle(&scorer, &ex, &opts) } else { None };
+    let seal = if heads { scorer.seal_heads(&ex.patches) } else { None };
+    let heads = seal.as_ref().map(|h| head_oracle(h, &scorer.card.normalization, &ex, &opts));
     Ok(Evaluation {
         model: run.display().to_string(),
         dataset: data.display().to_string(),
@@ -189,6 +199,7 @@ pub fn evaluate_run(
                 quality: ex.quality[i],
                 sealed_fraction: ex.sealed_fraction[i],
                 prediction: pred[i],
+                seal_probability: seal.as_ref().map(|h| h[i].0),
             })
             .collect(),
     })

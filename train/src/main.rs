@@ -102,7 +102,8 @@ enum Command {
         #[arg(long, value_parser = clap::value_parser!(u8).range(1..=8))]
         symmetries: Option<u8>,
         /// Also write every scored row's label and prediction to this CSV file
-        /// (`row,quality,sealed_fraction,prediction`, rows in shard order).
+        /// (`row,quality,sealed_fraction,prediction,seal_probability`, rows in shard order;
+        /// the seal probability with `--heads`).
         #[arg(long)]
         predictions: Option<PathBuf>,
         /// Also score the model with each of its two heads replaced by the truth (seal-head

@@ -122,7 +122,7 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
         assert!((0.0..=1.0).contains(&p));
         assert!((norm.combine(p, y) - r).abs() < 1e-4 * r.abs().max(1.0));
     }
-    let oracle = suction_train::evaluation::head_oracle(&scorer, &eval, &opts).unwrap();
+    let oracle = suction_train::evaluation::head_oracle(&heads, norm, &eval, &opts);
     assert_eq!(oracle.true_seal.rows, m.rows);
     assert!(oracle.true_seal.seal_auc > 0.99, "{}", oracle.true_seal.seal_auc);
     // Averaged over the 8 symmetries, the network's score of a patch is the mean of its 8
