@@ -382,10 +382,11 @@ impl suction_schema::preset::Preset for TrainConfig {
 }
 
 impl TrainConfig {
-    /// `paper`: 200 epochs over the 91 % split, decay at 100 and 150; `default`: 2 M examples
-    /// (5 × 400,000), a budget meant for 45 minutes on 2 CPU cores, with the ranking pool and the
-    /// combined term; `full`: the same recipe over 4 M examples (10 × 400,000; 94 min on 2
-    /// cores), which ranks better; `tiny`: seconds, for tests.
+    /// `paper`: 200 epochs over the 91 % split, decay at 100 and 150; `default`: c = 1 over
+    /// 4.8 M examples (12 × 400,000), a budget meant for 45 minutes on 2 CPU cores (30 min
+    /// measured), with the ranking pool and the combined term; `full`: the same recipe at c = 2
+    /// over 4 M examples (10 × 400,000; 94 min on 2 cores), which ranks better; `tiny`:
+    /// seconds, for tests.
     pub fn preset(name: &str) -> Option<Self> {
         let base = Self {
             name: name.into(),
@@ -410,13 +411,15 @@ impl TrainConfig {
         match name {
             "paper" => Some(base),
             // The flatten readout and the combined term rank sealed grasps better (train/README
-            // rows N and O, and the full-budget rows). 2 M examples keep `make train` inside
-            // 45 minutes on a 2-core machine that trains ~900 examples/s with its two data-
-            // parallel workers (crate::parallel): the cosine schedule
-            // is per batch, so a shorter run anneals earlier instead of stopping half-way.
+            // rows N and O, and the full-budget rows). Inside a 45-minute CPU budget a c = 1
+            // network that sees 4.8 M examples ranks as well as c = 2 over 2 M and misses
+            // fewer catastrophic picks (train/README, session 18): it trains ~2,700 examples/s
+            // on 2 cores with its two data-parallel workers (crate::parallel) against ~900, and
+            // scores 2,000 candidates in ~200 ms against ~470. The cosine schedule is per
+            // batch, so a shorter run anneals earlier instead of stopping half-way.
             "default" => Some(Self {
-                model: ModelConfig { width: 2, kernel: 3, units: 2, readout: Readout::Flatten },
-                epochs: 5,
+                model: ModelConfig { width: 1, kernel: 3, units: 2, readout: Readout::Flatten },
+                epochs: 12,
                 examples_per_epoch: 400_000,
                 lr: 0.001,
                 lr_milestones: vec![],
@@ -424,10 +427,11 @@ impl TrainConfig {
                 recipe: Recipe { rank_pool: 32, combined_weight: 1.0, ..Recipe::ranking() },
                 ..base
             }),
-            // Session 13's `default`: the budget at which every issue-9 target is met on both
-            // fresh datasets, for a machine or a GPU that has the time.
+            // Session 13's `default`: c = 2 at the budget at which every issue-9 target is met
+            // with margin on both fresh datasets, for a machine or a GPU that has the time.
             "full" => Some(Self {
                 name: name.into(),
+                model: ModelConfig { width: 2, ..Self::preset("default")?.model },
                 epochs: 10,
                 examples_per_epoch: 400_000,
                 ..Self::preset("default")?
@@ -604,11 +608,11 @@ mod tests {
         let text = toml::to_string(&flat).unwrap();
         assert!(text.contains("readout = \"flatten\""), "{text}");
         assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap().model, flat.model);
-        assert_eq!(flat.model.to_string(), "c=2, k=3, u=2, flatten readout");
+        assert_eq!(flat.model.to_string(), "c=1, k=3, u=2, flatten readout");
     }
 
     #[test]
-    fn every_preset_is_valid_and_full_is_default_with_a_longer_budget() {
+    fn every_preset_is_valid_and_full_is_default_twice_as_wide_with_its_own_budget() {
         for name in PRESETS {
             let cfg = TrainConfig::preset(name).unwrap();
             assert_eq!(cfg.name, name);
@@ -616,12 +620,13 @@ mod tests {
         }
         let (d, f) =
             (TrainConfig::preset("default").unwrap(), TrainConfig::preset("full").unwrap());
-        assert_eq!((f.epochs, f.examples_per_epoch), (10, 400_000));
-        assert!(d.epochs as u64 * d.examples_per_epoch < f.epochs as u64 * f.examples_per_epoch);
+        assert_eq!((f.epochs, f.examples_per_epoch, f.model.width), (10, 400_000, 2));
+        assert_eq!((d.epochs, d.examples_per_epoch, d.model.width), (12, 400_000, 1));
         let f_as_d = TrainConfig {
             name: d.name.clone(),
             epochs: d.epochs,
             examples_per_epoch: d.examples_per_epoch,
+            model: d.model,
             ..f
         };
         assert_eq!(toml::to_string(&f_as_d).unwrap(), toml::to_string(&d).unwrap());

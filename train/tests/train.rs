@@ -125,6 +125,29 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
     let oracle = suction_train::evaluation::head_oracle(&heads, norm, &eval, &opts);
     assert_eq!(oracle.true_seal.rows, m.rows);
     assert!(oracle.true_seal.seal_auc > 0.99, "{}", oracle.true_seal.seal_auc);
+    // `evaluate --heads --predictions` writes each row's seal probability beside its label and
+    // prediction, row for row the seal head's.
+    let ev = suction_train::evaluation::evaluate_run(
+        out.path(),
+        dataset(),
+        suction_train::data::Rows::Test,
+        0,
+        Device::Cpu,
+        None,
+        true,
+    )
+    .unwrap();
+    let csv = out.path().join("predictions.csv");
+    ev.write_predictions(&csv).unwrap();
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("row,quality,sealed_fraction,prediction,seal_probability"));
+    let rows: Vec<Vec<f32>> =
+        lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), heads.len());
+    for (i, (r, &(p, _))) in rows.iter().zip(&heads).enumerate() {
+        assert_eq!((r[0], r[1], r[3], r[4]), (i as f32, eval.quality[i], pred[i], p), "row {i}");
+    }
     // Averaged over the 8 symmetries, the network's score of a patch is the mean of its 8
     // views' plain scores, and the same for every view: the averaged model is exactly
     // invariant. The calibration then maps that mean.
