@@ -429,13 +429,16 @@ impl TrainConfig {
             }),
             // Session 13's `default`: c = 2 at the budget at which every issue-9 target is met
             // with margin on both fresh datasets, for a machine or a GPU that has the time.
-            "full" => Some(Self {
-                name: name.into(),
-                model: ModelConfig { width: 2, ..Self::preset("default")?.model },
-                epochs: 10,
-                examples_per_epoch: 400_000,
-                ..Self::preset("default")?
-            }),
+            "full" => {
+                let default = Self::preset("default")?;
+                Some(Self {
+                    name: name.into(),
+                    model: ModelConfig { width: 2, ..default.model },
+                    epochs: 10,
+                    examples_per_epoch: 400_000,
+                    ..default
+                })
+            }
             "tiny" => Some(Self {
                 model: ModelConfig::new(1, 3, 2),
                 epochs: 4,

@@ -24,9 +24,9 @@ enum Command {
     /// Example: suction-train train --preset default --data shards/default --out runs/default
     Train {
         /// paper (200 epochs), default (c = 1 over 4.8 M examples: about 30 min on 2 CPU
-        /// cores), full (the same recipe at c = 2 over 4 M examples: about 94 min) or tiny. With neither
-        /// --preset nor --config, the run folder's config.toml is used if there is one (to
-        /// --resume it), else `default`.
+        /// cores), full (the same recipe at c = 2 over 4 M examples: about 94 min) or tiny.
+        /// With neither --preset nor --config, the run folder's config.toml is used if there
+        /// is one (to --resume it), else `default`.
         #[arg(long, conflicts_with = "config")]
         preset: Option<String>,
         /// A training config (TOML; any run's config.toml is one).

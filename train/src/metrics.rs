@@ -168,11 +168,18 @@ fn best_k(v: &[f32], idx: &[usize], k: usize) -> Vec<usize> {
 /// Tie-aware top-`k` precision of one group: the share of the predicted best `k` whose true
 /// quality is at most the group's `k`-th best true quality.
 pub fn top_k_hits(pred: &[f32], truth: &[f32], idx: &[usize], k: usize) -> f64 {
+    let (hits, picked) = top_k_counts(pred, truth, idx, k);
+    if picked == 0 { 0.0 } else { hits as f64 / picked as f64 }
+}
+
+/// [`top_k_hits`] as counts: the hits among the predicted best `k`, and how many were picked
+/// (`k`, or the group's size when smaller).
+fn top_k_counts(pred: &[f32], truth: &[f32], idx: &[usize], k: usize) -> (usize, usize) {
     let t = best_k(truth, idx, k);
-    let Some(&kth) = t.last() else { return 0.0 };
+    let Some(&kth) = t.last() else { return (0, 0) };
     let bar = truth[kth];
     let p = best_k(pred, idx, k);
-    p.iter().filter(|&&i| truth[i] <= bar).count() as f64 / p.len() as f64
+    (p.iter().filter(|&&i| truth[i] <= bar).count(), p.len())
 }
 
 /// Regret@1 of one group: the true quality of the predicted best minus the group's best (N).
@@ -228,7 +235,13 @@ pub fn evaluate(pred: &[f32], truth: &Truth, opts: &EvalOptions) -> Metrics {
     // Unsealed rows are exactly F_N; anything below it sealed at least once.
     let sealed: Vec<bool> = q.iter().map(|&t| t < opts.f_n - 1e-4).collect();
     let gs = groups(q.len(), opts.group, opts.min_groups, opts.seed);
-    let hits: Vec<f64> = gs.iter().map(|g| top_k_hits(pred, q, g, opts.k)).collect();
+    // Hits over picks, both counted, rather than the mean of the groups' shares: the same
+    // number (the groups are all one size), but exact, so 675 hits of 1,500 read 0.45 and
+    // not 0.44999999999999978 against a 0.45 target.
+    let (hits, picked) = gs.iter().fold((0, 0), |(h, n), g| {
+        let (gh, gn) = top_k_counts(pred, q, g, opts.k);
+        (h + gh, n + gn)
+    });
     let regrets: Vec<f64> = gs.iter().map(|g| regret_at_1(pred, q, g)).collect();
     let mean_of = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     Metrics {
@@ -240,7 +253,7 @@ pub fn evaluate(pred: &[f32], truth: &Truth, opts: &EvalOptions) -> Metrics {
         spearman: spearman(pred, q),
         spearman_sealed: spearman_where(pred, q, |i| sealed[i]),
         spearman_fully_sealed: spearman_where(pred, q, |i| truth.sealed_fraction[i] >= 1.0),
-        top10_precision: mean_of(&hits),
+        top10_precision: hits as f64 / picked.max(1) as f64,
         regret_at_1: mean_of(&regrets),
         regret_at_1_p90: quantile(&regrets, 0.9),
         groups: gs.len() as u64,
@@ -313,6 +326,27 @@ mod tests {
         assert_eq!(top_k_hits(&pred, &truth, &idx, 10), 0.8);
         // Regret: the predicted best (row 20, truth 9) minus the best (0).
         assert_eq!(regret_at_1(&pred, &truth, &idx), 9.0);
+    }
+
+    #[test]
+    fn top_k_precision_is_hits_over_picks_exactly() {
+        // 150 groups of 20 rows, k = 10: half the groups hit 5 of 10, half 4, so 675 of 1,500.
+        // The mean of 150 shares of 0.5 and 0.4 does not sum to 0.45 in floating point.
+        let truth: Vec<f32> = (0..3000).map(|i| (i % 20) as f32).collect();
+        let pred: Vec<f32> = (0..3000)
+            .map(|i| {
+                let (g, r) = (i / 20, i % 20);
+                let first_miss = if g % 2 == 0 { 5 } else { 4 };
+                if (first_miss..10).contains(&r) { 100.0 } else { r as f32 }
+            })
+            .collect();
+        let sf = ones(3000);
+        let o = EvalOptions { group: 20, ..Default::default() };
+        let m = evaluate(&pred, &Truth { quality: &truth, sealed_fraction: &sf }, &o);
+        assert_eq!(m.groups, 150);
+        assert_eq!(m.top10_precision, 0.45);
+        let shares: Vec<f64> = (0..150).map(|g| if g % 2 == 0 { 0.5 } else { 0.4 }).collect();
+        assert_ne!(shares.iter().sum::<f64>() / 150.0, 0.45, "the float trap this avoids");
     }
 
     #[test]
