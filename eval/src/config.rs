@@ -78,7 +78,8 @@ pub struct ClassifierConfig {
 pub struct SweepConfig {
     /// Sweep name (default report folder `reports/<name>`).
     pub name: String,
-    /// The budget every member shares; `model` and `class_thresholds` are set per member.
+    /// The budget every member shares. Its `model.readout` is every grid and depth member's
+    /// readout; width, kernel, units and `class_thresholds` are set per member.
     pub train: TrainConfig,
     /// Fig. 9.
     pub grid: GridConfig,
@@ -140,28 +141,38 @@ impl SweepConfig {
             "paper" => Some(paper),
             // c = 8 and the paper's depth list at c = 4 only converge on the `paper` budget (a
             // GPU or a cluster); on 2 CPU cores the grid stops at c = 4 and the depth list,
-            // the reference and the classifier use the default training preset's c = 2.
+            // the reference and the classifier use the default training preset's c = 1.
             "default" => Some(Self {
                 train: TrainConfig {
                     name: "default".into(),
-                    epochs: 6,
-                    examples_per_epoch: 50_000,
+                    // 150,000 examples per member: c = 4, k = 7 trains at ~90 examples/s on
+                    // 2 cores (28 min), and the nine grid members cost ~50 min per 100,000
+                    // examples together. Ten short epochs rather than a few long ones: the
+                    // plateau test reads the last epoch, so it judges the last tenth of the
+                    // budget, where the cosine schedule has all but stopped; the report prints
+                    // each member's last-epoch gain so the reader sees how flat it is.
+                    epochs: 10,
+                    examples_per_epoch: 15_000,
                     shuffle_buffer: 50_000,
                     eval_examples: 5_000,
-                    // Without the default preset's ranking pool: it costs 16 % more time per
-                    // example, which the sweep's 2-hour budget has not got, and the sweep
-                    // compares architectures under one recipe.
-                    recipe: Recipe::ranking(),
+                    // The default preset's recipe without its ranking pool: the pool costs 16 %
+                    // more time per example, which the sweep's 2-hour budget has not got.
+                    recipe: Recipe { combined_weight: 1.0, ..Recipe::ranking() },
                     ..TrainConfig::preset("default")?
                 },
                 grid: GridConfig { widths: vec![1, 2, 4], kernels: vec![3, 5, 7], units: 2 },
-                depth: DepthConfig { units: vec![2, 3, 4, 5], width: 2, kernel: 3 },
-                reference: ModelConfig::new(2, 3, 2),
+                depth: DepthConfig { units: vec![2, 3, 4, 5], width: 1, kernel: 3 },
+                // `make train`'s architecture (c = 1, k = 3, u = 2, flatten readout), whose
+                // readout every member shares.
+                reference: TrainConfig::preset("default")?.model,
                 classifier: ClassifierConfig {
                     thresholds: vec![3.0, 10.0],
-                    model: ModelConfig::new(2, 3, 2),
+                    model: TrainConfig::preset("default")?.model,
                 },
-                eval: EvalConfig { examples: 20_000, ..paper.eval.clone() },
+                // 100,000 rows: 50 disjoint groups of 2,000 for top-10 and regret@1 (20,000
+                // rows gave 50 overlapping draws, whose column moved by a few hundredths
+                // between members for no reason of theirs).
+                eval: EvalConfig { examples: 100_000, ..paper.eval.clone() },
                 noise: NoiseConfig { scan_limit: 150_000, ..paper.noise.clone() },
                 ..paper
             }),
@@ -258,13 +269,18 @@ impl SweepConfig {
             };
             out.push(Member { id, model, classifier, train });
         };
+        let readout = self.train.model.readout;
+        let model = |width, kernel, units| ModelConfig {
+            readout,
+            ..ModelConfig::new(width, kernel, units)
+        };
         for &width in &self.grid.widths {
             for &kernel in &self.grid.kernels {
-                add(ModelConfig::new(width, kernel, self.grid.units), false);
+                add(model(width, kernel, self.grid.units), false);
             }
         }
         for &units in &self.depth.units {
-            add(ModelConfig::new(self.depth.width, self.depth.kernel, units), false);
+            add(model(self.depth.width, self.depth.kernel, units), false);
         }
         add(self.reference, false);
         add(self.classifier.model, true);
@@ -312,6 +328,20 @@ mod tests {
         assert!(ids.contains(&"c8-k7-u2".to_string()) && ids.contains(&"c4-k3-u5".to_string()));
         assert_eq!(ids.last().unwrap(), "classifier-c4-k3-u2");
         assert_eq!(SweepConfig::preset("tiny").unwrap().members().len(), 3);
+        // The 2-core sweep: the 9 grid members, u = 3, 4, 5 at the default training preset's
+        // c = 1, k = 3 (also the reference), the classifier at that width; every member sees
+        // the same examples, and the held-out rows make 50 disjoint groups of 2,000.
+        let default = SweepConfig::preset("default").unwrap();
+        let ids: Vec<String> = default.members().into_iter().map(|m| m.id).collect();
+        assert_eq!(ids.len(), 9 + 3 + 1, "{ids:?}");
+        let train = suction_train::TrainConfig::preset("default").unwrap();
+        assert_eq!(default.reference, train.model);
+        assert!(default.members().iter().all(|m| m.model.readout == train.model.readout));
+        assert_eq!(
+            ids.last().unwrap(),
+            &format!("classifier-{}", Member::id_of(&train.model, false))
+        );
+        assert!(default.eval.examples >= 50 * default.eval.candidates as u64);
     }
 
     #[test]

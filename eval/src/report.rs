@@ -17,6 +17,17 @@ fn md_row(cells: &[String]) -> String {
     format!("| {} |\n", cells.join(" | "))
 }
 
+/// "yes" or "**not converged**", with the last epoch's validation-loss gain the plateau test
+/// judged (absent from results written before it was recorded).
+fn convergence_cell(r: &MemberResult) -> String {
+    let verdict = if r.converged { "yes" } else { "**not converged**" };
+    if r.last_epoch_gain.is_finite() && r.last_epoch_gain != 0.0 {
+        format!("{verdict} ({:+.1} %)", 100.0 * r.last_epoch_gain)
+    } else {
+        verdict.into()
+    }
+}
+
 fn architecture_table(rows: &[&MemberResult]) -> String {
     let mut s = md_row(
         &[
@@ -24,7 +35,7 @@ fn architecture_table(rows: &[&MemberResult]) -> String {
             "k",
             "u",
             "parameters",
-            "converged",
+            "converged (last-epoch gain)",
             "Spearman all / sealed / fully sealed",
             "top-10 of 2,000",
             "regret@1 (N)",
@@ -45,7 +56,7 @@ fn architecture_table(rows: &[&MemberResult]) -> String {
             r.kernel.to_string(),
             r.units.to_string(),
             r.parameters.to_string(),
-            if r.converged { "yes".into() } else { "**not converged**".into() },
+            convergence_cell(r),
             format!(
                 "{:.3} / {:.3} / {:.3}",
                 m.spearman, m.spearman_sealed, m.spearman_fully_sealed
@@ -89,13 +100,13 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
 
     // Architecture results as CSV.
     let mut csv = String::from(
-        "id,width,kernel,units,classifier,parameters,converged,mse,abs_error,rel_error,rmse,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,regret_at_1,regret_at_1_p90,seal_auc,accuracy,score_ms,candidates,train_seconds,train_examples,eval_rows\n",
+        "id,width,kernel,units,classifier,parameters,converged,last_epoch_gain,mse,abs_error,rel_error,rmse,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,regret_at_1,regret_at_1_p90,seal_auc,accuracy,score_ms,candidates,train_seconds,train_examples,eval_rows\n",
     );
     for r in &results {
         let m = &r.metrics;
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{},{}",
             r.id,
             r.width,
             r.kernel,
@@ -103,6 +114,7 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
             r.classifier,
             r.parameters,
             r.converged,
+            r.last_epoch_gain,
             m.mse,
             m.abs_error,
             m.rel_error,

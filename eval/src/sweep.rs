@@ -93,6 +93,10 @@ pub struct MemberResult {
     /// Why it is judged converged or not.
     #[serde(default)]
     pub convergence: String,
+    /// Relative gain of the validation loss in the last epoch (positive: better), the number
+    /// the plateau test compares with its tolerance.
+    #[serde(default)]
+    pub last_epoch_gain: f64,
 }
 
 fn parse_json<T: serde::de::DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<T, EvalError> {
@@ -327,6 +331,7 @@ impl Sweep {
             train_examples,
             converged: scorer.card.convergence.converged,
             convergence: scorer.card.convergence.reason.clone(),
+            last_epoch_gain: scorer.card.convergence.last_improvement,
         })
     }
 

@@ -72,6 +72,16 @@ fn a_tiny_sweep_trains_evaluates_and_reports() {
     }
     let csv = std::fs::read_to_string(out.path().join("members.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 3);
+    // Every member's last-epoch validation gain, the number its "converged" cell is judged by.
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col =
+        header.iter().position(|&h| h == "last_epoch_gain").expect("a last_epoch_gain column");
+    assert_eq!(header[col - 1], "converged");
+    for line in csv.lines().skip(1) {
+        let gain: f64 = line.split(',').nth(col).unwrap().parse().unwrap();
+        assert!(gain.is_finite() && gain != 0.0, "{line}");
+    }
+    assert!(md.contains("converged (last-epoch gain)"));
     let noise = std::fs::read_to_string(out.path().join("noise.csv")).unwrap();
     assert_eq!(noise.lines().count(), 1 + tiny().noise.sigmas.len());
     // The reference σ compares with itself: no level changes, τ = 1, every top-k kept.
