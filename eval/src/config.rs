@@ -142,40 +142,45 @@ impl SweepConfig {
             // c = 8 and the paper's depth list at c = 4 only converge on the `paper` budget (a
             // GPU or a cluster); on 2 CPU cores the grid stops at c = 4 and the depth list,
             // the reference and the classifier use the default training preset's c = 1.
-            "default" => Some(Self {
-                train: TrainConfig {
-                    name: "default".into(),
-                    // 150,000 examples per member: what 2 hours hold on 2 cores, where
-                    // c = 4, k = 7 trains at ~100 examples/s (24 min) and the nine grid
-                    // members take 62 min together (session 19). Ten short epochs rather than a few long ones: the
-                    // plateau test reads the last epoch, so it judges the last tenth of the
-                    // budget, where the cosine schedule has all but stopped; the report prints
-                    // each member's last-epoch gain so the reader sees how flat it is.
-                    epochs: 10,
-                    examples_per_epoch: 15_000,
-                    shuffle_buffer: 50_000,
-                    eval_examples: 5_000,
-                    // The default preset's recipe without its ranking pool: the pool costs 16 %
-                    // more time per example, which the sweep's 2-hour budget has not got.
-                    recipe: Recipe { combined_weight: 1.0, ..Recipe::ranking() },
-                    ..TrainConfig::preset("default")?
-                },
-                grid: GridConfig { widths: vec![1, 2, 4], kernels: vec![3, 5, 7], units: 2 },
-                depth: DepthConfig { units: vec![2, 3, 4, 5], width: 1, kernel: 3 },
-                // `make train`'s architecture (c = 1, k = 3, u = 2, flatten readout), whose
-                // readout every member shares.
-                reference: TrainConfig::preset("default")?.model,
-                classifier: ClassifierConfig {
-                    thresholds: vec![3.0, 10.0],
-                    model: TrainConfig::preset("default")?.model,
-                },
-                // 100,000 rows: 50 disjoint groups of 2,000 for top-10 and regret@1 (20,000
-                // rows gave 50 overlapping draws, whose column moved by a few hundredths
-                // between members for no reason of theirs).
-                eval: EvalConfig { examples: 100_000, ..paper.eval.clone() },
-                noise: NoiseConfig { scan_limit: 150_000, ..paper.noise.clone() },
-                ..paper
-            }),
+            "default" => {
+                let make_train = TrainConfig::preset("default")?;
+                Some(Self {
+                    train: TrainConfig {
+                        name: "default".into(),
+                        // 150,000 examples per member: what 2 hours hold on 2 cores, where
+                        // c = 4, k = 7 trains at ~100 examples/s (24 min) and the nine grid
+                        // members take 62 min together (session 19). Ten short epochs rather
+                        // than a few long ones: the plateau test reads the last epoch, so it
+                        // judges the last tenth of the budget, where the cosine schedule has
+                        // all but stopped; the report prints each member's last-epoch gain so
+                        // the reader sees how flat it is.
+                        epochs: 10,
+                        examples_per_epoch: 15_000,
+                        shuffle_buffer: 50_000,
+                        eval_examples: 5_000,
+                        // The default preset's recipe without its ranking pool: the pool costs
+                        // 16 % more time per example, which the sweep's 2-hour budget has not
+                        // got.
+                        recipe: Recipe { combined_weight: 1.0, ..Recipe::ranking() },
+                        ..make_train.clone()
+                    },
+                    grid: GridConfig { widths: vec![1, 2, 4], kernels: vec![3, 5, 7], units: 2 },
+                    depth: DepthConfig { units: vec![2, 3, 4, 5], width: 1, kernel: 3 },
+                    // `make train`'s architecture (c = 1, k = 3, u = 2, flatten readout), whose
+                    // readout every member shares.
+                    reference: make_train.model.clone(),
+                    classifier: ClassifierConfig {
+                        thresholds: vec![3.0, 10.0],
+                        model: make_train.model,
+                    },
+                    // 100,000 rows: 50 disjoint groups of 2,000 for top-10 and regret@1 (20,000
+                    // rows gave 50 overlapping draws, whose column moved by a few hundredths
+                    // between members for no reason of theirs).
+                    eval: EvalConfig { examples: 100_000, ..paper.eval.clone() },
+                    noise: NoiseConfig { scan_limit: 150_000, ..paper.noise.clone() },
+                    ..paper
+                })
+            }
             "tiny" => Some(Self {
                 train: TrainConfig {
                     epochs: 2,

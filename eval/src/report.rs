@@ -12,6 +12,7 @@ use crate::{EvalError, write_file};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use suction_train::baselines::BaselineResult;
+use suction_train::evaluation::with_interval;
 
 fn md_row(cells: &[String]) -> String {
     format!("| {} |\n", cells.join(" | "))
@@ -37,8 +38,8 @@ fn architecture_table(rows: &[&MemberResult]) -> String {
             "parameters",
             "converged (last-epoch gain)",
             "Spearman all / sealed / fully sealed",
-            "top-10 of 2,000",
-            "regret@1 (N)",
+            "top-10 of 2,000 [90 % interval]",
+            "regret@1 (N) [90 % interval]",
             "seal AUC",
             "abs error (N)",
             "rel error",
@@ -61,8 +62,8 @@ fn architecture_table(rows: &[&MemberResult]) -> String {
                 "{:.3} / {:.3} / {:.3}",
                 m.spearman, m.spearman_sealed, m.spearman_fully_sealed
             ),
-            format!("{:.2}", m.top10_precision),
-            format!("{:.2}", m.regret_at_1),
+            with_interval(m.top10_precision, m.top10_ci90, 2),
+            with_interval(m.regret_at_1, m.regret_at_1_ci90, 2),
             format!("{:.3}", m.seal_auc),
             format!("{:.3}", m.abs_error),
             format!("{:.3}", m.rel_error),
@@ -100,13 +101,13 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
 
     // Architecture results as CSV.
     let mut csv = String::from(
-        "id,width,kernel,units,classifier,parameters,converged,last_epoch_gain,mse,abs_error,rel_error,rmse,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,regret_at_1,regret_at_1_p90,seal_auc,accuracy,score_ms,candidates,train_seconds,train_examples,eval_rows\n",
+        "id,width,kernel,units,classifier,parameters,converged,last_epoch_gain,mse,abs_error,rel_error,rmse,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,top10_ci90_lo,top10_ci90_hi,regret_at_1,regret_at_1_ci90_lo,regret_at_1_ci90_hi,regret_at_1_p90,seal_auc,accuracy,score_ms,candidates,train_seconds,train_examples,eval_rows\n",
     );
     for r in &results {
         let m = &r.metrics;
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{},{}",
             r.id,
             r.width,
             r.kernel,
@@ -123,7 +124,11 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
             m.spearman_sealed,
             m.spearman_fully_sealed,
             m.top10_precision,
+            m.top10_ci90[0],
+            m.top10_ci90[1],
             m.regret_at_1,
+            m.regret_at_1_ci90[0],
+            m.regret_at_1_ci90[1],
             m.regret_at_1_p90,
             m.seal_auc,
             m.accuracy.map(|a| a.to_string()).unwrap_or_default(),

@@ -82,6 +82,19 @@ fn a_tiny_sweep_trains_evaluates_and_reports() {
         assert!(gain.is_finite() && gain != 0.0, "{line}");
     }
     assert!(md.contains("converged (last-epoch gain)"));
+    // The planning figures carry their bootstrap interval, which brackets the mean.
+    let at = |name: &str| header.iter().position(|&h| h == name).expect(name);
+    for line in csv.lines().skip(1) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
+        for (mean, lo, hi) in [
+            ("top10_precision", "top10_ci90_lo", "top10_ci90_hi"),
+            ("regret_at_1", "regret_at_1_ci90_lo", "regret_at_1_ci90_hi"),
+        ] {
+            let (m, l, h) = (v[at(mean)], v[at(lo)], v[at(hi)]);
+            assert!(l <= m + 1e-9 && m <= h + 1e-9, "{mean}: {l} {m} {h} in {line}");
+        }
+    }
+    assert!(md.contains("regret@1 (N) [90 % interval]"));
     let noise = std::fs::read_to_string(out.path().join("noise.csv")).unwrap();
     assert_eq!(noise.lines().count(), 1 + tiny().noise.sigmas.len());
     // The reference σ compares with itself: no level changes, τ = 1, every top-k kept.

@@ -240,17 +240,30 @@ pub fn other_dataset_evaluations(
 }
 
 /// The header of [`table_row`]'s Markdown table.
-pub const TABLE_HEADER: &str = "| scorer | Spearman all / sealed / fully sealed | top-10-of-2,000 | regret@1 mean / p90 (N) | seal AUC | abs / rel error | RMSE (N) | ms per 2,000 |\n|---|---|---:|---:|---:|---:|---:|---:|\n";
+/// The top-10 and regret@1 cells carry their 90 % bootstrap interval over the groups in
+/// brackets ([`crate::metrics::bootstrap_mean_interval`]).
+pub const TABLE_HEADER: &str = "| scorer | Spearman all / sealed / fully sealed | top-10-of-2,000 [90 % interval] | regret@1 mean [90 % interval] / p90 (N) | seal AUC | abs / rel error | RMSE (N) | ms per 2,000 |\n|---|---|---:|---:|---:|---:|---:|---:|\n";
+
+/// `value [lo–hi]` to `digits` decimals; the value alone for files written before the
+/// interval was measured (`[0, 0]` around a non-zero value).
+pub fn with_interval(value: f64, interval: [f64; 2], digits: usize) -> String {
+    let [lo, hi] = interval;
+    if lo == 0.0 && hi == 0.0 && value != 0.0 {
+        format!("{value:.digits$}")
+    } else {
+        format!("{value:.digits$} [{lo:.digits$}–{hi:.digits$}]")
+    }
+}
 
 /// One row of the metrics table.
 pub fn table_row(name: &str, m: &Metrics, ms_per_2000: Option<f64>) -> String {
     format!(
-        "| {name} | {:.3} / {:.3} / {:.3} | {:.3} | {:.2} / {:.2} | {:.3} | {:.2} / {:.3} | {:.2} | {} |\n",
+        "| {name} | {:.3} / {:.3} / {:.3} | {} | {} / {:.2} | {:.3} | {:.2} / {:.3} | {:.2} | {} |\n",
         m.spearman,
         m.spearman_sealed,
         m.spearman_fully_sealed,
-        m.top10_precision,
-        m.regret_at_1,
+        with_interval(m.top10_precision, m.top10_ci90, 3),
+        with_interval(m.regret_at_1, m.regret_at_1_ci90, 2),
         m.regret_at_1_p90,
         m.seal_auc,
         m.abs_error,
@@ -303,6 +316,20 @@ mod tests {
             "metrics": metrics, "ms_per_2000": 1.0, "symmetries": symmetries, "baselines": []
         });
         std::fs::write(dir.join(file), serde_json::to_vec(&ev).unwrap()).unwrap();
+    }
+
+    #[test]
+    fn the_planning_cells_carry_their_interval_when_it_was_measured() {
+        assert_eq!(with_interval(0.48, [0.19, 0.99], 2), "0.48 [0.19–0.99]");
+        assert_eq!(with_interval(0.468, [0.0, 0.0], 3), "0.468", "a file from before intervals");
+        assert_eq!(with_interval(0.0, [0.0, 0.0], 2), "0.00 [0.00–0.00]", "a perfect model");
+        let m: Metrics = serde_json::from_value(serde_json::json!({
+            "mse": 1.0, "abs_error": 1.0, "rel_error": 0.2, "spearman": 0.9,
+            "top10_precision": 0.4, "mse_of_mean": 100.0
+        }))
+        .expect("metrics written before the intervals still read");
+        assert_eq!((m.regret_at_1_ci90, m.top10_ci90), ([0.0; 2], [0.0; 2]));
+        assert!(table_row("old", &m, None).contains("| 0.400 | 0.00 [0.00–0.00] / 0.00 |"));
     }
 
     #[test]

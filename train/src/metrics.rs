@@ -7,9 +7,14 @@
 //! - planning: top-10-of-2,000 precision (tie-aware) and regret@1 over groups of 2,000
 //!   ([`groups`]: disjoint when the rows allow at least 50 groups, else 50 seeded draws);
 //! - sealing: seal AUC, how well the predicted quality separates sealed from unsealed rows.
+//!
+//! The planning figures come with a 90 % bootstrap interval over the groups
+//! ([`bootstrap_mean_interval`]): at 50 groups one catastrophic pick (a partial seal ranked
+//! first, 10–20 N of regret) moves the regret@1 mean by 0.2–0.4 N, and the interval says how
+//! far another draw of as many groups could take it.
 
-use rand::SeedableRng;
 use rand::seq::index::sample;
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -46,6 +51,14 @@ pub struct Metrics {
     /// 90th percentile of regret@1 over groups (N).
     #[serde(default)]
     pub regret_at_1_p90: f64,
+    /// 90 % bootstrap interval of [`Metrics::regret_at_1`] over the groups (N); `[0, 0]` in
+    /// files written before it was measured.
+    #[serde(default)]
+    pub regret_at_1_ci90: [f64; 2],
+    /// 90 % bootstrap interval of [`Metrics::top10_precision`] over the groups; `[0, 0]` in
+    /// files written before it was measured.
+    #[serde(default)]
+    pub top10_ci90: [f64; 2],
     /// Groups of 2,000 behind the top-10 and regret figures.
     #[serde(default)]
     pub groups: u64,
@@ -217,6 +230,31 @@ pub fn quantile(v: &[f64], q: f64) -> f64 {
     s[lo] + (s[hi] - s[lo]) * (x - lo as f64)
 }
 
+/// Resamples behind [`bootstrap_mean_interval`]'s intervals in [`evaluate`].
+pub const BOOTSTRAP_RESAMPLES: usize = 1000;
+
+/// Percentile-bootstrap interval of the mean of `v` at `level` (0.9: the 5th and 95th
+/// percentiles of the means of `resamples` resamples of `v` with replacement, drawn from
+/// `seed`). `[mean, mean]` for fewer than two values.
+///
+/// Read it as the spread of the mean over another draw of as many groups. Where the groups
+/// overlap (seeded draws from a small split) it is too narrow, and a tail event that no group
+/// caught (no catastrophic pick among 50) cannot widen it.
+pub fn bootstrap_mean_interval(v: &[f64], level: f64, resamples: usize, seed: u64) -> [f64; 2] {
+    let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+    if v.len() < 2 || resamples == 0 {
+        return [mean, mean];
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let means: Vec<f64> = (0..resamples)
+        .map(|_| {
+            (0..v.len()).map(|_| v[rng.random_range(0..v.len())]).sum::<f64>() / v.len() as f64
+        })
+        .collect();
+    let tail = (1.0 - level.clamp(0.0, 1.0)) / 2.0;
+    [quantile(&means, tail), quantile(&means, 1.0 - tail)]
+}
+
 /// All metrics.
 pub fn evaluate(pred: &[f32], truth: &Truth, opts: &EvalOptions) -> Metrics {
     let q = truth.quality;
@@ -238,11 +276,12 @@ pub fn evaluate(pred: &[f32], truth: &Truth, opts: &EvalOptions) -> Metrics {
     // Hits over picks, both counted, rather than the mean of the groups' shares: the same
     // number (the groups are all one size), but exact, so 675 hits of 1,500 read 0.45 and
     // not 0.44999999999999978 against a 0.45 target.
-    let (hits, picked) = gs.iter().fold((0, 0), |(h, n), g| {
-        let (gh, gn) = top_k_counts(pred, q, g, opts.k);
-        (h + gh, n + gn)
-    });
+    let counts: Vec<(usize, usize)> = gs.iter().map(|g| top_k_counts(pred, q, g, opts.k)).collect();
+    let (hits, picked) = counts.iter().fold((0, 0), |(h, n), (gh, gn)| (h + gh, n + gn));
+    let shares: Vec<f64> =
+        counts.iter().map(|&(h, n)| if n == 0 { 0.0 } else { h as f64 / n as f64 }).collect();
     let regrets: Vec<f64> = gs.iter().map(|g| regret_at_1(pred, q, g)).collect();
+    let interval = |v: &[f64]| bootstrap_mean_interval(v, 0.9, BOOTSTRAP_RESAMPLES, opts.seed);
     let mean_of = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     Metrics {
         rows: q.len() as u64,
@@ -256,6 +295,8 @@ pub fn evaluate(pred: &[f32], truth: &Truth, opts: &EvalOptions) -> Metrics {
         top10_precision: hits as f64 / picked.max(1) as f64,
         regret_at_1: mean_of(&regrets),
         regret_at_1_p90: quantile(&regrets, 0.9),
+        regret_at_1_ci90: interval(&regrets),
+        top10_ci90: interval(&shares),
         groups: gs.len() as u64,
         seal_auc: auc_lower_is_positive(pred, &sealed),
         mse_of_mean,
@@ -382,6 +423,36 @@ mod tests {
         assert!((m.regret_at_1 - 2.5).abs() < 1e-5, "{}", m.regret_at_1);
         assert!((m.top10_precision - 0.95).abs() < 1e-12);
         assert!((quantile(&[0.0, 5.0], 0.9) - 4.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bootstrap_interval_brackets_the_mean_and_widens_with_one_outlier() {
+        // 50 groups with regret 0.2 N: no spread, so the interval is the point.
+        let flat = vec![0.2; 50];
+        let [lo, hi] = bootstrap_mean_interval(&flat, 0.9, 1000, 0);
+        assert!((lo - 0.2).abs() < 1e-12 && (hi - 0.2).abs() < 1e-12);
+        // One catastrophic pick of 13 N among them (mean 0.456): a resample holds it zero
+        // times (mean 0.2) about e^-1 of the time, so the lower end is the flat groups' mean,
+        // and the upper end holds it at least thrice (0.2 + 3 × 12.8 / 50 = 0.968).
+        let mut tail = flat.clone();
+        tail[7] = 13.0;
+        let [lo, hi] = bootstrap_mean_interval(&tail, 0.9, 1000, 0);
+        let mean = tail.iter().sum::<f64>() / 50.0;
+        assert!(lo < mean && mean < hi, "{lo} {mean} {hi}");
+        assert!((lo - 0.2).abs() < 1e-9, "{lo}");
+        assert!(hi >= 0.2 + 3.0 * 12.8 / 50.0 - 1e-9, "{hi}");
+        assert_eq!([lo, hi], bootstrap_mean_interval(&tail, 0.9, 1000, 0), "seeded");
+        assert_eq!(bootstrap_mean_interval(&[3.0], 0.9, 1000, 0), [3.0, 3.0]);
+        // evaluate() fills both intervals, around their means.
+        let truth: Vec<f32> = (0..4000).map(|i| (i % 2000) as f32 * 0.01).collect();
+        let mut pred = truth.clone();
+        pred[2500] = -1.0;
+        let sf = ones(4000);
+        let o = EvalOptions { min_groups: 2, ..Default::default() };
+        let m = evaluate(&pred, &Truth { quality: &truth, sealed_fraction: &sf }, &o);
+        let close = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).abs() + (a[1] - b[1]).abs() < 1e-5;
+        assert!(close(m.regret_at_1_ci90, [0.0, 5.0]), "{:?}", m.regret_at_1_ci90);
+        assert!(close(m.top10_ci90, [0.9, 1.0]), "{:?}", m.top10_ci90);
     }
 
     #[test]

@@ -77,6 +77,17 @@ pub struct Args {
     /// Where the model runs.
     #[arg(long, value_enum, default_value = "auto", help_heading = "Scoring")]
     device: DeviceArg,
+    /// Average each candidate's score over this many symmetries of its patch (1, 2, 4 or 8;
+    /// the label does not change under them): a steadier ranking for that many times the
+    /// scoring time. Default: as the model scores (its `[recipe] score_symmetries`).
+    #[arg(
+        long,
+        value_name = "N",
+        value_parser = parse_symmetries,
+        requires = "model",
+        help_heading = "Scoring"
+    )]
+    symmetries: Option<u8>,
 
     /// Settings TOML (the keys of PlanConfig: radius_mm, candidates, voxel_mm, …); flags win.
     #[arg(long, value_name = "FILE", help_heading = "Algorithm")]
@@ -122,6 +133,15 @@ pub struct Args {
     export: Option<Vec<String>>,
 }
 
+fn parse_symmetries(s: &str) -> Result<u8, String> {
+    match s.parse::<u8>() {
+        Ok(n @ (1 | 2 | 4 | 8)) => Ok(n),
+        _ => Err(format!(
+            "{s:?}: expected 1 (one view), 2 (and its mirror), 4 (the quarter turns) or 8 (all)"
+        )),
+    }
+}
+
 fn parse_strategy(s: &str) -> Result<Strategy, String> {
     Strategy::ORDER
         .into_iter()
@@ -142,6 +162,8 @@ struct Output<'a> {
 struct ModelRef {
     run: String,
     sha256: String,
+    /// The views each score was averaged over.
+    symmetries: u8,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -203,7 +225,7 @@ pub fn run(a: Args) -> Result<()> {
             let Some(run) = a.model.as_deref() else {
                 bail!("--scorer model needs --model RUN (a training run folder)")
             };
-            let (s, m) = load_model(run, a.device)?;
+            let (s, m) = load_model(run, a.device, a.symmetries)?;
             (s, Some(m))
         }
         ScorerKind::PlaneFit => (Box::new(PlaneFit { f_n: cfg.f_n }), None),
@@ -376,13 +398,21 @@ fn check_run(run: &Path) -> Result<(PathBuf, PathBuf)> {
 }
 
 #[cfg_attr(not(feature = "torch"), allow(dead_code))]
-fn model_ref(run: &Path, weights: &Path) -> Result<ModelRef> {
+fn model_ref(run: &Path, weights: &Path, symmetries: u8) -> Result<ModelRef> {
     let bytes = std::fs::read(weights).with_context(|| format!("reading {}", weights.display()))?;
-    Ok(ModelRef { run: run.display().to_string(), sha256: suction_mesh::sha256_hex(&bytes) })
+    Ok(ModelRef {
+        run: run.display().to_string(),
+        sha256: suction_mesh::sha256_hex(&bytes),
+        symmetries,
+    })
 }
 
 #[cfg(feature = "torch")]
-fn load_model(run: &Path, device: DeviceArg) -> Result<(Box<dyn Scorer>, ModelRef)> {
+fn load_model(
+    run: &Path,
+    device: DeviceArg,
+    symmetries: Option<u8>,
+) -> Result<(Box<dyn Scorer>, ModelRef)> {
     use suction_train::config::DeviceChoice;
     let (_, weights) = check_run(run)?;
     let choice = match device {
@@ -394,11 +424,20 @@ fn load_model(run: &Path, device: DeviceArg) -> Result<(Box<dyn Scorer>, ModelRe
     let scorer = suction_train::Scorer::load(run, dev).with_context(|| {
         format!("{}: cannot load the model (trained by an incompatible version?)", run.display())
     })?;
-    Ok((Box::new(scorer), model_ref(run, &weights)?))
+    let scorer = match symmetries {
+        Some(n) => scorer.with_symmetries(n),
+        None => scorer,
+    };
+    let views = scorer.symmetries();
+    Ok((Box::new(scorer), model_ref(run, &weights, views)?))
 }
 
 #[cfg(not(feature = "torch"))]
-fn load_model(run: &Path, _device: DeviceArg) -> Result<(Box<dyn Scorer>, ModelRef)> {
+fn load_model(
+    run: &Path,
+    _device: DeviceArg,
+    _symmetries: Option<u8>,
+) -> Result<(Box<dyn Scorer>, ModelRef)> {
     check_run(run)?;
     bail!(
         "this `suction` was built without libtorch, so it cannot run {}: build it with `make build-torch` \
@@ -420,8 +459,16 @@ mod tests {
         assert!(e.contains("model.json"), "{e}");
         std::fs::write(d.path().join("model.json"), "{}").unwrap();
         std::fs::write(d.path().join("model.safetensors"), "").unwrap();
-        let e = load_model(d.path(), DeviceArg::Cpu).err().unwrap().to_string();
+        let e = load_model(d.path(), DeviceArg::Cpu, None).err().unwrap().to_string();
         assert!(e.contains("without libtorch") && e.contains("make build-torch"), "{e}");
+    }
+    #[test]
+    fn symmetries_must_be_a_view_count() {
+        assert_eq!(parse_symmetries("4"), Ok(4));
+        for bad in ["0", "3", "16", "two"] {
+            let e = parse_symmetries(bad).unwrap_err();
+            assert!(e.contains(bad) && e.contains("quarter turns"), "{e}");
+        }
     }
 }
 
@@ -434,7 +481,7 @@ mod torch_tests {
         let d = tempfile::tempdir().unwrap();
         std::fs::write(d.path().join("model.json"), r#"{"model": "not a card"}"#).unwrap();
         std::fs::write(d.path().join("model.safetensors"), "junk").unwrap();
-        let e = format!("{:#}", load_model(d.path(), DeviceArg::Cpu).err().unwrap());
+        let e = format!("{:#}", load_model(d.path(), DeviceArg::Cpu, None).err().unwrap());
         assert!(
             e.contains("cannot load the model") && e.contains(&d.path().display().to_string()),
             "{e}"
