@@ -168,7 +168,7 @@ impl SweepConfig {
                     depth: DepthConfig { units: vec![2, 3, 4, 5], width: 1, kernel: 3 },
                     // `make train`'s architecture (c = 1, k = 3, u = 2, flatten readout), whose
                     // readout every member shares.
-                    reference: make_train.model.clone(),
+                    reference: make_train.model,
                     classifier: ClassifierConfig {
                         thresholds: vec![3.0, 10.0],
                         model: make_train.model,
