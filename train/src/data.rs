@@ -208,6 +208,30 @@ pub fn read_rows(files: &[PathBuf], rows: Rows, limit: u64) -> Result<Examples, 
     Ok(ex)
 }
 
+/// The object (`mesh` column) of each row [`read_rows`] selects with the same `rows` and
+/// `limit`, in the same order: what a per-object breakdown of a model's errors needs beside
+/// the rows, read separately so that training never reads the strings.
+pub fn read_meshes(files: &[PathBuf], rows: Rows, limit: u64) -> Result<Vec<String>, TrainError> {
+    let mut out = Vec::new();
+    for file in files {
+        let cols = [col::EXAMPLE_ID, col::SPLIT, col::MESH];
+        for batch in suction_schema::read::ShardReader::open(file, &cols, 2048)? {
+            let b = batch?;
+            let (ids, splits, meshes) =
+                (b.u64(col::EXAMPLE_ID)?, b.splits()?, b.strings(col::MESH)?);
+            for i in 0..b.len() {
+                if limit != 0 && out.len() as u64 >= limit {
+                    return Ok(out);
+                }
+                if rows.keeps(splits[i] == Split::Test, ids[i]) {
+                    out.push(meshes[i].to_owned());
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// Reads up to `limit` rows of the test split (`0`: all), in shard order.
 pub fn read_test(files: &[PathBuf], limit: u64) -> Result<Examples, TrainError> {
     read_rows(files, Rows::Test, limit)

@@ -5,8 +5,8 @@
 use crate::Scorer;
 use crate::TrainError;
 use crate::baselines::{BaselineResult, run_baselines};
-use crate::data::{Examples, Rows, ShardSet, read_rows};
-use crate::metrics::{EvalOptions, Metrics, evaluate};
+use crate::data::{Examples, Rows, ShardSet, read_meshes, read_rows};
+use crate::metrics::{EvalOptions, Metrics, evaluate, groups};
 use crate::run::eval_options;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -39,6 +39,10 @@ pub struct Evaluation {
     /// Which of the two heads limits the model (`suction-train evaluate --heads`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub heads: Option<HeadOracle>,
+    /// Per object: which objects make the model's confident mistakes and catastrophic picks
+    /// ([`by_object`]); most catastrophic picks first. Empty in files written before it.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub objects: Vec<ObjectRow>,
     /// The model's prediction (N) for each scored row, in the order the rows were read (the
     /// dataset's shard order), beside its label: see [`Evaluation::write_predictions`].
     #[serde(skip)]
@@ -81,6 +85,120 @@ pub fn head_oracle(
         true_seal: evaluate(&true_seal, &ex.truth(), opts),
         true_quality: evaluate(&true_quality, &ex.truth(), opts),
     }
+}
+
+/// A prediction below this (N) is a confident "excellent grasp" in [`ObjectRow`].
+pub const CONFIDENT_BELOW: f32 = 1.0;
+/// A true quality, or a regret, above this (N) is a leak in [`ObjectRow`]: a partial seal
+/// where the model promised a good one.
+pub const LEAK_ABOVE: f32 = 5.0;
+
+/// One object's part in a model's planning mistakes. At 50 groups regret@1 is decided by a
+/// few catastrophic picks, and they concentrate on a few objects (session 20 found 12 of 13
+/// on the Rubik's cube, `train/README.md`): this says which, on every evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObjectRow {
+    /// The object (the shards' `mesh` column).
+    pub mesh: String,
+    /// Scored rows on it.
+    pub rows: u64,
+    /// Share of them that seal under some of the cup's rotations but not all.
+    pub partial_seal_share: f64,
+    /// Rows predicted below [`CONFIDENT_BELOW`] N.
+    pub confident: u64,
+    /// Of those, rows truly above [`LEAK_ABOVE`] N.
+    pub confident_leaking: u64,
+    /// Mean true `sealed_fraction` of the confident rows (what the seal head is trained on).
+    pub confident_sealed_fraction: f64,
+    /// Mean seal probability `p̂` of the confident rows, when the heads were scored.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confident_seal_probability: Option<f64>,
+    /// Groups (those of the metrics) whose best-ranked row is on this object.
+    pub picks: u64,
+    /// Of those, picks whose regret is above [`LEAK_ABOVE`] N.
+    pub catastrophic_picks: u64,
+}
+
+/// [`ObjectRow`]s of `rows` (scored in the order of `meshes`), over the metrics' groups of
+/// `opts`; most catastrophic picks first, then most confident leaks, then by name.
+pub fn by_object(meshes: &[String], rows: &[ScoredRow], opts: &EvalOptions) -> Vec<ObjectRow> {
+    assert_eq!(meshes.len(), rows.len(), "one object per scored row");
+    let mut by: std::collections::BTreeMap<&str, ObjectRow> = Default::default();
+    let mut seal_sum: std::collections::BTreeMap<&str, (f64, u64)> = Default::default();
+    for (m, r) in meshes.iter().zip(rows) {
+        let o = by.entry(m).or_insert_with(|| ObjectRow {
+            mesh: m.clone(),
+            rows: 0,
+            partial_seal_share: 0.0,
+            confident: 0,
+            confident_leaking: 0,
+            confident_sealed_fraction: 0.0,
+            confident_seal_probability: None,
+            picks: 0,
+            catastrophic_picks: 0,
+        });
+        o.rows += 1;
+        o.partial_seal_share += f64::from(r.sealed_fraction > 0.0 && r.sealed_fraction < 1.0);
+        if r.prediction < CONFIDENT_BELOW {
+            o.confident += 1;
+            o.confident_leaking += u64::from(r.quality > LEAK_ABOVE);
+            o.confident_sealed_fraction += f64::from(r.sealed_fraction);
+            if let Some(p) = r.seal_probability {
+                let e = seal_sum.entry(m).or_default();
+                *e = (e.0 + f64::from(p), e.1 + 1);
+            }
+        }
+    }
+    for g in groups(rows.len(), opts.group, opts.min_groups, opts.seed) {
+        // The metrics' pick: the lowest prediction, ties to the first row.
+        let pick = g
+            .iter()
+            .copied()
+            .reduce(|a, b| if rows[b].prediction < rows[a].prediction { b } else { a });
+        let best = g.iter().map(|&i| rows[i].quality).fold(f32::INFINITY, f32::min);
+        if let Some(i) = pick {
+            let o = by.get_mut(meshes[i].as_str()).expect("every row's object counted");
+            o.picks += 1;
+            o.catastrophic_picks += u64::from(rows[i].quality - best > LEAK_ABOVE);
+        }
+    }
+    let mut out: Vec<ObjectRow> = by
+        .into_iter()
+        .map(|(m, mut o)| {
+            o.partial_seal_share /= o.rows.max(1) as f64;
+            o.confident_sealed_fraction /= o.confident.max(1) as f64;
+            o.confident_seal_probability = seal_sum.get(m).map(|&(s, n)| s / n.max(1) as f64);
+            o
+        })
+        .collect();
+    out.sort_by(|a, b| {
+        (b.catastrophic_picks, b.confident_leaking)
+            .cmp(&(a.catastrophic_picks, a.confident_leaking))
+            .then_with(|| a.mesh.cmp(&b.mesh))
+    });
+    out
+}
+
+/// The first `top` [`ObjectRow`]s as a Markdown table.
+pub fn objects_table(objects: &[ObjectRow], top: usize) -> String {
+    let mut s = format!(
+        "| object | rows | partial seals | predicted < {CONFIDENT_BELOW} N | of them truly > {LEAK_ABOVE} N | their mean p̂ / true sealed fraction | picks | catastrophic picks (regret > {LEAK_ABOVE} N) |\n|---|---:|---:|---:|---:|---:|---:|---:|\n"
+    );
+    for o in objects.iter().take(top) {
+        let p = o.confident_seal_probability.map_or("–".into(), |p| format!("{p:.3}"));
+        s += &format!(
+            "| {} | {} | {:.1} % | {} | {} | {p} / {:.3} | {} | {} |\n",
+            o.mesh,
+            o.rows,
+            100.0 * o.partial_seal_share,
+            o.confident,
+            o.confident_leaking,
+            o.confident_sealed_fraction,
+            o.picks,
+            o.catastrophic_picks
+        );
+    }
+    s
 }
 
 /// One scored row: its label and the model's prediction.
@@ -180,6 +298,15 @@ pub fn evaluate_run(
     let baselines = run_baselines(&ex, &shards.metric, train_mean, &opts);
     let seal = if heads { scorer.seal_heads(&ex.patches) } else { None };
     let heads = seal.as_ref().map(|h| head_oracle(h, &scorer.card.normalization, &ex, &opts));
+    let predictions: Vec<ScoredRow> = (0..ex.len())
+        .map(|i| ScoredRow {
+            quality: ex.quality[i],
+            sealed_fraction: ex.sealed_fraction[i],
+            prediction: pred[i],
+            seal_probability: seal.as_ref().map(|h| h[i].0),
+        })
+        .collect();
+    let objects = by_object(&read_meshes(&shards.files, rows, limit)?, &predictions, &opts);
     Ok(Evaluation {
         model: run.display().to_string(),
         dataset: data.display().to_string(),
@@ -194,14 +321,8 @@ pub fn evaluate_run(
         symmetries: scorer.symmetries(),
         baselines,
         heads,
-        predictions: (0..ex.len())
-            .map(|i| ScoredRow {
-                quality: ex.quality[i],
-                sealed_fraction: ex.sealed_fraction[i],
-                prediction: pred[i],
-                seal_probability: seal.as_ref().map(|h| h[i].0),
-            })
-            .collect(),
+        objects,
+        predictions,
     })
 }
 
@@ -316,6 +437,48 @@ mod tests {
             "metrics": metrics, "ms_per_2000": 1.0, "symmetries": symmetries, "baselines": []
         });
         std::fs::write(dir.join(file), serde_json::to_vec(&ev).unwrap()).unwrap();
+    }
+
+    #[test]
+    fn objects_are_charged_with_their_confident_leaks_and_catastrophic_picks() {
+        // Two groups of four rows; "cube" rows 0, 1, 4, 5 and "block" rows 2, 3, 6, 7.
+        let row = |quality: f32, sealed_fraction: f32, prediction: f32| ScoredRow {
+            quality,
+            sealed_fraction,
+            prediction,
+            seal_probability: Some(0.9),
+        };
+        let rows = [
+            row(20.0, 0.5, 0.2), // group 0's pick: a partial seal, 19.9 N of regret
+            row(35.0, 0.0, 30.0),
+            row(0.1, 1.0, 0.5),
+            row(3.0, 1.0, 2.0),
+            row(0.3, 1.0, 0.4), // group 1's pick, 0.2 N of regret: not catastrophic
+            row(35.0, 0.0, 33.0),
+            row(0.1, 1.0, 0.6),
+            row(6.0, 1.0, 9.0),
+        ];
+        let meshes: Vec<String> =
+            ["cube", "cube", "block", "block", "cube", "cube", "block", "block"]
+                .map(String::from)
+                .to_vec();
+        let opts = EvalOptions { group: 4, min_groups: 2, ..Default::default() };
+        let o = by_object(&meshes, &rows, &opts);
+        let names: Vec<&str> = o.iter().map(|r| r.mesh.as_str()).collect();
+        assert_eq!(names, ["cube", "block"], "most catastrophic picks first");
+        let (cube, block) = (&o[0], &o[1]);
+        assert_eq!((cube.rows, cube.picks, cube.catastrophic_picks), (4, 2, 1));
+        assert_eq!((cube.confident, cube.confident_leaking), (2, 1));
+        assert!((cube.partial_seal_share - 0.25).abs() < 1e-12);
+        assert!((cube.confident_sealed_fraction - 0.75).abs() < 1e-12);
+        assert!((cube.confident_seal_probability.unwrap() - 0.9).abs() < 1e-6);
+        assert_eq!(
+            (block.rows, block.picks, block.confident, block.confident_leaking),
+            (4, 0, 2, 0)
+        );
+        let t = objects_table(&o, 1);
+        assert!(t.contains("| cube | 4 | 25.0 % | 2 | 1 | 0.900 / 0.750 | 2 | 1 |"), "{t}");
+        assert!(!t.contains("| block |"), "only the top one");
     }
 
     #[test]

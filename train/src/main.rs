@@ -277,6 +277,15 @@ fn run(cli: Cli) -> Result<()> {
                 None if heads => eprintln!("--heads: the model has no seal head; nothing to split"),
                 None => {}
             }
+            // The objects behind the confident mistakes and catastrophic picks: the
+            // regret@1 mean is decided by a few picks, and they concentrate on a few objects.
+            writeln!(
+                std::io::stdout().lock(),
+                "\nThe objects behind the model's mistakes (the worst five; all in the JSON's \
+                 `objects`{}):\n\n{}",
+                if heads { "" } else { "; p̂ with --heads" },
+                suction_train::evaluation::objects_table(&ev.objects, 5)
+            )?;
             eprintln!("wrote {}", out.display());
             Ok(())
         }

@@ -137,6 +137,14 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
         true,
     )
     .unwrap();
+    // The per-object breakdown reads the shards' mesh column in the rows' order: every row
+    // and every group's pick belongs to exactly one object, and the seal head's p̂ is there.
+    let objects = &ev.objects;
+    assert!(!objects.is_empty());
+    assert_eq!(objects.iter().map(|o| o.rows).sum::<u64>(), ev.metrics.rows);
+    assert_eq!(objects.iter().map(|o| o.picks).sum::<u64>(), ev.metrics.groups);
+    assert!(objects.iter().all(|o| o.confident_leaking <= o.confident && !o.mesh.is_empty()));
+    assert!(objects.iter().any(|o| o.confident_seal_probability.is_some()), "{objects:?}");
     let csv = out.path().join("predictions.csv");
     ev.write_predictions(&csv).unwrap();
     let text = std::fs::read_to_string(&csv).unwrap();
