@@ -6,7 +6,7 @@ use crate::Scorer;
 use crate::TrainError;
 use crate::baselines::{BaselineResult, run_baselines};
 use crate::data::{Examples, Rows, ShardSet, read_meshes, read_rows};
-use crate::metrics::{EvalOptions, Metrics, evaluate, groups};
+use crate::metrics::{EvalOptions, Metrics, best_ranked, evaluate, groups, regret_at_1};
 use crate::run::eval_options;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -124,7 +124,6 @@ pub struct ObjectRow {
 pub fn by_object(meshes: &[String], rows: &[ScoredRow], opts: &EvalOptions) -> Vec<ObjectRow> {
     assert_eq!(meshes.len(), rows.len(), "one object per scored row");
     let mut by: std::collections::BTreeMap<&str, ObjectRow> = Default::default();
-    let mut seal_sum: std::collections::BTreeMap<&str, (f64, u64)> = Default::default();
     for (m, r) in meshes.iter().zip(rows) {
         let o = by.entry(m).or_insert_with(|| ObjectRow {
             mesh: m.clone(),
@@ -143,31 +142,30 @@ pub fn by_object(meshes: &[String], rows: &[ScoredRow], opts: &EvalOptions) -> V
             o.confident += 1;
             o.confident_leaking += u64::from(r.quality > LEAK_ABOVE);
             o.confident_sealed_fraction += f64::from(r.sealed_fraction);
+            // Sums here, means below: every row has `p̂` or none has (`--heads`).
             if let Some(p) = r.seal_probability {
-                let e = seal_sum.entry(m).or_default();
-                *e = (e.0 + f64::from(p), e.1 + 1);
+                *o.confident_seal_probability.get_or_insert(0.0) += f64::from(p);
             }
         }
     }
+    // The metrics' own groups, pick and regret, so that the picks here are the ones behind
+    // the regret@1 column.
+    let pred: Vec<f32> = rows.iter().map(|r| r.prediction).collect();
+    let quality: Vec<f32> = rows.iter().map(|r| r.quality).collect();
     for g in groups(rows.len(), opts.group, opts.min_groups, opts.seed) {
-        // The metrics' pick: the lowest prediction, ties to the first row.
-        let pick = g
-            .iter()
-            .copied()
-            .reduce(|a, b| if rows[b].prediction < rows[a].prediction { b } else { a });
-        let best = g.iter().map(|&i| rows[i].quality).fold(f32::INFINITY, f32::min);
-        if let Some(i) = pick {
+        if let Some(i) = best_ranked(&pred, &g) {
             let o = by.get_mut(meshes[i].as_str()).expect("every row's object counted");
             o.picks += 1;
-            o.catastrophic_picks += u64::from(rows[i].quality - best > LEAK_ABOVE);
+            o.catastrophic_picks += u64::from(regret_at_1(&pred, &quality, &g) > LEAK_ABOVE as f64);
         }
     }
     let mut out: Vec<ObjectRow> = by
-        .into_iter()
-        .map(|(m, mut o)| {
+        .into_values()
+        .map(|mut o| {
+            let confident = o.confident.max(1) as f64;
             o.partial_seal_share /= o.rows.max(1) as f64;
-            o.confident_sealed_fraction /= o.confident.max(1) as f64;
-            o.confident_seal_probability = seal_sum.get(m).map(|&(s, n)| s / n.max(1) as f64);
+            o.confident_sealed_fraction /= confident;
+            o.confident_seal_probability = o.confident_seal_probability.map(|s| s / confident);
             o
         })
         .collect();

@@ -197,10 +197,15 @@ fn top_k_counts(pred: &[f32], truth: &[f32], idx: &[usize], k: usize) -> (usize,
 
 /// Regret@1 of one group: the true quality of the predicted best minus the group's best (N).
 pub fn regret_at_1(pred: &[f32], truth: &[f32], idx: &[usize]) -> f64 {
-    let (Some(&p), Some(&t)) = (best_k(pred, idx, 1).first(), best_k(truth, idx, 1).first()) else {
+    let (Some(p), Some(t)) = (best_ranked(pred, idx), best_ranked(truth, idx)) else {
         return 0.0;
     };
     (truth[p] - truth[t]) as f64
+}
+
+/// The row of `idx` a planner would execute: the lowest of `v`, ties to the lowest index.
+pub fn best_ranked(v: &[f32], idx: &[usize]) -> Option<usize> {
+    best_k(v, idx, 1).first().copied()
 }
 
 /// Area under the ROC curve of `score` (lower means "positive") for the rows where
