@@ -6,7 +6,7 @@ use crate::Scorer;
 use crate::TrainError;
 use crate::baselines::{BaselineResult, run_baselines};
 use crate::data::{Examples, Rows, ShardSet, read_meshes, read_rows};
-use crate::metrics::{EvalOptions, Metrics, best_ranked, evaluate, groups, regret_at_1};
+use crate::metrics::{EvalOptions, Metrics, best_ranked, evaluate, groups, regret_at_1, sure_pick};
 use crate::run::eval_options;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -110,7 +110,7 @@ pub struct ObjectRow {
     pub confident_leaking: u64,
     /// Mean true `sealed_fraction` of the confident rows (what the seal head is trained on).
     pub confident_sealed_fraction: f64,
-    /// Mean seal probability `p̂` of the confident rows, when the heads were scored.
+    /// Mean seal probability `p̂` of the confident rows, for a model with a seal head.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub confident_seal_probability: Option<f64>,
     /// Groups (those of the metrics) whose best-ranked row is on this object.
@@ -142,7 +142,7 @@ pub fn by_object(meshes: &[String], rows: &[ScoredRow], opts: &EvalOptions) -> V
             o.confident += 1;
             o.confident_leaking += u64::from(r.quality > LEAK_ABOVE);
             o.confident_sealed_fraction += f64::from(r.sealed_fraction);
-            // Sums here, means below: every row has `p̂` or none has (`--heads`).
+            // Sums here, means below: every row has `p̂` or none has (the model's head).
             if let Some(p) = r.seal_probability {
                 *o.confident_seal_probability.get_or_insert(0.0) += f64::from(p);
             }
@@ -208,15 +208,15 @@ pub struct ScoredRow {
     pub sealed_fraction: f32,
     /// The model's prediction (N).
     pub prediction: f32,
-    /// The seal head's probability `p̂` (one view), when the model has a seal head and the
-    /// heads were scored (`--heads`).
+    /// The seal head's probability `p̂` (averaged over the same views as the prediction),
+    /// when the model has a seal head.
     pub seal_probability: Option<f32>,
 }
 
 impl Evaluation {
     /// Writes the scored rows as CSV (`row,quality,sealed_fraction,prediction,seal_probability`;
-    /// `row` counts the selected rows in shard order; the last column is empty unless the
-    /// heads were scored), for analysis beyond the summary metrics.
+    /// `row` counts the selected rows in shard order; the last column is empty for a model
+    /// without a seal head), for analysis beyond the summary metrics.
     pub fn write_predictions(&self, path: &Path) -> Result<(), TrainError> {
         use std::fmt::Write;
         let mut text = String::from("row,quality,sealed_fraction,prediction,seal_probability\n");
@@ -278,13 +278,14 @@ pub fn evaluate_run(
     }
     let f_n = shards.metric.normal_force() as f32;
     let opts = eval_options(&scorer.card.config, f_n);
-    let mut pred = scorer.score_uncalibrated(&ex.patches);
+    let (mut pred, seal) = scorer.score_with_seal_uncalibrated(&ex.patches);
     let uncalibrated = scorer.calibration().map(|c| {
         let raw = evaluate(&pred, &ex.truth(), &opts);
         c.apply_all(&mut pred);
         raw
     });
-    let metrics = evaluate(&pred, &ex.truth(), &opts);
+    let mut metrics = evaluate(&pred, &ex.truth(), &opts);
+    metrics.sure_pick = seal.as_ref().map(|s| sure_pick(&pred, s, &ex.truth(), &opts));
     let ms_per_2000 = time_scoring(&scorer, &ex.patches, 2000, 5);
     // The mean predictor answers with the mean of the data the model was trained on.
     let train_mean = match ShardSet::open(Path::new(&scorer.card.dataset)) {
@@ -294,14 +295,14 @@ pub fn evaluate_run(
         Err(_) => ex.mean_quality(),
     };
     let baselines = run_baselines(&ex, &shards.metric, train_mean, &opts);
-    let seal = if heads { scorer.seal_heads(&ex.patches) } else { None };
-    let heads = seal.as_ref().map(|h| head_oracle(h, &scorer.card.normalization, &ex, &opts));
+    let heads = if heads { scorer.seal_heads(&ex.patches) } else { None }
+        .map(|h| head_oracle(&h, &scorer.card.normalization, &ex, &opts));
     let predictions: Vec<ScoredRow> = (0..ex.len())
         .map(|i| ScoredRow {
             quality: ex.quality[i],
             sealed_fraction: ex.sealed_fraction[i],
             prediction: pred[i],
-            seal_probability: seal.as_ref().map(|h| h[i].0),
+            seal_probability: seal.as_ref().map(|p| p[i]),
         })
         .collect();
     let objects = by_object(&read_meshes(&shards.files, rows, limit)?, &predictions, &opts);
@@ -393,7 +394,7 @@ pub fn table_row(name: &str, m: &Metrics, ms_per_2000: Option<f64>) -> String {
 }
 
 /// The model, its metrics before calibration (when it has a calibration) and its baselines
-/// as a Markdown table.
+/// as a Markdown table; then the model's sure pick ([`sure_pick_line`]) when it has one.
 pub fn table(
     model: &str,
     m: &Metrics,
@@ -410,7 +411,28 @@ pub fn table(
         let ms = (b.name != "mean").then_some(b.ms_per_2000);
         s += &table_row(&format!("baseline: {}", b.name), &b.metrics, ms);
     }
+    if let Some(line) = sure_pick_line(m) {
+        s += "\n";
+        s += &line;
+    }
     s
+}
+
+/// The sure pick of a model ([`crate::metrics::SurePick`]) in one sentence; `None` without.
+pub fn sure_pick_line(m: &Metrics) -> Option<String> {
+    let p = m.sure_pick.as_ref()?;
+    Some(format!(
+        "Sure pick (the surest seal among the candidates predicted within {} N of the best): \
+         regret@1 {} / p90 {:.2} N; catastrophic picks (regret > {} N) in {} of {} groups, \
+         against {} for the best-ranked row.\n",
+        p.tolerance_n,
+        with_interval(p.regret_at_1, p.regret_at_1_ci90, 2),
+        p.regret_at_1_p90,
+        crate::metrics::CATASTROPHIC_ABOVE,
+        p.catastrophic,
+        m.groups,
+        p.best_ranked_catastrophic,
+    ))
 }
 
 /// [`HeadOracle`] as two rows of the metrics table, under [`TABLE_HEADER`].

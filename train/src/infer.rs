@@ -89,34 +89,54 @@ pub fn symmetry_views(n: u8) -> &'static [u8] {
 }
 
 /// [`predict`] averaged over `n` symmetric views of each patch ([`symmetry_views`]), which
-/// the label does not change. A classifier's levels are not averaged: it scores one view.
+/// the label does not change, and for a seal-head model the seal probability `p̂` averaged
+/// over the same views (`None` for the other heads): one forward pass per view gives both.
+/// A classifier's levels are not averaged: it scores one view.
 pub(crate) fn predict_views(
     net: &GraspNet,
     norm: &Normalization,
     patches: &[f32],
     device: Device,
     n: u8,
-) -> Vec<f32> {
-    let views = symmetry_views(n);
-    if net.is_classifier() || views.len() == 1 {
-        return predict(net, norm, patches, device);
-    }
-    let mut sum = vec![0f32; patches.len() / suction_schema::PATCH_LEN];
+) -> (Vec<f32>, Option<Vec<f32>>) {
+    let views = if net.is_classifier() { &[0][..] } else { symmetry_views(n) };
+    let rows = patches.len() / suction_schema::PATCH_LEN;
+    let mut pred = vec![0f32; rows];
+    let mut seal = has_seal_head(net, norm).then(|| vec![0f32; rows]);
     for &g in views {
-        let pred = if g == 0 {
-            predict(net, norm, patches, device)
+        let y = if g == 0 {
+            raw_outputs(net, norm, patches, device)
         } else {
             let turned: Vec<f32> = patches
                 .chunks_exact(suction_schema::PATCH_LEN)
                 .flat_map(|p| crate::input::apply_symmetry(p, g))
                 .collect();
-            predict(net, norm, &turned, device)
+            raw_outputs(net, norm, &turned, device)
         };
-        for (s, v) in sum.iter_mut().zip(pred) {
+        for (s, v) in pred.iter_mut().zip(predictions(net, norm, &y)) {
             *s += v;
         }
+        if let (Some(sum), Some(p)) = (seal.as_mut(), seal_probabilities(net, norm, &y)) {
+            sum.iter_mut().zip(p).for_each(|(s, v)| *s += v);
+        }
     }
-    sum.iter().map(|s| s / views.len() as f32).collect()
+    let k = views.len() as f32;
+    pred.iter_mut().chain(seal.iter_mut().flatten()).for_each(|v| *v /= k);
+    (pred, seal)
+}
+
+/// The seal probability `p̂` of each row of raw outputs `y` ([`raw_outputs`]) of a seal-head
+/// model; `None` for the other heads and a classifier.
+pub(crate) fn seal_probabilities(
+    net: &GraspNet,
+    norm: &Normalization,
+    y: &[f32],
+) -> Option<Vec<f32>> {
+    has_seal_head(net, norm).then(|| y.chunks_exact(2).map(|r| seal_probability(r[0])).collect())
+}
+
+fn has_seal_head(net: &GraspNet, norm: &Normalization) -> bool {
+    !net.is_classifier() && norm.head == Head::SealQuality
 }
 
 /// A trained model, ready to score patches.
@@ -181,6 +201,13 @@ impl Scorer {
     /// [`Scorer::score`] before the calibration: the mean over the symmetric views of the
     /// network's own predictions.
     pub fn score_uncalibrated(&self, patches: &[f32]) -> Vec<f32> {
+        self.score_with_seal_uncalibrated(patches).0
+    }
+
+    /// [`Scorer::score_uncalibrated`] and, for a seal-head model, each patch's seal
+    /// probability `p̂` over the same views (what [`crate::metrics::surest_within`] picks by),
+    /// from one pass.
+    pub fn score_with_seal_uncalibrated(&self, patches: &[f32]) -> (Vec<f32>, Option<Vec<f32>>) {
         predict_views(&self.net, &self.norm, patches, self.device, self.symmetries())
     }
 
@@ -193,7 +220,7 @@ impl Scorer {
     /// the calibration: the seal probability `p̂` and the quality head's normalised output
     /// (what [`Normalization::combine`] takes). `None` for a model without a seal head.
     pub fn seal_heads(&self, patches: &[f32]) -> Option<Vec<(f32, f32)>> {
-        if self.is_classifier() || self.norm.head != Head::SealQuality {
+        if !has_seal_head(&self.net, &self.norm) {
             return None;
         }
         let y = raw_outputs(&self.net, &self.norm, patches, self.device);

@@ -103,7 +103,7 @@ enum Command {
         symmetries: Option<u8>,
         /// Also write every scored row's label and prediction to this CSV file
         /// (`row,quality,sealed_fraction,prediction,seal_probability`, rows in shard order;
-        /// the seal probability with `--heads`).
+        /// the seal probability for a model with a seal head).
         #[arg(long)]
         predictions: Option<PathBuf>,
         /// Also score the model with each of its two heads replaced by the truth (seal-head
@@ -282,8 +282,7 @@ fn run(cli: Cli) -> Result<()> {
             writeln!(
                 std::io::stdout().lock(),
                 "\nThe objects behind the model's mistakes (the worst five; all in the JSON's \
-                 `objects`{}):\n\n{}",
-                if heads { "" } else { "; p̂ with --heads" },
+                 `objects`):\n\n{}",
                 suction_train::evaluation::objects_table(&ev.objects, 5)
             )?;
             eprintln!("wrote {}", out.display());

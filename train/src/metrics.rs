@@ -8,6 +8,9 @@
 //!   ([`groups`]: disjoint when the rows allow at least 50 groups, else 50 seeded draws);
 //! - sealing: seal AUC, how well the predicted quality separates sealed from unsealed rows.
 //!
+//! - the sure pick ([`SurePick`], seal-head models): regret@1 of a planner that executes the
+//!   surest seal among the candidates predicted within [`SURE_PICK_TOLERANCE_N`] of the best.
+//!
 //! The planning figures come with a 90 % bootstrap interval over the groups
 //! ([`bootstrap_mean_interval`]): at 50 groups one catastrophic pick (a partial seal ranked
 //! first, 10–20 N of regret) moves the regret@1 mean by 0.2–0.4 N, and the interval says how
@@ -70,6 +73,83 @@ pub struct Metrics {
     /// For a classifier (predictions and truth are levels): the share predicted exactly.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub accuracy: Option<f64>,
+    /// Regret@1 of the sure pick ([`surest_within`]), for a model with a seal head; `None`
+    /// for the baselines, the other heads and files written before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sure_pick: Option<SurePick>,
+}
+
+/// Regret@1 when the planner executes, of the candidates predicted within `tolerance_n` of
+/// the best prediction, the one the seal head is surest of ([`surest_within`]), over the
+/// same groups as [`Metrics::regret_at_1`].
+///
+/// Why: the seal head is calibrated overall, but on a few objects it cannot tell the leaking
+/// grasps from the sealing ones (the Rubik's cube's grooves; `train/README.md`, session 21),
+/// and the best-predicted grasp of a group is then, about once in 50 groups, a partial seal
+/// costing 10–20 N. Among near-equal predictions a failed seal costs far more than the
+/// quality given up, so the surest of them is the better bet.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SurePick {
+    /// The tolerance (N) on the predicted quality.
+    pub tolerance_n: f64,
+    /// Mean regret (N) of the sure pick over the groups.
+    pub regret_at_1: f64,
+    /// Its 90th percentile over groups (N).
+    pub regret_at_1_p90: f64,
+    /// Its 90 % bootstrap interval ([`bootstrap_mean_interval`], N).
+    pub regret_at_1_ci90: [f64; 2],
+    /// Groups whose sure pick's regret is above [`CATASTROPHIC_ABOVE`] N.
+    pub catastrophic: u64,
+    /// Groups whose best-ranked row's regret is above [`CATASTROPHIC_ABOVE`] N (the same count
+    /// for [`Metrics::regret_at_1`], to compare).
+    pub best_ranked_catastrophic: u64,
+}
+
+/// The sure pick's tolerance (N): candidates predicted within this of a group's best are
+/// treated as equally good, and the surest seal among them is executed. Chosen in session 21
+/// on the selection set and the two check sets (seeds 9, 7, 8) and held to on fresh sets
+/// made after it was fixed (`train/README.md`).
+pub const SURE_PICK_TOLERANCE_N: f64 = 0.2;
+
+/// A regret above this (N) is a catastrophic pick: a partial seal where a good grasp was
+/// promised (a sealed grasp costs at most a few N, an unsealed one `F_N`).
+pub const CATASTROPHIC_ABOVE: f64 = 5.0;
+
+/// The sure pick of one group: among the rows of `idx` whose prediction is within
+/// `tolerance` of the group's best prediction, the one with the highest seal probability
+/// `seal`; ties to the lower prediction, then the lower index. `tolerance = 0` is
+/// [`best_ranked`] up to ties of the prediction.
+pub fn surest_within(pred: &[f32], seal: &[f32], idx: &[usize], tolerance: f32) -> Option<usize> {
+    let best = pred[best_ranked(pred, idx)?];
+    idx.iter().copied().filter(|&i| pred[i] <= best + tolerance).min_by(|&a, &b| {
+        seal[b].total_cmp(&seal[a]).then(pred[a].total_cmp(&pred[b])).then(a.cmp(&b))
+    })
+}
+
+/// [`SurePick`] of predictions `pred` with seal probabilities `seal` over [`evaluate`]'s
+/// groups.
+pub fn sure_pick(pred: &[f32], seal: &[f32], truth: &Truth, opts: &EvalOptions) -> SurePick {
+    let q = truth.quality;
+    assert_eq!((pred.len(), seal.len()), (q.len(), q.len()), "one prediction per row");
+    let gs = groups(q.len(), opts.group, opts.min_groups, opts.seed);
+    let regret_of = |pick: Option<usize>, g: &[usize]| match (pick, best_ranked(q, g)) {
+        (Some(p), Some(t)) => (q[p] - q[t]) as f64,
+        _ => 0.0,
+    };
+    let sure: Vec<f64> = gs
+        .iter()
+        .map(|g| regret_of(surest_within(pred, seal, g, SURE_PICK_TOLERANCE_N as f32), g))
+        .collect();
+    let best: Vec<f64> = gs.iter().map(|g| regret_at_1(pred, q, g)).collect();
+    let over = |v: &[f64]| v.iter().filter(|&&r| r > CATASTROPHIC_ABOVE).count() as u64;
+    SurePick {
+        tolerance_n: SURE_PICK_TOLERANCE_N,
+        regret_at_1: sure.iter().sum::<f64>() / sure.len().max(1) as f64,
+        regret_at_1_p90: quantile(&sure, 0.9),
+        regret_at_1_ci90: bootstrap_mean_interval(&sure, 0.9, BOOTSTRAP_RESAMPLES, opts.seed),
+        catastrophic: over(&sure),
+        best_ranked_catastrophic: over(&best),
+    }
 }
 
 /// The truth the metrics compare with.
@@ -306,6 +386,7 @@ pub fn evaluate(pred: &[f32], truth: &Truth, opts: &EvalOptions) -> Metrics {
         seal_auc: auc_lower_is_positive(pred, &sealed),
         mse_of_mean,
         accuracy: None,
+        sure_pick: None,
     }
 }
 
@@ -372,6 +453,37 @@ mod tests {
         assert_eq!(top_k_hits(&pred, &truth, &idx, 10), 0.8);
         // Regret: the predicted best (row 20, truth 9) minus the best (0).
         assert_eq!(regret_at_1(&pred, &truth, &idx), 9.0);
+    }
+
+    #[test]
+    fn the_sure_pick_takes_the_surest_seal_within_the_tolerance() {
+        // Row 0 is predicted best but the seal head doubts it (a partial seal, 13 N); row 1
+        // is predicted 0.1 N worse and surer; row 2 is surer still but 0.5 N worse.
+        let pred = [0.2f32, 0.3, 0.7, 2.0];
+        let seal = [0.985f32, 0.995, 0.999, 0.9];
+        let idx = [0, 1, 2, 3];
+        assert_eq!(surest_within(&pred, &seal, &idx, 0.2), Some(1));
+        assert_eq!(surest_within(&pred, &seal, &idx, 0.0), Some(0)); // the best-ranked row
+        assert_eq!(surest_within(&pred, &seal, &idx, 1.0), Some(2));
+        assert_eq!(surest_within(&pred, &seal, &[], 0.2), None);
+        // Equal seal probabilities: the lower prediction, then the lower index.
+        assert_eq!(surest_within(&[0.3, 0.2, 0.2], &[0.99; 3], &[0, 1, 2], 0.2), Some(1));
+
+        // Over groups: two groups of 4 with that pattern in the first.
+        let quality = [13.0f32, 0.4, 0.6, 2.1, 0.1, 0.5, 0.9, 3.0];
+        let pred = [0.2f32, 0.3, 0.7, 2.0, 0.1, 0.25, 0.8, 3.0];
+        let seal = [0.985f32, 0.995, 0.999, 0.9, 0.99, 0.999, 0.999, 0.9];
+        let sf = ones(8);
+        let truth = Truth { quality: &quality, sealed_fraction: &sf };
+        let o = EvalOptions { group: 4, min_groups: 2, ..EvalOptions::default() };
+        let m = evaluate(&pred, &truth, &o);
+        assert!((m.regret_at_1 - (13.0 - 0.4) / 2.0).abs() < 1e-5); // group 1: its best row
+        let p = sure_pick(&pred, &seal, &truth, &o);
+        // Group 0 picks row 1 (0.4 − 0.4 = 0); group 1 row 5 (0.5 − 0.1 = 0.4): 0.2 N mean.
+        assert!((p.regret_at_1 - 0.2).abs() < 1e-5, "{p:?}");
+        assert_eq!((p.catastrophic, p.best_ranked_catastrophic), (0, 1));
+        assert_eq!(p.tolerance_n, SURE_PICK_TOLERANCE_N);
+        assert!(p.regret_at_1_ci90[0] <= p.regret_at_1 && p.regret_at_1 <= p.regret_at_1_ci90[1]);
     }
 
     #[test]

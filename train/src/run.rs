@@ -16,8 +16,8 @@ use crate::config::{Head, RANK_POOL_BELOW, RANK_POOL_ROWS, TrainConfig, level};
 use crate::data::{
     Batch, Examples, Normalization, Rows, ShardSet, Stream, read_rows, train_batches,
 };
-use crate::infer::{SCORE_CHUNK, device, predict, predict_views, predictions, raw_outputs};
-use crate::metrics::{EvalOptions, Metrics, evaluate, evaluate_levels};
+use crate::infer::{SCORE_CHUNK, device, predict_views, predictions, raw_outputs, seal_probabilities};
+use crate::metrics::{EvalOptions, Metrics, evaluate, evaluate_levels, sure_pick};
 use crate::model::{GraspNet, parameter_count};
 use crate::parallel::{DataParallel, IntraOpThreads, auto_workers, threads_per_worker};
 use rand::{RngExt, SeedableRng};
@@ -455,7 +455,7 @@ pub fn train(
     let mut epoch = start;
     // The last epoch's predictions on the test and validation splits, kept for the final
     // report when that epoch's weights are the ones kept.
-    let mut last_scored: Option<(u32, Vec<f32>, Vec<f32>)> = None;
+    let mut last_scored: Option<(u32, Vec<f32>, Option<Vec<f32>>, Vec<f32>)> = None;
     while epoch <= cfg.epochs && !stopped_early {
         let t0 = Instant::now();
         let rx = train_batches(Stream {
@@ -509,7 +509,10 @@ pub fn train(
         bar.finish_and_clear();
         drop(shared_threads);
         let secs = t0.elapsed().as_secs_f64();
-        let test_pred = predict(&net, &norm, &eval.patches, device);
+        let test_out = raw_outputs(&net, &norm, &eval.patches, device);
+        let (test_pred, test_seal) =
+            (predictions(&net, &norm, &test_out), seal_probabilities(&net, &norm, &test_out));
+        drop(test_out);
         let metrics = held_out_metrics(&test_pred, &eval, cfg, norm.f_n);
         let (validation_loss, validation, val_pred) = if val.is_empty() {
             (loss_sum / batches.max(1) as f64, None, Vec::new())
@@ -535,7 +538,7 @@ pub fn train(
             validation,
             metrics,
         };
-        last_scored = Some((epoch, test_pred, val_pred));
+        last_scored = Some((epoch, test_pred, test_seal, val_pred));
         append_logs(out, &entry)?;
         log(&entry);
         // Checkpoint: a complete folder renamed into place, with the best weights so far.
@@ -590,12 +593,12 @@ pub fn train(
     // epoch's and the model scores one view (the common case), else a fresh pass. The
     // calibration is fitted on the validation rows' predictions, never on the test rows.
     let views = recipe.score_symmetries;
-    let (mut test_pred, mut val_pred) = match last_scored {
-        Some((e, test, val)) if e == best_epoch && views == 1 => (test, val),
-        _ => (
-            predict_views(&net, &norm, &eval.patches, device, views),
-            predict_views(&net, &norm, &val.patches, device, views),
-        ),
+    let (mut test_pred, test_seal, mut val_pred) = match last_scored {
+        Some((e, test, seal, val)) if e == best_epoch && views == 1 => (test, seal, val),
+        _ => {
+            let (test, seal) = predict_views(&net, &norm, &eval.patches, device, views);
+            (test, seal, predict_views(&net, &norm, &val.patches, device, views).0)
+        }
     };
     let calibration = (recipe.calibrate && cfg.class_thresholds.is_empty() && !val.is_empty())
         .then(|| Calibration::fit(&val_pred, &val.quality, cfg.relative_error_floor, f_n))
@@ -605,7 +608,9 @@ pub fn train(
         c.apply_all(&mut test_pred);
         c.apply_all(&mut val_pred);
     }
-    let metrics = held_out_metrics(&test_pred, &eval, cfg, norm.f_n);
+    let mut metrics = held_out_metrics(&test_pred, &eval, cfg, norm.f_n);
+    metrics.sure_pick = test_seal
+        .map(|seal| sure_pick(&test_pred, &seal, &eval.truth(), &eval_options(cfg, f_n)));
     let validation = (!val.is_empty()).then(|| held_out_metrics(&val_pred, &val, cfg, norm.f_n));
     let convergence = convergence(&val_losses, recipe.plateau_tolerance, stopped_early);
     let baselines = if cfg.class_thresholds.is_empty() {
