@@ -13,6 +13,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 use suction_train::baselines::BaselineResult;
 use suction_train::evaluation::with_interval;
+use suction_train::metrics::{Metrics, SurePick};
 
 fn md_row(cells: &[String]) -> String {
     format!("| {} |\n", cells.join(" | "))
@@ -29,6 +30,12 @@ fn convergence_cell(r: &MemberResult) -> String {
     }
 }
 
+/// The sure pick's regret@1 with its interval; `–` for a member without a seal head (or
+/// scored before the sure pick was measured).
+fn sure_pick_cell(m: &Metrics) -> String {
+    m.sure_pick.as_ref().map_or("–".into(), |p| with_interval(p.regret_at_1, p.regret_at_1_ci90, 2))
+}
+
 fn architecture_table(rows: &[&MemberResult]) -> String {
     let mut s = md_row(
         &[
@@ -40,6 +47,7 @@ fn architecture_table(rows: &[&MemberResult]) -> String {
             "Spearman all / sealed / fully sealed",
             "top-10 of 2,000 [90 % interval]",
             "regret@1 (N) [90 % interval]",
+            "regret@1 of the sure pick (N)",
             "seal AUC",
             "abs error (N)",
             "rel error",
@@ -49,7 +57,7 @@ fn architecture_table(rows: &[&MemberResult]) -> String {
         ]
         .map(String::from),
     );
-    s += "|---:|---:|---:|---:|:---:|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+    s += "|---:|---:|---:|---:|:---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
     for r in rows {
         let m = &r.metrics;
         s += &md_row(&[
@@ -64,6 +72,7 @@ fn architecture_table(rows: &[&MemberResult]) -> String {
             ),
             with_interval(m.top10_precision, m.top10_ci90, 2),
             with_interval(m.regret_at_1, m.regret_at_1_ci90, 2),
+            sure_pick_cell(m),
             format!("{:.3}", m.seal_auc),
             format!("{:.3}", m.abs_error),
             format!("{:.3}", m.rel_error),
@@ -101,13 +110,14 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
 
     // Architecture results as CSV.
     let mut csv = String::from(
-        "id,width,kernel,units,classifier,parameters,converged,last_epoch_gain,mse,abs_error,rel_error,rmse,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,top10_ci90_lo,top10_ci90_hi,regret_at_1,regret_at_1_ci90_lo,regret_at_1_ci90_hi,regret_at_1_p90,seal_auc,accuracy,score_ms,candidates,train_seconds,train_examples,eval_rows\n",
+        "id,width,kernel,units,classifier,parameters,converged,last_epoch_gain,mse,abs_error,rel_error,rmse,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,top10_ci90_lo,top10_ci90_hi,regret_at_1,regret_at_1_ci90_lo,regret_at_1_ci90_hi,regret_at_1_p90,sure_pick_regret_at_1,sure_pick_regret_at_1_ci90_lo,sure_pick_regret_at_1_ci90_hi,seal_auc,accuracy,score_ms,candidates,train_seconds,train_examples,eval_rows\n",
     );
     for r in &results {
         let m = &r.metrics;
+        let sure = |f: fn(&SurePick) -> f64| m.sure_pick.as_ref().map(f).map_or(String::new(), |v| v.to_string());
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{},{}",
             r.id,
             r.width,
             r.kernel,
@@ -130,6 +140,9 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
             m.regret_at_1_ci90[0],
             m.regret_at_1_ci90[1],
             m.regret_at_1_p90,
+            sure(|p| p.regret_at_1),
+            sure(|p| p.regret_at_1_ci90[0]),
+            sure(|p| p.regret_at_1_ci90[1]),
             m.seal_auc,
             m.accuracy.map(|a| a.to_string()).unwrap_or_default(),
             r.score_ms,

@@ -15,7 +15,7 @@ use suction_batch::{SlurmJob, follow_up_script, job_array_script, quote};
 use suction_train::baselines::{BaselineResult, run_baselines};
 use suction_train::data::{Rows, ShardSet, read_rows, read_test};
 use suction_train::evaluation::time_scoring;
-use suction_train::metrics::Metrics;
+use suction_train::metrics::{Metrics, sure_pick};
 use suction_train::{Scorer, TrainOptions, train};
 
 /// The sweep config file in a sweep folder.
@@ -307,9 +307,11 @@ impl Sweep {
         if held.is_empty() {
             return Err(EvalError::NoTestRows { data: self.data.path.clone() });
         }
-        let pred = scorer.score(&held.patches);
+        let (pred, seal) = scorer.score_with_seal(&held.patches);
         let f_n = shards.metric.normal_force() as f32;
-        let metrics = suction_train::run::held_out_metrics(&pred, &held, &m.train, f_n);
+        let mut metrics = suction_train::run::held_out_metrics(&pred, &held, &m.train, f_n);
+        let opts = suction_train::run::eval_options(&m.train, f_n);
+        metrics.sure_pick = seal.map(|s| sure_pick(&pred, &s, &held.truth(), &opts));
         // Timed on the first `candidates` held-out patches (repeated if fewer).
         let n = self.config.eval.candidates;
         let score_ms = time_scoring(&scorer, &held.patches, n, self.config.eval.timing_repeats);

@@ -95,6 +95,28 @@ fn a_tiny_sweep_trains_evaluates_and_reports() {
         }
     }
     assert!(md.contains("regret@1 (N) [90 % interval]"));
+    // Members with a seal head carry the sure pick; a classifier has none (an empty cell).
+    let (mut with, mut without) = (0, 0);
+    for line in csv.lines().skip(1) {
+        let cells: Vec<&str> = line.split(',').collect();
+        let sure = cells[at("sure_pick_regret_at_1")];
+        if cells[at("classifier")] == "true" {
+            assert_eq!(sure, "", "{line}");
+            without += 1;
+            continue;
+        }
+        let v = |name: &str| cells[at(name)].parse::<f64>().unwrap();
+        let (m, l, h) = (
+            v("sure_pick_regret_at_1"),
+            v("sure_pick_regret_at_1_ci90_lo"),
+            v("sure_pick_regret_at_1_ci90_hi"),
+        );
+        assert!(l <= m + 1e-9 && m <= h + 1e-9 && m >= 0.0, "sure pick {l} {m} {h} in {line}");
+        with += 1;
+    }
+    assert!(with > 0, "a regressor member has a sure pick");
+    assert!(md.contains("regret@1 of the sure pick (N)"));
+    assert_eq!(without, 1, "the classifier member");
     let noise = std::fs::read_to_string(out.path().join("noise.csv")).unwrap();
     assert_eq!(noise.lines().count(), 1 + tiny().noise.sigmas.len());
     // The reference σ compares with itself: no level changes, τ = 1, every top-k kept.

@@ -147,6 +147,14 @@ impl Scorer for Borrowed<'_> {
     fn score(&mut self, p: &[f32], r: Radius, t: &[f32]) -> Result<Vec<f32>, PlanError> {
         self.0.score(p, r, t)
     }
+    fn score_with_seal(
+        &mut self,
+        p: &[f32],
+        r: Radius,
+        t: &[f32],
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>), PlanError> {
+        self.0.score_with_seal(p, r, t)
+    }
 }
 
 /// Lower is higher: the score is minus the candidate's height (mm), which the patch carries

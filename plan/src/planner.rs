@@ -34,6 +34,12 @@ pub struct Grasp {
     pub quality: f32,
     /// The quality smoothed over neighbouring candidates (N), what the ranking uses.
     pub quality_smoothed: f32,
+    /// The seal head's probability that the cup seals here, when the scorer has one (the
+    /// trained CNN). Among near-equal qualities, the surer seal is the better bet: the
+    /// network is calibrated overall but cannot see every leak (`train/README.md`, "the
+    /// sure pick").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seal_probability: Option<f32>,
     /// The object (cluster) it is on, 0 = largest.
     pub cluster: usize,
 }
@@ -201,16 +207,25 @@ pub fn plan(
     let step = Instant::now();
     scorer.prepare(&pre, &candidates);
     let mut quality = Vec::with_capacity(candidates.len());
+    let mut seal: Option<Vec<f32>> = None;
     for (p, tm) in patches.chunks(cfg.batch * PATCH_LEN).zip(table_mm.chunks(cfg.batch)) {
-        let q = scorer.score(p, radius, tm)?;
+        let (q, s) = scorer.score_with_seal(p, radius, tm)?;
+        let wrong = |what: &str, n: usize| PlanError::Scorer {
+            scorer: scorer.name(),
+            problem: format!("returned {n} {what} for {} patches", tm.len()),
+        };
         if q.len() != tm.len() {
-            return Err(PlanError::Scorer {
-                scorer: scorer.name(),
-                problem: format!("returned {} scores for {} patches", q.len(), tm.len()),
-            });
+            return Err(wrong("scores", q.len()));
+        }
+        match s {
+            Some(s) if s.len() != tm.len() => return Err(wrong("seal probabilities", s.len())),
+            Some(s) => seal.get_or_insert_with(Vec::new).extend(s),
+            None => {}
         }
         quality.extend(q);
     }
+    // A scorer gives every batch its seal probabilities or none.
+    let seal = seal.filter(|s| s.len() == quality.len());
     t.score = ms(step);
 
     let step = Instant::now();
@@ -255,6 +270,7 @@ pub fn plan(
             radius_mm: cfg.radius_mm,
             quality: quality[i],
             quality_smoothed: smoothed[i],
+            seal_probability: seal.as_ref().map(|s| s[i]),
             cluster: candidates[i].cluster,
         }
     };

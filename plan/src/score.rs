@@ -31,6 +31,18 @@ pub trait Scorer {
         radius: Radius,
         table_mm: &[f32],
     ) -> Result<Vec<f32>, PlanError>;
+
+    /// [`Scorer::score`] and, for a scorer with a seal head (the trained CNN), each patch's
+    /// seal probability `p̂`, which the plan reports beside the quality. The default scores
+    /// and has none.
+    fn score_with_seal(
+        &mut self,
+        patches: &[f32],
+        radius: Radius,
+        table_mm: &[f32],
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>), PlanError> {
+        Ok((self.score(patches, radius, table_mm)?, None))
+    }
 }
 
 fn observations<'a>(

@@ -299,3 +299,62 @@ fn a_float32_npy_depth_and_a_mask_are_read() {
     let e = suction_plan::camera::read_mask(&mask_path, 10, 10).unwrap_err().to_string();
     assert!(e.contains("mask.png") && e.contains("10×10"), "{e}");
 }
+
+/// A plane fit that also reports a seal probability (`1 − q / F_N`), or a wrong number of them.
+struct WithSeal {
+    inner: PlaneFit,
+    short: bool,
+}
+
+impl suction_plan::score::Scorer for WithSeal {
+    fn name(&self) -> String {
+        "plane-fit with a seal".into()
+    }
+    fn score(&mut self, p: &[f32], r: Radius, t: &[f32]) -> Result<Vec<f32>, PlanError> {
+        self.inner.score(p, r, t)
+    }
+    fn score_with_seal(
+        &mut self,
+        p: &[f32],
+        r: Radius,
+        t: &[f32],
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>), PlanError> {
+        let q = self.inner.score(p, r, t)?;
+        let mut s: Vec<f32> = q.iter().map(|q| 1.0 - q / self.inner.f_n as f32).collect();
+        if self.short {
+            s.pop();
+        }
+        Ok((q, Some(s)))
+    }
+}
+
+#[test]
+fn the_plan_reports_the_seal_probability_when_the_scorer_has_one() {
+    use suction_plan::score::Scorer as _;
+    let r = rendered_box();
+    let cfg = PlanConfig::default();
+    let mut state = FeedbackState::new(cfg.strategies.clone());
+    let plain = plan(&r.cloud, None, &mut PlaneFit { f_n: cfg.f_n }, &mut state, &cfg).unwrap();
+    assert!(plain.plan.top.iter().all(|g| g.seal_probability.is_none()));
+    let json = serde_json::to_string(&plain.plan).unwrap();
+    assert!(!json.contains("seal_probability"), "absent, not null, without a seal head");
+
+    let mut state = FeedbackState::new(cfg.strategies.clone());
+    let mut s = WithSeal { inner: PlaneFit { f_n: cfg.f_n }, short: false };
+    let p = plan(&r.cloud, None, &mut s, &mut state, &cfg).unwrap().plan;
+    for g in p.top.iter().chain([&p.selected]) {
+        let expected = 1.0 - g.quality / cfg.f_n as f32;
+        assert_eq!(g.seal_probability, Some(expected), "each grasp carries its own p̂");
+    }
+
+    let mut state = FeedbackState::new(cfg.strategies.clone());
+    let mut short = WithSeal { inner: PlaneFit { f_n: cfg.f_n }, short: true };
+    let name = short.name();
+    match plan(&r.cloud, None, &mut short, &mut state, &cfg) {
+        Err(PlanError::Scorer { scorer, problem }) => {
+            assert_eq!(scorer, name);
+            assert!(problem.contains("seal probabilities"), "{problem}");
+        }
+        other => panic!("a short list of seal probabilities is an error, got {other:?}"),
+    }
+}

@@ -191,11 +191,17 @@ impl Scorer {
     /// in N, lower is better; for a classifier, the predicted level (0 best). The mean over
     /// the symmetric views, then the calibration.
     pub fn score(&self, patches: &[f32]) -> Vec<f32> {
-        let mut pred = self.score_uncalibrated(patches);
+        self.score_with_seal(patches).0
+    }
+
+    /// [`Scorer::score`] and, for a seal-head model, each patch's seal probability `p̂` over
+    /// the same views (what [`crate::metrics::surest_within`] picks by), from one pass.
+    pub fn score_with_seal(&self, patches: &[f32]) -> (Vec<f32>, Option<Vec<f32>>) {
+        let (mut pred, seal) = self.score_with_seal_uncalibrated(patches);
         if let Some(c) = self.calibration() {
             c.apply_all(&mut pred);
         }
-        pred
+        (pred, seal)
     }
 
     /// [`Scorer::score`] before the calibration: the mean over the symmetric views of the
@@ -204,9 +210,7 @@ impl Scorer {
         self.score_with_seal_uncalibrated(patches).0
     }
 
-    /// [`Scorer::score_uncalibrated`] and, for a seal-head model, each patch's seal
-    /// probability `p̂` over the same views (what [`crate::metrics::surest_within`] picks by),
-    /// from one pass.
+    /// [`Scorer::score_with_seal`] before the calibration.
     pub fn score_with_seal_uncalibrated(&self, patches: &[f32]) -> (Vec<f32>, Option<Vec<f32>>) {
         predict_views(&self.net, &self.norm, patches, self.device, self.symmetries())
     }
@@ -248,5 +252,14 @@ impl suction_plan::score::Scorer for Scorer {
         // The model reads the radius and the table from the patch itself (its x channel and
         // its cells), exactly as in training.
         Ok(Scorer::score(self, patches))
+    }
+
+    fn score_with_seal(
+        &mut self,
+        patches: &[f32],
+        _: suction_grasp::Radius,
+        _: &[f32],
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>), suction_plan::PlanError> {
+        Ok(Scorer::score_with_seal(self, patches))
     }
 }

@@ -113,6 +113,15 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
     assert_eq!(again.rows, m.rows);
     assert!((again.mse - m.mse).abs() < 1e-6 * m.mse.max(1.0));
     assert!((again.spearman_fully_sealed - m.spearman_fully_sealed).abs() < 1e-9);
+    // The card's sure pick is the one of the saved model's scores and seal probabilities,
+    // which come from the same pass as the scores.
+    let (scored, seal) = scorer.score_with_seal(&eval.patches);
+    assert_eq!(scored, pred);
+    let seal = seal.expect("a seal head gives p̂");
+    assert!(seal.iter().all(|p| (0.0..=1.0).contains(p)));
+    let sure = suction_train::metrics::sure_pick(&pred, &seal, &eval.truth(), &opts);
+    assert_eq!(m.sure_pick.as_ref(), Some(&sure));
+    assert!(sure.catastrophic <= m.groups && sure.best_ranked_catastrophic <= m.groups);
     // The head diagnostic recombines the heads exactly as the prediction does, and with the
     // true sealed share every row that never seals scores F_N: they separate from the rest.
     let heads = scorer.seal_heads(&eval.patches).expect("the tiny preset has a seal head");
@@ -145,6 +154,7 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
     assert_eq!(objects.iter().map(|o| o.picks).sum::<u64>(), ev.metrics.groups);
     assert!(objects.iter().all(|o| o.confident_leaking <= o.confident && !o.mesh.is_empty()));
     assert!(objects.iter().any(|o| o.confident_seal_probability.is_some()), "{objects:?}");
+    assert_eq!(ev.metrics.sure_pick, m.sure_pick, "evaluate and the card agree on the sure pick");
     let csv = out.path().join("predictions.csv");
     ev.write_predictions(&csv).unwrap();
     let text = std::fs::read_to_string(&csv).unwrap();
@@ -382,7 +392,13 @@ fn a_model_scores_over_its_recipes_symmetries_everywhere() {
     let m = suction_train::metrics::evaluate(&scorer.score(&eval.patches), &eval.truth(), &opts);
     assert!((m.mse - card4.metrics.mse).abs() < 1e-6 * m.mse.max(1.0), "{m:?}");
     assert_eq!(m.top10_precision, card4.metrics.top10_precision);
+    // So is its sure pick: p̂ is averaged over the same 4 views as the score.
+    let (s4, p4) = scorer.score_with_seal(&eval.patches);
+    let p4 = p4.expect("a seal head");
+    let sure = suction_train::metrics::sure_pick(&s4, &p4, &eval.truth(), &opts);
+    assert_eq!(card4.metrics.sure_pick, Some(sure));
     let one_view = scorer.with_symmetries(1);
+    assert_ne!(one_view.score_with_seal(&eval.patches).1, Some(p4), "p̂ of one view differs");
     let m1 = suction_train::metrics::evaluate(&one_view.score(&eval.patches), &eval.truth(), &opts);
     assert_ne!(m1.mse, m.mse, "one view and four score differently");
     // Training is the same whatever the model scores with; so a finished run copied, its
