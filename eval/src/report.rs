@@ -33,7 +33,9 @@ fn convergence_cell(r: &MemberResult) -> String {
 /// The sure pick's regret@1 with its interval; `–` for a member without a seal head (or
 /// scored before the sure pick was measured).
 fn sure_pick_cell(m: &Metrics) -> String {
-    m.sure_pick.as_ref().map_or("–".into(), |p| with_interval(p.regret_at_1, p.regret_at_1_ci90, 2))
+    m.sure_pick
+        .as_ref()
+        .map_or("–".into(), |p| with_interval(p.regret_at_1, p.regret_at_1_ci90, 2))
 }
 
 fn architecture_table(rows: &[&MemberResult]) -> String {
@@ -114,7 +116,9 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
     );
     for r in &results {
         let m = &r.metrics;
-        let sure = |f: fn(&SurePick) -> f64| m.sure_pick.as_ref().map(f).map_or(String::new(), |v| v.to_string());
+        let sure = |f: fn(&SurePick) -> f64| {
+            m.sure_pick.as_ref().map(f).map_or(String::new(), |v| v.to_string())
+        };
         let _ = writeln!(
             csv,
             "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{},{}",

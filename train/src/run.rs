@@ -16,7 +16,9 @@ use crate::config::{Head, RANK_POOL_BELOW, RANK_POOL_ROWS, TrainConfig, level};
 use crate::data::{
     Batch, Examples, Normalization, Rows, ShardSet, Stream, read_rows, train_batches,
 };
-use crate::infer::{SCORE_CHUNK, device, predict_views, predictions, raw_outputs, seal_probabilities};
+use crate::infer::{
+    SCORE_CHUNK, device, predict_views, predictions, raw_outputs, seal_probabilities,
+};
 use crate::metrics::{EvalOptions, Metrics, evaluate, evaluate_levels, sure_pick};
 use crate::model::{GraspNet, parameter_count};
 use crate::parallel::{DataParallel, IntraOpThreads, auto_workers, threads_per_worker};
@@ -56,6 +58,15 @@ fn named_parameters(vs: &VarStore) -> Vec<(String, Tensor)> {
     let mut v: Vec<_> = vs.variables().into_iter().collect();
     v.sort_by(|a, b| a.0.cmp(&b.0));
     v
+}
+
+/// An epoch's predictions on the test and validation rows (and the test rows' seal
+/// probabilities), kept so that the final report need not score the kept weights again.
+struct EpochPredictions {
+    epoch: u32,
+    test: Vec<f32>,
+    test_seal: Option<Vec<f32>>,
+    val: Vec<f32>,
 }
 
 /// Weight of the seal logit's L2 penalty (see [`loss_of_outputs`]).
@@ -455,7 +466,7 @@ pub fn train(
     let mut epoch = start;
     // The last epoch's predictions on the test and validation splits, kept for the final
     // report when that epoch's weights are the ones kept.
-    let mut last_scored: Option<(u32, Vec<f32>, Option<Vec<f32>>, Vec<f32>)> = None;
+    let mut last_scored: Option<EpochPredictions> = None;
     while epoch <= cfg.epochs && !stopped_early {
         let t0 = Instant::now();
         let rx = train_batches(Stream {
@@ -538,7 +549,7 @@ pub fn train(
             validation,
             metrics,
         };
-        last_scored = Some((epoch, test_pred, test_seal, val_pred));
+        last_scored = Some(EpochPredictions { epoch, test: test_pred, test_seal, val: val_pred });
         append_logs(out, &entry)?;
         log(&entry);
         // Checkpoint: a complete folder renamed into place, with the best weights so far.
@@ -594,7 +605,7 @@ pub fn train(
     // calibration is fitted on the validation rows' predictions, never on the test rows.
     let views = recipe.score_symmetries;
     let (mut test_pred, test_seal, mut val_pred) = match last_scored {
-        Some((e, test, seal, val)) if e == best_epoch && views == 1 => (test, seal, val),
+        Some(p) if p.epoch == best_epoch && views == 1 => (p.test, p.test_seal, p.val),
         _ => {
             let (test, seal) = predict_views(&net, &norm, &eval.patches, device, views);
             (test, seal, predict_views(&net, &norm, &val.patches, device, views).0)
@@ -609,8 +620,8 @@ pub fn train(
         c.apply_all(&mut val_pred);
     }
     let mut metrics = held_out_metrics(&test_pred, &eval, cfg, norm.f_n);
-    metrics.sure_pick = test_seal
-        .map(|seal| sure_pick(&test_pred, &seal, &eval.truth(), &eval_options(cfg, f_n)));
+    metrics.sure_pick =
+        test_seal.map(|seal| sure_pick(&test_pred, &seal, &eval.truth(), &eval_options(cfg, f_n)));
     let validation = (!val.is_empty()).then(|| held_out_metrics(&val_pred, &val, cfg, norm.f_n));
     let convergence = convergence(&val_losses, recipe.plateau_tolerance, stopped_early);
     let baselines = if cfg.class_thresholds.is_empty() {

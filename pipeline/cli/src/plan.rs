@@ -274,7 +274,7 @@ pub fn run(a: Args) -> Result<()> {
     let t = &plan.timings_ms;
     writeln!(
         std::io::stdout(),
-        "selected #{} ({}) at camera ({:.4}, {:.4}, {:.4}) m, cluster {}: quality {:.3} N (smoothed {:.3}); {} of {} candidates scored by {}, {} leaky; {:.1} ms",
+        "selected #{} ({}) at camera ({:.4}, {:.4}, {:.4}) m, cluster {}: quality {:.3} N (smoothed {:.3}){}; {} of {} candidates scored by {}, {} leaky; {:.1} ms",
         g.rank,
         plan.strategy.name(),
         c[0],
@@ -283,6 +283,7 @@ pub fn run(a: Args) -> Result<()> {
         g.cluster,
         g.quality,
         g.quality_smoothed,
+        g.seal_probability.map_or(String::new(), |p| format!(", seal probability {p:.3}")),
         plan.counts.scored,
         plan.counts.sampled,
         plan.scorer,
