@@ -117,8 +117,8 @@ struct PickingArgs {
     #[arg(long, default_value = "1-6")]
     levels: String,
     /// Planners, comma-separated, or all: random, highest, pickit, plane-fit, patch-metric,
-    /// cnn-no-feedback, cnnb-cl, oracle. With `all` and no --model the CNN planners are
-    /// left out.
+    /// cnn-no-feedback, cnnb-cl, cnnb-cl-surest (CNNB-CL picking the surest seal of its top
+    /// 10 first), oracle. With `all` and no --model the CNN planners are left out.
     #[arg(long, default_value = "all")]
     planners: String,
     /// Episodes per level and planner.
@@ -286,7 +286,9 @@ fn picking(a: PickingArgs) -> Result<()> {
                     "the CNN planners need a trained model: pass --model RUN (make train writes runs/default)"
                 );
             }
-            eprintln!("no --model: leaving the CNN planners (cnn-no-feedback, cnnb-cl) out");
+            eprintln!(
+                "no --model: leaving the CNN planners (cnn-no-feedback, cnnb-cl, cnnb-cl-surest) out"
+            );
             planners.retain(|p| !p.needs_model());
         }
         if levels.iter().any(|&l| l >= 4) && !a.typical_meshes.is_dir() {

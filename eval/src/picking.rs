@@ -150,6 +150,6 @@ mod tests {
             vec![PlannerKind::Oracle, PlannerKind::Random]
         );
         assert!(parse_planners("dexnet").unwrap_err().to_string().contains("cnnb-cl"));
-        assert_eq!(parse_planners("all").unwrap().len(), 8);
+        assert_eq!(parse_planners("all").unwrap().len(), 9);
     }
 }

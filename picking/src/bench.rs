@@ -327,6 +327,8 @@ impl Bench {
         );
         let _ = writeln!(s, "## Does feedback help most at Levels 3 and 6?\n");
         s.push_str(&feedback_verdict(&cells));
+        let _ = writeln!(s, "\n## Does picking the surest seal first help?\n");
+        s.push_str(&surest_verdict(&cells));
         let _ = writeln!(s, "\n## The scenes\n");
         for &l in &c.levels {
             if self.dir.join(format!("level-{l}.png")).exists() {
@@ -347,32 +349,12 @@ impl Bench {
 /// What the data say about the paper's claim that feedback (CNNB-CL over the CNN without
 /// it) helps most at Levels 3 and 6, with the intervals' overlap stated.
 pub fn feedback_verdict(cells: &[Cell]) -> String {
-    let find = |l: u8, p: PlannerKind| cells.iter().find(|c| c.level == l && c.planner == p);
-    let mut gains: Vec<(u8, f64, bool)> = Vec::new();
-    for l in 1..=6 {
-        if let (Some(a), Some(b)) =
-            (find(l, PlannerKind::CnnbCl), find(l, PlannerKind::CnnNoFeedback))
-        {
-            let overlap = a.ci_pct[0] <= b.ci_pct[1] && b.ci_pct[0] <= a.ci_pct[1];
-            gains.push((l, a.success_pct - b.success_pct, overlap));
-        }
-    }
+    let gains = success_gains(cells, PlannerKind::CnnbCl, PlannerKind::CnnNoFeedback);
     if gains.is_empty() {
         return "Not measured: it needs both cnnb-cl and cnn-no-feedback, which need --model.\n"
             .into();
     }
-    let mut s = String::new();
-    for (l, g, overlap) in &gains {
-        let _ = writeln!(
-            s,
-            "- Level {l}: CNNB-CL − CNN without feedback = {g:+.1} points{}",
-            if *overlap {
-                " (the 95 % intervals overlap: not resolved by this many attempts)"
-            } else {
-                ""
-            }
-        );
-    }
+    let mut s = gain_lines(&gains, "CNNB-CL − CNN without feedback");
     let mut by_gain = gains.clone();
     by_gain.sort_by(|a, b| b.1.total_cmp(&a.1));
     let top: Vec<u8> = by_gain.iter().take(2).map(|g| g.0).collect();
@@ -383,6 +365,46 @@ pub fn feedback_verdict(cells: &[Cell]) -> String {
         if reproduces { "reproduces" } else { "does not reproduce" }
     );
     s
+}
+
+/// Per level, planner `a`'s success rate per attempt minus `b`'s (points), and whether their
+/// 95 % intervals overlap; levels where either did not run are left out.
+fn success_gains(cells: &[Cell], a: PlannerKind, b: PlannerKind) -> Vec<(u8, f64, bool)> {
+    let find = |l: u8, p: PlannerKind| cells.iter().find(|c| c.level == l && c.planner == p);
+    (1..=6)
+        .filter_map(|l| {
+            let (a, b) = (find(l, a)?, find(l, b)?);
+            let overlap = a.ci_pct[0] <= b.ci_pct[1] && b.ci_pct[0] <= a.ci_pct[1];
+            Some((l, a.success_pct - b.success_pct, overlap))
+        })
+        .collect()
+}
+
+fn gain_lines(gains: &[(u8, f64, bool)], what: &str) -> String {
+    let mut s = String::new();
+    for (l, g, overlap) in gains {
+        let _ = writeln!(
+            s,
+            "- Level {l}: {what} = {g:+.1} points{}",
+            if *overlap {
+                " (the 95 % intervals overlap: not resolved by this many attempts)"
+            } else {
+                ""
+            }
+        );
+    }
+    s
+}
+
+/// Whether picking the surest seal of the top 10 first (cnnb-cl-surest) changes CNNB-CL's
+/// success rate, level by level.
+pub fn surest_verdict(cells: &[Cell]) -> String {
+    let gains = success_gains(cells, PlannerKind::CnnbClSurest, PlannerKind::CnnbCl);
+    if gains.is_empty() {
+        return "Not measured: it needs both cnnb-cl-surest and cnnb-cl, which need --model.\n"
+            .into();
+    }
+    gain_lines(&gains, "CNNB-CL with the surest seal first − CNNB-CL")
 }
 
 fn failure_table(records: &[EpisodeRecord]) -> String {
@@ -426,4 +448,46 @@ fn failure_table(records: &[EpisodeRecord]) -> String {
             writeln!(s, "| {} | {} | {} | {} |", key.0, key.1, join(Some(m)), join(stops.get(key)));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cell(level: u8, planner: PlannerKind, successes: usize, attempts: usize) -> Cell {
+        let ci = crate::report::wilson(successes, attempts);
+        Cell {
+            level,
+            planner,
+            episodes: 1,
+            attempts,
+            successes,
+            success_pct: 100.0 * successes as f64 / attempts as f64,
+            ci_pct: [100.0 * ci[0], 100.0 * ci[1]],
+            clearance_pct: 0.0,
+            attempts_per_object: 1.0,
+            plan_ms_median: 0.0,
+            plan_ms_p95: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_surest_seal_verdict_compares_the_two_cnnb_cl_planners_per_level() {
+        assert!(surest_verdict(&[]).starts_with("Not measured"));
+        let cells = [
+            cell(1, PlannerKind::CnnbCl, 50, 100),
+            cell(1, PlannerKind::CnnbClSurest, 90, 100),
+            cell(2, PlannerKind::CnnbCl, 50, 100),
+            cell(2, PlannerKind::CnnbClSurest, 55, 100),
+            cell(3, PlannerKind::CnnbCl, 50, 100), // no surest cell: left out
+        ];
+        let v = surest_verdict(&cells);
+        let lines: Vec<&str> = v.lines().collect();
+        assert_eq!(lines.len(), 2, "{v}");
+        assert_eq!(
+            lines[0],
+            "- Level 1: CNNB-CL with the surest seal first − CNNB-CL = +40.0 points"
+        );
+        assert!(lines[1].starts_with("- Level 2: ") && lines[1].contains("+5.0 points (the 95 %"));
+    }
 }

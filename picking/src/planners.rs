@@ -36,13 +36,16 @@ pub enum PlannerKind {
     CnnNoFeedback,
     /// CNNB-CL: the CNN with strategy switching on failure and Eq. 4 speed scaling.
     CnnbCl,
+    /// CNNB-CL that first picks the top-10 grasp its seal head is surest of
+    /// ([`Strategy::Surest`]), then the paper's three strategies on failure.
+    CnnbClSurest,
     /// The true metric on the true scene at each candidate: the ceiling.
     Oracle,
 }
 
 impl PlannerKind {
     /// Every planner, in report order.
-    pub const ALL: [PlannerKind; 8] = [
+    pub const ALL: [PlannerKind; 9] = [
         PlannerKind::Random,
         PlannerKind::Highest,
         PlannerKind::Pickit,
@@ -50,6 +53,7 @@ impl PlannerKind {
         PlannerKind::PatchMetric,
         PlannerKind::CnnNoFeedback,
         PlannerKind::CnnbCl,
+        PlannerKind::CnnbClSurest,
         PlannerKind::Oracle,
     ];
 
@@ -63,6 +67,7 @@ impl PlannerKind {
             PlannerKind::PatchMetric => "patch-metric",
             PlannerKind::CnnNoFeedback => "cnn-no-feedback",
             PlannerKind::CnnbCl => "cnnb-cl",
+            PlannerKind::CnnbClSurest => "cnnb-cl-surest",
             PlannerKind::Oracle => "oracle",
         }
     }
@@ -74,7 +79,7 @@ impl PlannerKind {
 
     /// Whether it needs the trained model.
     pub fn needs_model(self) -> bool {
-        matches!(self, PlannerKind::CnnNoFeedback | PlannerKind::CnnbCl)
+        matches!(self, PlannerKind::CnnNoFeedback | PlannerKind::CnnbCl | PlannerKind::CnnbClSurest)
     }
 
     /// Whether its scores are predicted grasp quality (N), so that "every candidate predicted
@@ -85,7 +90,7 @@ impl PlannerKind {
 
     /// Whether the lift speed follows the F/T reading (Eq. 4) and failures switch strategy.
     pub fn feedback(self) -> bool {
-        self == PlannerKind::CnnbCl
+        matches!(self, PlannerKind::CnnbCl | PlannerKind::CnnbClSurest)
     }
 
     /// Its planner settings, from the common ones: strategies, and no smoothing for the
@@ -94,6 +99,9 @@ impl PlannerKind {
         let mut cfg = base.clone();
         cfg.strategies = match self {
             PlannerKind::CnnbCl => Strategy::ORDER.to_vec(),
+            PlannerKind::CnnbClSurest => {
+                [Strategy::Surest].into_iter().chain(Strategy::ORDER).collect()
+            }
             PlannerKind::CnnNoFeedback => vec![Strategy::ORDER[0]],
             _ => vec![Strategy::Highest],
         };
@@ -123,7 +131,8 @@ pub fn scorer<'a>(
         PlannerKind::Oracle => {
             Box::new(Oracle { field, metric: metric.clone(), at: Vec::new(), next: 0 })
         }
-        PlannerKind::CnnNoFeedback | PlannerKind::CnnbCl => match model {
+        PlannerKind::CnnNoFeedback | PlannerKind::CnnbCl | PlannerKind::CnnbClSurest => match model
+        {
             Some(m) => Box::new(Borrowed(m)),
             None => {
                 return Err(PlanError::Scorer {

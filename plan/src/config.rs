@@ -13,11 +13,21 @@ pub enum Strategy {
     Highest,
     /// A random top-k candidate: breaks a loop of repeated failures on one spot.
     Random,
+    /// The top-k candidate the scorer's seal head is surest of (the highest seal
+    /// probability; the best-ranked one for a scorer without a seal head). Not one of the
+    /// paper's: the network's seal probability is calibrated overall but misses leaks it
+    /// cannot see, and among good grasps the surest seal is the better bet
+    /// (`train/README.md`, "the sure pick").
+    Surest,
 }
 
 impl Strategy {
     /// The paper's priority order.
     pub const ORDER: [Strategy; 3] = [Strategy::NearestCenter, Strategy::Highest, Strategy::Random];
+
+    /// Every strategy: the paper's three, then [`Strategy::Surest`].
+    pub const ALL: [Strategy; 4] =
+        [Strategy::NearestCenter, Strategy::Highest, Strategy::Random, Strategy::Surest];
 
     /// The command-line name.
     pub fn name(self) -> &'static str {
@@ -25,6 +35,7 @@ impl Strategy {
             Strategy::NearestCenter => "nearest-center",
             Strategy::Highest => "highest",
             Strategy::Random => "random",
+            Strategy::Surest => "surest",
         }
     }
 }

@@ -251,7 +251,8 @@ pub fn plan(
     let top = top_k(&smoothed, &quality, cfg.top_k);
     let strategy = state.strategy();
     let clusters_of: Vec<usize> = candidates.iter().map(|c| c.cluster).collect();
-    let pick = select(strategy, &top, &positions, &clusters_of, &pre.clusters, seed);
+    let pick =
+        select(strategy, &top, &positions, &clusters_of, &pre.clusters, seal.as_deref(), seed);
     let selected = top[pick];
     t.select = ms(step);
     t.total = ms(start);

@@ -51,13 +51,15 @@ pub fn top_k(smoothed: &[f32], raw: &[f32], k: usize) -> Vec<usize> {
 }
 
 /// Step 2.10: the position in `top` (indices into `positions`) that `strategy` picks.
-/// `random_seed` seeds the random strategy.
+/// `random_seed` seeds the random strategy; `seal` holds each candidate's seal probability
+/// when the scorer has one (for [`Strategy::Surest`], which without it takes the first).
 pub fn select(
     strategy: Strategy,
     top: &[usize],
     positions: &[DVec3],
     clusters_of: &[usize],
     clusters: &[Cluster],
+    seal: Option<&[f32]>,
     random_seed: u64,
 ) -> usize {
     assert!(!top.is_empty(), "select needs at least one candidate");
@@ -75,6 +77,8 @@ pub fn select(
         Strategy::Random => {
             ChaCha8Rng::seed_from_u64(random_seed ^ 0x5E1EC7).random_range(0..top.len())
         }
+        // Ties (and a scorer without a seal head) keep the ranking's order.
+        Strategy::Surest => seal.map_or(0, |p| best_by(&|i| -f64::from(p[i]))),
     }
 }
 
@@ -202,10 +206,17 @@ mod tests {
         let cluster = Cluster { id: 0, points: vec![], centroid: DVec3::ZERO, top_z: 0.1 };
         let top = [0, 1, 2];
         let clusters = [cluster];
-        assert_eq!(select(Strategy::Highest, &top, &pos, &[0; 3], &clusters, 0), 0);
-        assert_eq!(select(Strategy::NearestCenter, &top, &pos, &[0; 3], &clusters, 0), 1);
-        let r = select(Strategy::Random, &top, &pos, &[0; 3], &clusters, 9);
+        let pick = |s: Strategy, seal: Option<&[f32]>, seed: u64| {
+            select(s, &top, &pos, &[0; 3], &clusters, seal, seed)
+        };
+        assert_eq!(pick(Strategy::Highest, None, 0), 0);
+        assert_eq!(pick(Strategy::NearestCenter, None, 0), 1);
+        let r = pick(Strategy::Random, None, 9);
         assert!(r < 3);
-        assert_eq!(r, select(Strategy::Random, &top, &pos, &[0; 3], &clusters, 9), "seeded");
+        assert_eq!(r, pick(Strategy::Random, None, 9), "seeded");
+        // The surest seal, whatever its rank; the first of equals; the first without p̂.
+        assert_eq!(pick(Strategy::Surest, Some(&[0.98, 0.95, 0.999]), 0), 2);
+        assert_eq!(pick(Strategy::Surest, Some(&[0.99, 0.999, 0.999]), 0), 1);
+        assert_eq!(pick(Strategy::Surest, None, 0), 0);
     }
 }

@@ -143,10 +143,10 @@ fn parse_symmetries(s: &str) -> Result<u8, String> {
 }
 
 fn parse_strategy(s: &str) -> Result<Strategy, String> {
-    Strategy::ORDER
+    Strategy::ALL
         .into_iter()
         .find(|k| k.name() == s)
-        .ok_or_else(|| format!("{s:?}: expected nearest-center, highest or random"))
+        .ok_or_else(|| format!("{s:?}: expected nearest-center, highest, random or surest"))
 }
 
 /// The JSON written by --out: the plan and where its scores came from.
