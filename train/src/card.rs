@@ -51,6 +51,10 @@ pub struct ModelCard {
     /// The baselines on the same held-out rows.
     #[serde(default)]
     pub baselines: Vec<BaselineResult>,
+    /// The model's mistakes on the test rows by object ([`crate::evaluation::by_object`]),
+    /// most catastrophic picks first; empty for a classifier and in cards written before it.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub objects: Vec<crate::evaluation::ObjectRow>,
     /// Input layout.
     pub input: String,
     /// Output meaning.

@@ -222,6 +222,14 @@ fn run(cli: Cli) -> Result<()> {
                             &card.baselines
                         )
                     )?;
+                    if !card.objects.is_empty() {
+                        writeln!(
+                            std::io::stdout().lock(),
+                            "\nThe objects behind the model's mistakes on the test split (the \
+                             worst five; all in model.json's `objects`):\n\n{}",
+                            suction_train::evaluation::objects_table(&card.objects, 5)
+                        )?;
+                    }
                 }
                 None => eprintln!("stopped; continue with --resume --out {}", out.display()),
             }

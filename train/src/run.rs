@@ -14,8 +14,9 @@ use crate::calibration::Calibration;
 use crate::card::{EpochLog, ModelCard, append_logs, convergence};
 use crate::config::{Head, RANK_POOL_BELOW, RANK_POOL_ROWS, TrainConfig, level};
 use crate::data::{
-    Batch, Examples, Normalization, Rows, ShardSet, Stream, read_rows, train_batches,
+    Batch, Examples, Normalization, Rows, ShardSet, Stream, read_meshes, read_rows, train_batches,
 };
+use crate::evaluation::{ScoredRow, by_object};
 use crate::infer::{
     SCORE_CHUNK, device, predict_views, predictions, raw_outputs, seal_probabilities,
 };
@@ -620,15 +621,26 @@ pub fn train(
         c.apply_all(&mut val_pred);
     }
     let mut metrics = held_out_metrics(&test_pred, &eval, cfg, norm.f_n);
-    metrics.sure_pick =
-        test_seal.map(|seal| sure_pick(&test_pred, &seal, &eval.truth(), &eval_options(cfg, f_n)));
+    metrics.sure_pick = test_seal
+        .as_ref()
+        .map(|seal| sure_pick(&test_pred, seal, &eval.truth(), &eval_options(cfg, f_n)));
     let validation = (!val.is_empty()).then(|| held_out_metrics(&val_pred, &val, cfg, norm.f_n));
     let convergence = convergence(&val_losses, recipe.plateau_tolerance, stopped_early);
-    let baselines = if cfg.class_thresholds.is_empty() {
+    let (baselines, objects) = if cfg.class_thresholds.is_empty() {
         let train_mean = read_rows(&shards.files, train_rows, 20_000)?.mean_quality();
-        run_baselines(&eval, &shards.metric, train_mean, &eval_options(cfg, f_n))
+        let opts = eval_options(cfg, f_n);
+        let rows: Vec<ScoredRow> = (0..eval.len())
+            .map(|i| ScoredRow {
+                quality: eval.quality[i],
+                sealed_fraction: eval.sealed_fraction[i],
+                prediction: test_pred[i],
+                seal_probability: test_seal.as_ref().map(|s| s[i]),
+            })
+            .collect();
+        let meshes = read_meshes(&shards.files, Rows::Test, cfg.eval_examples)?;
+        (run_baselines(&eval, &shards.metric, train_mean, &opts), by_object(&meshes, &rows, &opts))
     } else {
-        Vec::new()
+        (Vec::new(), Vec::new())
     };
     vs.save(out.join("model.safetensors")).map_err(TrainError::Torch)?;
     let card = ModelCard {
@@ -646,6 +658,7 @@ pub fn train(
         calibration,
         uncalibrated: raw,
         baselines,
+        objects,
         input: "patch: [batch, 3, 11, 11] float32, channels x, y, z in mm relative to the grasp centre (schema column `patch`), transformed as `normalization.input` says (suction_train::input) and standardised per channel with `normalization`".into(),
         output: match (cfg.class_thresholds.is_empty(), recipe.head) {
             (false, _) => "one logit per quality level; the prediction is the arg-max level (0 best)".into(),

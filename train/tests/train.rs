@@ -155,6 +155,7 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
     assert!(objects.iter().all(|o| o.confident_leaking <= o.confident && !o.mesh.is_empty()));
     assert!(objects.iter().any(|o| o.confident_seal_probability.is_some()), "{objects:?}");
     assert_eq!(ev.metrics.sure_pick, m.sure_pick, "evaluate and the card agree on the sure pick");
+    assert_eq!(card.objects, ev.objects, "the card's objects are evaluate's on the test split");
     let csv = out.path().join("predictions.csv");
     ev.write_predictions(&csv).unwrap();
     let text = std::fs::read_to_string(&csv).unwrap();
