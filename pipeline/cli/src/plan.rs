@@ -107,7 +107,9 @@ pub struct Args {
     /// How many top candidates to report and select from.
     #[arg(long, help_heading = "Algorithm")]
     top_k: Option<usize>,
-    /// Use this strategy for this plan instead of the state's.
+    /// Use this strategy for this plan instead of the state's: nearest-center, highest,
+    /// random (the paper's), or surest (the top-k grasp the model's seal head is surest of;
+    /// the best-ranked one for a baseline scorer).
     #[arg(long, value_parser = parse_strategy, help_heading = "Algorithm")]
     strategy: Option<Strategy>,
 
