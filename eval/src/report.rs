@@ -344,6 +344,7 @@ fn index_md(
     let _ = writeln!(s, "## Depth (Table 1)\n");
     s += &architecture_table(depth_rows);
     s += "\n![Table 1](table1_depth.png)\n\n";
+    s += &sure_pick_conclusion(&results);
 
     let levels = study.thresholds.len() + 1;
     let _ = writeln!(s, "## Noise robustness (Fig. 10)\n");
@@ -447,6 +448,38 @@ fn index_md(
     );
     let _ = writeln!(s, "```toml\n{}```", toml::to_string(cfg).expect("serializable"));
     s
+}
+
+/// Whether the sure pick (the surest seal within the tolerance of the best prediction) beats
+/// the best-ranked row for these members: it trusts the seal head, which a short budget may
+/// not have trained well enough, so the report says which way it fell.
+fn sure_pick_conclusion(results: &[MemberResult]) -> String {
+    let pairs: Vec<(&str, f64, f64)> = results
+        .iter()
+        .filter_map(|r| {
+            let p = r.metrics.sure_pick.as_ref()?;
+            Some((r.id.as_str(), r.metrics.regret_at_1, p.regret_at_1))
+        })
+        .collect();
+    if pairs.is_empty() {
+        return String::new();
+    }
+    let better = pairs.iter().filter(|(_, best, sure)| sure < best).count();
+    let mut s = format!(
+        "**The sure pick** (of each group's candidates predicted within {} N of its best, the one \
+         the seal head is surest of; the column \"regret@1 of the sure pick\"): its regret@1 is lower than the \
+         best-ranked row's for {better} of the {} members with a seal head",
+        suction_train::metrics::SURE_PICK_TOLERANCE_N,
+        pairs.len()
+    );
+    if better * 2 < pairs.len() {
+        s += ". It relies on the seal head's probability, which these members' budget has not \
+              trained well enough to trust: judge it on a fully trained model (`make train`, \
+              `suction-train evaluate`).";
+    } else {
+        s += ".";
+    }
+    s + "\n\n"
 }
 
 /// What the width × kernel grid shows, from converged members only.

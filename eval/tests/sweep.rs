@@ -116,6 +116,7 @@ fn a_tiny_sweep_trains_evaluates_and_reports() {
     }
     assert!(with > 0, "a regressor member has a sure pick");
     assert!(md.contains("regret@1 of the sure pick (N)"));
+    assert!(md.contains("**The sure pick**") && md.contains("of the 2 members with a seal head"));
     assert_eq!(without, 1, "the classifier member");
     let noise = std::fs::read_to_string(out.path().join("noise.csv")).unwrap();
     assert_eq!(noise.lines().count(), 1 + tiny().noise.sigmas.len());
