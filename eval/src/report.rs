@@ -344,7 +344,7 @@ fn index_md(
     let _ = writeln!(s, "## Depth (Table 1)\n");
     s += &architecture_table(depth_rows);
     s += "\n![Table 1](table1_depth.png)\n\n";
-    s += &sure_pick_conclusion(&results);
+    s += &sure_pick_conclusion(results);
 
     let levels = study.thresholds.len() + 1;
     let _ = writeln!(s, "## Noise robustness (Fig. 10)\n");

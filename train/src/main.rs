@@ -181,7 +181,7 @@ fn run(cli: Cli) -> Result<()> {
             let card = train(&cfg, &data, &out, opts, |e| {
                 let m = &e.metrics;
                 eprintln!(
-                    "epoch {:>3}: lr {:.2e}, train loss {:.4}, val loss {:.4}, {:.0} ex/s ({} workers) | test spearman {:.3} / sealed {:.3} / fully sealed {:.3}, top10 {:.2}, regret@1 {:.2} N, rel {:.3}, rmse {:.2} N",
+                    "epoch {:>3}: lr {:.2e}, train loss {:.4}, val loss {:.4}, {:.0} ex/s ({} workers) | test spearman {:.3} / sealed {:.3} / fully sealed {:.3}, top10 {:.2}, regret@1 {:.2} N{}, rel {:.3}, rmse {:.2} N",
                     e.epoch,
                     e.lr,
                     e.train_loss,
@@ -193,6 +193,9 @@ fn run(cli: Cli) -> Result<()> {
                     m.spearman_fully_sealed,
                     m.top10_precision,
                     m.regret_at_1,
+                    m.sure_pick
+                        .as_ref()
+                        .map_or(String::new(), |p| format!(" (sure pick {:.2} N)", p.regret_at_1)),
                     m.rel_error,
                     m.rmse,
                 );

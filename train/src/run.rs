@@ -525,7 +525,11 @@ pub fn train(
         let (test_pred, test_seal) =
             (predictions(&net, &norm, &test_out), seal_probabilities(&net, &norm, &test_out));
         drop(test_out);
-        let metrics = held_out_metrics(&test_pred, &eval, cfg, norm.f_n);
+        let mut metrics = held_out_metrics(&test_pred, &eval, cfg, norm.f_n);
+        // On the network's own predictions (the calibration is fitted once training ends).
+        metrics.sure_pick = test_seal
+            .as_ref()
+            .map(|seal| sure_pick(&test_pred, seal, &eval.truth(), &eval_options(cfg, f_n)));
         let (validation_loss, validation, val_pred) = if val.is_empty() {
             (loss_sum / batches.max(1) as f64, None, Vec::new())
         } else {
