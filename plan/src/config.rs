@@ -15,8 +15,8 @@ pub enum Strategy {
     Random,
     /// The top-k candidate the scorer's seal head is surest of (the highest seal
     /// probability; the best-ranked one for a scorer without a seal head). Not one of the
-    /// paper's: the network's seal probability is calibrated overall but misses leaks it
-    /// cannot see, and among good grasps the surest seal is the better bet
+    /// paper's: the network's seal probability is calibrated among good grasps but misses
+    /// leaks it cannot see, and among good grasps the surest seal is the better bet
     /// (`train/README.md`, "the sure pick").
     Surest,
 }

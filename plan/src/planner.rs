@@ -36,8 +36,8 @@ pub struct Grasp {
     pub quality_smoothed: f32,
     /// The seal head's probability that the cup seals here, when the scorer has one (the
     /// trained CNN). Among near-equal qualities, the surer seal is the better bet: the
-    /// network is calibrated overall but cannot see every leak (`train/README.md`, "the
-    /// sure pick").
+    /// network is calibrated among good grasps but cannot see every leak
+    /// (`train/README.md`, "the sure pick").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seal_probability: Option<f32>,
     /// The object (cluster) it is on, 0 = largest.

@@ -83,10 +83,10 @@ pub struct Metrics {
 /// the best prediction, the one the seal head is surest of ([`surest_within`]), over the
 /// same groups as [`Metrics::regret_at_1`].
 ///
-/// Why: the seal head is calibrated overall, but on a few objects it cannot tell the leaking
-/// grasps from the sealing ones (the Rubik's cube's grooves; `train/README.md`, session 21),
-/// and the best-predicted grasp of a group is then, about once in 50 groups, a partial seal
-/// costing 10–20 N. Among near-equal predictions a failed seal costs far more than the
+/// Why: the seal head is calibrated among good grasps, but on a few objects it cannot tell
+/// the leaking grasps from the sealing ones (the Rubik's cube's grooves; `train/README.md`,
+/// session 21), and the best-predicted grasp of a group is then, about once in 50 groups, a
+/// partial seal costing 10–20 N. Among near-equal predictions a failed seal costs far more than the
 /// quality given up, so the surest of them is the better bet.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SurePick {
