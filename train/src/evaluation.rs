@@ -91,7 +91,7 @@ pub fn head_oracle(
 pub const CONFIDENT_BELOW: f32 = 1.0;
 /// A true quality, or a regret, above this (N) is a leak in [`ObjectRow`]: a partial seal
 /// where the model promised a good one.
-pub const LEAK_ABOVE: f32 = 5.0;
+pub const LEAK_ABOVE: f32 = crate::metrics::CATASTROPHIC_ABOVE as f32;
 
 /// One object's part in a model's planning mistakes. At 50 groups regret@1 is decided by a
 /// few catastrophic picks, and they concentrate on a few objects (session 20 found 12 of 13
@@ -156,7 +156,8 @@ pub fn by_object(meshes: &[String], rows: &[ScoredRow], opts: &EvalOptions) -> V
         if let Some(i) = best_ranked(&pred, &g) {
             let o = by.get_mut(meshes[i].as_str()).expect("every row's object counted");
             o.picks += 1;
-            o.catastrophic_picks += u64::from(regret_at_1(&pred, &quality, &g) > LEAK_ABOVE as f64);
+            o.catastrophic_picks +=
+                u64::from(regret_at_1(&pred, &quality, &g) > crate::metrics::CATASTROPHIC_ABOVE);
         }
     }
     let mut out: Vec<ObjectRow> = by
@@ -211,6 +212,21 @@ pub struct ScoredRow {
     /// The seal head's probability `p̂` (averaged over the same views as the prediction),
     /// when the model has a seal head.
     pub seal_probability: Option<f32>,
+}
+
+impl ScoredRow {
+    /// The rows `ex` with their predictions `pred` and, when there are any, seal
+    /// probabilities `seal`, in the same order.
+    pub fn of(ex: &Examples, pred: &[f32], seal: Option<&[f32]>) -> Vec<Self> {
+        (0..ex.len())
+            .map(|i| ScoredRow {
+                quality: ex.quality[i],
+                sealed_fraction: ex.sealed_fraction[i],
+                prediction: pred[i],
+                seal_probability: seal.map(|p| p[i]),
+            })
+            .collect()
+    }
 }
 
 impl Evaluation {
@@ -297,14 +313,7 @@ pub fn evaluate_run(
     let baselines = run_baselines(&ex, &shards.metric, train_mean, &opts);
     let heads = if heads { scorer.seal_heads(&ex.patches) } else { None }
         .map(|h| head_oracle(&h, &scorer.card.normalization, &ex, &opts));
-    let predictions: Vec<ScoredRow> = (0..ex.len())
-        .map(|i| ScoredRow {
-            quality: ex.quality[i],
-            sealed_fraction: ex.sealed_fraction[i],
-            prediction: pred[i],
-            seal_probability: seal.as_ref().map(|p| p[i]),
-        })
-        .collect();
+    let predictions = ScoredRow::of(&ex, &pred, seal.as_deref());
     let objects = by_object(&read_meshes(&shards.files, rows, limit)?, &predictions, &opts);
     Ok(Evaluation {
         model: run.display().to_string(),

@@ -86,8 +86,8 @@ pub struct Metrics {
 /// Why: the seal head is calibrated among good grasps, but on a few objects it cannot tell
 /// the leaking grasps from the sealing ones (the Rubik's cube's grooves; `train/README.md`,
 /// session 21), and the best-predicted grasp of a group is then, about once in 50 groups, a
-/// partial seal costing 10–20 N. Among near-equal predictions a failed seal costs far more than the
-/// quality given up, so the surest of them is the better bet.
+/// partial seal costing 10–20 N. Among near-equal predictions a failed seal costs far more
+/// than the quality given up, so the surest of them is the better bet.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SurePick {
     /// The tolerance (N) on the predicted quality.
@@ -132,13 +132,9 @@ pub fn sure_pick(pred: &[f32], seal: &[f32], truth: &Truth, opts: &EvalOptions) 
     let q = truth.quality;
     assert_eq!((pred.len(), seal.len()), (q.len(), q.len()), "one prediction per row");
     let gs = groups(q.len(), opts.group, opts.min_groups, opts.seed);
-    let regret_of = |pick: Option<usize>, g: &[usize]| match (pick, best_ranked(q, g)) {
-        (Some(p), Some(t)) => (q[p] - q[t]) as f64,
-        _ => 0.0,
-    };
     let sure: Vec<f64> = gs
         .iter()
-        .map(|g| regret_of(surest_within(pred, seal, g, SURE_PICK_TOLERANCE_N as f32), g))
+        .map(|g| regret_of(q, surest_within(pred, seal, g, SURE_PICK_TOLERANCE_N as f32), g))
         .collect();
     let best: Vec<f64> = gs.iter().map(|g| regret_at_1(pred, q, g)).collect();
     let over = |v: &[f64]| v.iter().filter(|&&r| r > CATASTROPHIC_ABOVE).count() as u64;
@@ -277,10 +273,15 @@ fn top_k_counts(pred: &[f32], truth: &[f32], idx: &[usize], k: usize) -> (usize,
 
 /// Regret@1 of one group: the true quality of the predicted best minus the group's best (N).
 pub fn regret_at_1(pred: &[f32], truth: &[f32], idx: &[usize]) -> f64 {
-    let (Some(p), Some(t)) = (best_ranked(pred, idx), best_ranked(truth, idx)) else {
-        return 0.0;
-    };
-    (truth[p] - truth[t]) as f64
+    regret_of(truth, best_ranked(pred, idx), idx)
+}
+
+/// The true quality of row `pick` minus the best of `idx` (N); 0 without a pick.
+fn regret_of(truth: &[f32], pick: Option<usize>, idx: &[usize]) -> f64 {
+    match (pick, best_ranked(truth, idx)) {
+        (Some(p), Some(t)) => (truth[p] - truth[t]) as f64,
+        _ => 0.0,
+    }
 }
 
 /// The row of `idx` a planner would execute: the lowest of `v`, ties to the lowest index.

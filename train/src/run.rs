@@ -633,14 +633,7 @@ pub fn train(
     let (baselines, objects) = if cfg.class_thresholds.is_empty() {
         let train_mean = read_rows(&shards.files, train_rows, 20_000)?.mean_quality();
         let opts = eval_options(cfg, f_n);
-        let rows: Vec<ScoredRow> = (0..eval.len())
-            .map(|i| ScoredRow {
-                quality: eval.quality[i],
-                sealed_fraction: eval.sealed_fraction[i],
-                prediction: test_pred[i],
-                seal_probability: test_seal.as_ref().map(|s| s[i]),
-            })
-            .collect();
+        let rows = ScoredRow::of(&eval, &test_pred, test_seal.as_deref());
         let meshes = read_meshes(&shards.files, Rows::Test, cfg.eval_examples)?;
         (run_baselines(&eval, &shards.metric, train_mean, &opts), by_object(&meshes, &rows, &opts))
     } else {
