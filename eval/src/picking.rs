@@ -150,6 +150,7 @@ mod tests {
             vec![PlannerKind::Oracle, PlannerKind::Random]
         );
         assert!(parse_planners("dexnet").unwrap_err().to_string().contains("cnnb-cl"));
-        assert_eq!(parse_planners("all").unwrap().len(), 9);
+        assert_eq!(parse_planners("all").unwrap().len(), PlannerKind::ALL.len());
+        assert_eq!(parse_planners("cnnb-cl-checked").unwrap(), vec![PlannerKind::CnnbClChecked]);
     }
 }

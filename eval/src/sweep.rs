@@ -311,7 +311,7 @@ impl Sweep {
         let f_n = shards.metric.normal_force() as f32;
         let mut metrics = suction_train::run::held_out_metrics(&pred, &held, &m.train, f_n);
         let opts = suction_train::run::eval_options(&m.train, f_n);
-        metrics.sure_pick = seal.map(|s| sure_pick(&pred, &s, &held.truth(), &opts));
+        metrics.sure_pick = seal.map(|s| sure_pick(&pred, &s, None, &held.truth(), &opts));
         // Timed on the first `candidates` held-out patches (repeated if fewer).
         let n = self.config.eval.candidates;
         let score_ms = time_scoring(&scorer, &held.patches, n, self.config.eval.timing_repeats);

@@ -47,6 +47,15 @@ pub struct BenchConfig {
 }
 
 impl BenchConfig {
+    /// This config with `other`'s levels, planners and episode count: what a benchmark may
+    /// change and still resume, since those settings only say how many cells and episodes run.
+    fn with_extent_of(mut self, other: &BenchConfig) -> BenchConfig {
+        self.levels.clone_from(&other.levels);
+        self.planners.clone_from(&other.planners);
+        self.episodes = other.episodes;
+        self
+    }
+
     /// The default budget: every level and planner, `episodes` each.
     pub fn new(levels: Vec<u8>, planners: Vec<PlannerKind>, episodes: u64) -> Self {
         Self {
@@ -133,10 +142,17 @@ impl Bench {
         if path.exists() {
             let old = std::fs::read_to_string(&path).map_err(io(&path))?;
             if old != text {
-                return Err(BenchError::Format {
-                    path,
-                    problem: "holds a benchmark with other settings; use another --out, or the same settings to resume".into(),
-                });
+                let same_settings = toml::from_str::<BenchConfig>(&old)
+                    .is_ok_and(|old| old.with_extent_of(&config) == config);
+                if !same_settings {
+                    return Err(BenchError::Format {
+                        path,
+                        problem: "holds a benchmark with other settings; use another --out, or the same settings to resume (more episodes, levels or planners may be added)".into(),
+                    });
+                }
+                // Only the extent changed: every cell and episode is seeded by (seed, level,
+                // episode) alone, so the finished episodes are the new config's too.
+                write(&path, text.as_bytes())?;
             }
         } else {
             write(&path, text.as_bytes())?;
@@ -329,6 +345,8 @@ impl Bench {
         s.push_str(&feedback_verdict(&cells));
         let _ = writeln!(s, "\n## Does picking the surest seal first help?\n");
         s.push_str(&surest_verdict(&cells));
+        let _ = writeln!(s, "\n## Does checking the top 10 with the analytic metric help?\n");
+        s.push_str(&checked_verdict(&cells));
         let _ = writeln!(s, "\n## The scenes\n");
         for &l in &c.levels {
             if self.dir.join(format!("level-{l}.png")).exists() {
@@ -407,6 +425,18 @@ pub fn surest_verdict(cells: &[Cell]) -> String {
     gain_lines(&gains, "CNNB-CL with the surest seal first − CNNB-CL")
 }
 
+/// Whether passing over the top-10 grasps the analytic metric on their observed patch refuses
+/// (cnnb-cl-checked) changes the success rate of cnnb-cl-surest, the same planner without the
+/// check, level by level.
+pub fn checked_verdict(cells: &[Cell]) -> String {
+    let gains = success_gains(cells, PlannerKind::CnnbClChecked, PlannerKind::CnnbClSurest);
+    if gains.is_empty() {
+        return "Not measured: it needs both cnnb-cl-checked and cnnb-cl-surest, which need --model.\n"
+            .into();
+    }
+    gain_lines(&gains, "checked − unchecked (both surest first)")
+}
+
 fn failure_table(records: &[EpisodeRecord]) -> String {
     use std::collections::BTreeMap;
     let mut counts: BTreeMap<(u8, &'static str), BTreeMap<String, usize>> = BTreeMap::new();
@@ -472,6 +502,29 @@ mod tests {
     }
 
     #[test]
+    fn a_benchmark_extends_to_more_episodes_but_refuses_other_settings() {
+        let dir = tempfile::tempdir().unwrap();
+        let config = BenchConfig::new(vec![1], vec![PlannerKind::CnnbCl], 2);
+        Bench::create(dir.path(), config.clone()).unwrap();
+        let more = BenchConfig {
+            levels: vec![1, 2],
+            planners: vec![PlannerKind::CnnbCl, PlannerKind::CnnbClSurest],
+            episodes: 5,
+            ..config.clone()
+        };
+        let bench = Bench::create(dir.path(), more.clone()).unwrap();
+        assert_eq!(bench.config, more);
+        let written = std::fs::read_to_string(dir.path().join(CONFIG_FILE)).unwrap();
+        assert_eq!(toml::from_str::<BenchConfig>(&written).unwrap(), more);
+        let other_seed = BenchConfig { seed: 2, ..more.clone() };
+        let e = Bench::create(dir.path(), other_seed).err().expect("another seed is refused");
+        assert!(e.to_string().contains("other settings"), "{e}");
+        let mut other_episode = more;
+        other_episode.episode.attempts_per_object += 1;
+        assert!(Bench::create(dir.path(), other_episode).is_err());
+    }
+
+    #[test]
     fn the_surest_seal_verdict_compares_the_two_cnnb_cl_planners_per_level() {
         assert!(surest_verdict(&[]).starts_with("Not measured"));
         let cells = [
@@ -489,5 +542,12 @@ mod tests {
             "- Level 1: CNNB-CL with the surest seal first − CNNB-CL = +40.0 points"
         );
         assert!(lines[1].starts_with("- Level 2: ") && lines[1].contains("+5.0 points (the 95 %"));
+        // The check is read against the same planner without it.
+        assert!(checked_verdict(&cells).starts_with("Not measured"));
+        let checked = [cell(1, PlannerKind::CnnbClChecked, 70, 100), cells[1].clone()];
+        assert_eq!(
+            checked_verdict(&checked).lines().next(),
+            Some("- Level 1: checked − unchecked (both surest first) = -20.0 points")
+        );
     }
 }

@@ -13,6 +13,7 @@ use suction_grasp::patch::PATCH_LEN;
 use suction_grasp::{MetricConfig, Radius, evaluate};
 use suction_plan::PlanError;
 use suction_plan::candidates::Candidate;
+use suction_plan::config::CHECK_BELOW_N;
 use suction_plan::preprocess::Preprocessed;
 use suction_plan::score::{PatchMetric, PlaneFit, RandomScorer, Scorer};
 use suction_plan::{PlanConfig, Strategy};
@@ -39,13 +40,16 @@ pub enum PlannerKind {
     /// CNNB-CL that first picks the top-10 grasp its seal head is surest of
     /// ([`Strategy::Surest`]), then the paper's three strategies on failure.
     CnnbClSurest,
+    /// [`PlannerKind::CnnbClSurest`] choosing only among the top-10 grasps the analytic metric
+    /// on their observed patch scores below [`CHECK_BELOW_N`] ([`PlanConfig::check_below_n`]).
+    CnnbClChecked,
     /// The true metric on the true scene at each candidate: the ceiling.
     Oracle,
 }
 
 impl PlannerKind {
     /// Every planner, in report order.
-    pub const ALL: [PlannerKind; 9] = [
+    pub const ALL: [PlannerKind; 10] = [
         PlannerKind::Random,
         PlannerKind::Highest,
         PlannerKind::Pickit,
@@ -54,6 +58,7 @@ impl PlannerKind {
         PlannerKind::CnnNoFeedback,
         PlannerKind::CnnbCl,
         PlannerKind::CnnbClSurest,
+        PlannerKind::CnnbClChecked,
         PlannerKind::Oracle,
     ];
 
@@ -68,6 +73,7 @@ impl PlannerKind {
             PlannerKind::CnnNoFeedback => "cnn-no-feedback",
             PlannerKind::CnnbCl => "cnnb-cl",
             PlannerKind::CnnbClSurest => "cnnb-cl-surest",
+            PlannerKind::CnnbClChecked => "cnnb-cl-checked",
             PlannerKind::Oracle => "oracle",
         }
     }
@@ -79,7 +85,13 @@ impl PlannerKind {
 
     /// Whether it needs the trained model.
     pub fn needs_model(self) -> bool {
-        matches!(self, PlannerKind::CnnNoFeedback | PlannerKind::CnnbCl | PlannerKind::CnnbClSurest)
+        matches!(
+            self,
+            PlannerKind::CnnNoFeedback
+                | PlannerKind::CnnbCl
+                | PlannerKind::CnnbClSurest
+                | PlannerKind::CnnbClChecked
+        )
     }
 
     /// Whether its scores are predicted grasp quality (N), so that "every candidate predicted
@@ -90,7 +102,7 @@ impl PlannerKind {
 
     /// Whether the lift speed follows the F/T reading (Eq. 4) and failures switch strategy.
     pub fn feedback(self) -> bool {
-        matches!(self, PlannerKind::CnnbCl | PlannerKind::CnnbClSurest)
+        matches!(self, PlannerKind::CnnbCl | PlannerKind::CnnbClSurest | PlannerKind::CnnbClChecked)
     }
 
     /// Its planner settings, from the common ones: strategies, and no smoothing for the
@@ -99,12 +111,15 @@ impl PlannerKind {
         let mut cfg = base.clone();
         cfg.strategies = match self {
             PlannerKind::CnnbCl => Strategy::ORDER.to_vec(),
-            PlannerKind::CnnbClSurest => {
+            PlannerKind::CnnbClSurest | PlannerKind::CnnbClChecked => {
                 [Strategy::Surest].into_iter().chain(Strategy::ORDER).collect()
             }
             PlannerKind::CnnNoFeedback => vec![Strategy::ORDER[0]],
             _ => vec![Strategy::Highest],
         };
+        if self == PlannerKind::CnnbClChecked {
+            cfg.check_below_n = Some(CHECK_BELOW_N);
+        }
         if matches!(self, PlannerKind::Highest | PlannerKind::Pickit | PlannerKind::Oracle) {
             cfg.smoothing_radius_mm = Some(0.0);
         }
@@ -131,8 +146,10 @@ pub fn scorer<'a>(
         PlannerKind::Oracle => {
             Box::new(Oracle { field, metric: metric.clone(), at: Vec::new(), next: 0 })
         }
-        PlannerKind::CnnNoFeedback | PlannerKind::CnnbCl | PlannerKind::CnnbClSurest => match model
-        {
+        PlannerKind::CnnNoFeedback
+        | PlannerKind::CnnbCl
+        | PlannerKind::CnnbClSurest
+        | PlannerKind::CnnbClChecked => match model {
             Some(m) => Box::new(Borrowed(m)),
             None => {
                 return Err(PlanError::Scorer {

@@ -40,6 +40,12 @@ impl Strategy {
     }
 }
 
+/// The bar of the patch check ([`PlanConfig::check_below_n`]) the project measured (N): a
+/// candidate whose observed patch the analytic metric scores at or above it is passed over.
+/// Chosen in session 22 on fresh sets of seeds 9, 7 and 8 (of 2, 3, 5, 8 and 10 N) and held
+/// to on seeds 10, 11 and 12 (`train/README.md`, "the checked sure pick").
+pub const CHECK_BELOW_N: f64 = 3.0;
+
 /// Every setting of Algorithm 2.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -76,6 +82,12 @@ pub struct PlanConfig {
     pub f_n: f64,
     /// The strategies in priority order; a failure moves to the next.
     pub strategies: Vec<Strategy>,
+    /// Not the paper's: when set, the analytic metric (the label's seal test and QP) runs on
+    /// the observed patch of each top-k candidate, and the strategy chooses only among those
+    /// it scores below this (N); among all of them when none passes. The network cannot see
+    /// some leaks the analytic test on the same patch does (`train/README.md`, "the checked
+    /// sure pick", where 3 N was chosen); it costs about 0.02 ms per candidate checked.
+    pub check_below_n: Option<f64>,
 }
 
 impl Default for PlanConfig {
@@ -97,6 +109,7 @@ impl Default for PlanConfig {
             batch: 2048,
             f_n: suction_grasp::MetricConfig::default().normal_force(),
             strategies: Strategy::ORDER.to_vec(),
+            check_below_n: None,
         }
     }
 }
@@ -133,6 +146,11 @@ impl PlanConfig {
         }
         if !(self.voxel_mm.is_finite() && self.voxel_mm >= 0.0) {
             return bad("voxel-mm", self.voxel_mm.to_string(), "must be 0 (off) or positive");
+        }
+        if let Some(c) = self.check_below_n
+            && !(c.is_finite() && c > 0.0)
+        {
+            return bad("check-below", c.to_string(), "must be a positive quality in N");
         }
         if let Some(s) = self.smoothing_radius_mm
             && !(s.is_finite() && s >= 0.0)

@@ -13,6 +13,7 @@ use parry3d_f64::glamx::DVec3;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 use suction_grasp::Radius;
+use suction_grasp::baseline::{Observation, patch_metric_quality};
 use suction_grasp::patch::PATCH_LEN;
 
 /// One ranked grasp.
@@ -40,6 +41,10 @@ pub struct Grasp {
     /// (`train/README.md`, "the sure pick").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seal_probability: Option<f32>,
+    /// The analytic metric's quality (N) of its observed patch, when the plan checks its
+    /// top k ([`PlanConfig::check_below_n`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub patch_metric: Option<f32>,
     /// The object (cluster) it is on, 0 = largest.
     pub cluster: usize,
 }
@@ -251,9 +256,38 @@ pub fn plan(
     let top = top_k(&smoothed, &quality, cfg.top_k);
     let strategy = state.strategy();
     let clusters_of: Vec<usize> = candidates.iter().map(|c| c.cluster).collect();
+    let check = cfg.check_below_n.map(|bar| {
+        let metric = suction_grasp::MetricConfig::default();
+        let scores: Vec<f32> = top
+            .iter()
+            .map(|&i| {
+                let o = Observation {
+                    patch: &patches[i * PATCH_LEN..(i + 1) * PATCH_LEN],
+                    radius,
+                    table_mm: table_mm[i],
+                };
+                patch_metric_quality(&o, &metric) as f32
+            })
+            .collect();
+        (bar as f32, scores)
+    });
+    let eligible: Vec<usize> = match &check {
+        Some((bar, scores)) if scores.iter().any(|s| s < bar) => {
+            top.iter().zip(scores).filter(|(_, s)| *s < bar).map(|(&i, _)| i).collect()
+        }
+        Some((bar, _)) => {
+            warnings.push(format!(
+                "none of the top {} passed the patch check (analytic quality < {bar} N); chose among all of them",
+                top.len()
+            ));
+            top.clone()
+        }
+        None => top.clone(),
+    };
     let pick =
-        select(strategy, &top, &positions, &clusters_of, &pre.clusters, seal.as_deref(), seed);
-    let selected = top[pick];
+        select(strategy, &eligible, &positions, &clusters_of, &pre.clusters, seal.as_deref(), seed);
+    let selected = eligible[pick];
+    let selected_rank = top.iter().position(|&i| i == selected).expect("eligible ⊆ top") + 1;
     t.select = ms(step);
     t.total = ms(start);
     state.attempts += 1;
@@ -272,11 +306,14 @@ pub fn plan(
             quality: quality[i],
             quality_smoothed: smoothed[i],
             seal_probability: seal.as_ref().map(|s| s[i]),
+            patch_metric: check
+                .as_ref()
+                .and_then(|(_, s)| top.iter().position(|&j| j == i).map(|r| s[r])),
             cluster: candidates[i].cluster,
         }
     };
     let plan = Plan {
-        selected: grasp(pick + 1, selected),
+        selected: grasp(selected_rank, selected),
         strategy,
         attempt,
         top: top.iter().enumerate().map(|(r, &i)| grasp(r + 1, i)).collect(),

@@ -358,3 +358,57 @@ fn the_plan_reports_the_seal_probability_when_the_scorer_has_one() {
         other => panic!("a short list of seal probabilities is an error, got {other:?}"),
     }
 }
+
+#[test]
+fn the_patch_check_chooses_only_among_the_top_k_it_passes() {
+    let r = rendered_box();
+    let plain_cfg = PlanConfig::default();
+    let run = |cfg: &PlanConfig| {
+        let mut state = FeedbackState::new(cfg.strategies.clone());
+        plan(&r.cloud, None, &mut PlaneFit { f_n: cfg.f_n }, &mut state, cfg).unwrap()
+    };
+    let plain = run(&plain_cfg);
+    assert!(plain.plan.top.iter().all(|g| g.patch_metric.is_none()));
+
+    // Every top grasp carries the analytic metric of its own observed patch.
+    let loose = PlanConfig { check_below_n: Some(35.1), ..plain_cfg.clone() };
+    let checked = run(&loose);
+    let radius = Radius::from_mm(loose.radius_mm);
+    let cropper = Cropper::new(&checked.pre.scene, radius);
+    let metric = suction_grasp::MetricConfig::default();
+    let mut scores = Vec::new();
+    for g in &checked.plan.top {
+        let at = DVec3::from_array(g.position_world);
+        let patch = cropper.crop(at);
+        let o = suction_grasp::baseline::Observation {
+            patch: &patch,
+            radius,
+            table_mm: (-at.z * 1000.0) as f32,
+        };
+        let expected = suction_grasp::baseline::patch_metric_quality(&o, &metric) as f32;
+        assert_eq!(g.patch_metric, Some(expected), "rank {}", g.rank);
+        scores.push(expected);
+    }
+    // A bar every grasp passes (all are at most F_N) changes nothing else.
+    let (a, b) = (&checked.plan.selected, &plain.plan.selected);
+    assert_eq!((a.rank, a.position_world, a.quality), (b.rank, b.position_world, b.quality));
+
+    // A bar between the top's scores: the strategy chooses among those below it only.
+    let mut sorted = scores.clone();
+    sorted.sort_by(f32::total_cmp);
+    let bar = (sorted[0] + sorted[sorted.len() - 1]) / 2.0;
+    assert!(sorted[0] < sorted[sorted.len() - 1], "the noisy patches score apart: {sorted:?}");
+    let cfg = PlanConfig { check_below_n: Some(bar as f64), ..plain_cfg.clone() };
+    let p = run(&cfg).plan;
+    assert!(p.selected.patch_metric.unwrap() < bar, "{:?}", p.selected);
+    assert_eq!(p.top[p.selected.rank - 1], p.selected, "the rank is its place in the top k");
+    assert!(!p.warnings.iter().any(|w| w.contains("patch check")), "{:?}", p.warnings);
+    // None passes: the plan chooses among all of them and says so.
+    let strict = PlanConfig { check_below_n: Some(1e-9), ..plain_cfg.clone() };
+    let p = run(&strict).plan;
+    assert_eq!(p.selected.rank, plain.plan.selected.rank);
+    assert!(p.warnings.iter().any(|w| w.contains("patch check")), "{:?}", p.warnings);
+    // A bar that is not a positive quality is refused.
+    let bad = PlanConfig { check_below_n: Some(-1.0), ..plain_cfg };
+    assert!(bad.validate().unwrap_err().to_string().contains("check-below"));
+}

@@ -30,6 +30,10 @@ pub struct BaselineResult {
     pub ms_per_2000: f64,
     /// Threads it ran on.
     pub threads: usize,
+    /// Its score (N) for each row, in the rows' order (not serialised: the CSV of
+    /// `suction-train evaluate --predictions` carries them).
+    #[serde(skip)]
+    pub predictions: Vec<f32>,
 }
 
 /// The names of the baselines, in table order.
@@ -61,6 +65,15 @@ pub fn baseline_scores(
     })
 }
 
+/// The patch metric's score of each row in `results` (empty predictions, as in a file read
+/// back, give `None`): the check of [`crate::metrics::surest_checked`].
+pub fn patch_metric_scores(results: &[BaselineResult]) -> Option<&[f32]> {
+    results
+        .iter()
+        .find(|b| b.name == "patch-metric" && !b.predictions.is_empty())
+        .map(|b| b.predictions.as_slice())
+}
+
 /// Every baseline on the rows of `ex`.
 pub fn run_baselines(
     ex: &Examples,
@@ -79,6 +92,7 @@ pub fn run_baselines(
                 metrics: evaluate(&pred, &ex.truth(), opts),
                 ms_per_2000: secs * 1000.0 * 2000.0 / ex.len().max(1) as f64,
                 threads: rayon::current_num_threads(),
+                predictions: pred,
             }
         })
         .collect()

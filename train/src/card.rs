@@ -153,6 +153,10 @@ pub fn read_logs(run: &Path) -> Result<Vec<EpochLog>, TrainError> {
         .collect()
 }
 
+/// The columns of `metrics.csv`. The last three (the sure pick, empty for a model without a
+/// seal head) came in session 22: a run resumed from an older file keeps its older header.
+const CSV_HEADER: &str = "epoch,lr,train_loss,validation_loss,examples,examples_per_s,mse,abs_error,rel_error,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,regret_at_1,regret_at_1_p90,seal_auc,mse_of_mean,sure_pick_regret_at_1,sure_pick_catastrophic,best_ranked_catastrophic";
+
 /// Appends one epoch to `metrics.jsonl` and `metrics.csv` (with a header when new).
 pub(crate) fn append_logs(out: &Path, e: &EpochLog) -> Result<(), TrainError> {
     let open = |name: &str| {
@@ -167,15 +171,18 @@ pub(crate) fn append_logs(out: &Path, e: &EpochLog) -> Result<(), TrainError> {
     writeln!(j, "{}", serde_json::to_string(e).expect("serializable"))
         .map_err(|err| TrainError::io(out, err))?;
     let csv_path = out.join("metrics.csv");
-    let new = !csv_path.exists();
+    let existing = match std::fs::read_to_string(&csv_path) {
+        Ok(text) => Some(text.lines().next().unwrap_or_default().to_string()),
+        Err(err) if err.kind() == std::io::ErrorKind::NotFound => None,
+        Err(err) => return Err(TrainError::io(&csv_path, err)),
+    };
+    let with_sure_pick = existing.as_deref().is_none_or(|h| h == CSV_HEADER);
     let mut c = open("metrics.csv")?;
-    if new {
-        writeln!(c, "epoch,lr,train_loss,validation_loss,examples,examples_per_s,mse,abs_error,rel_error,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,regret_at_1,regret_at_1_p90,seal_auc,mse_of_mean")
-            .map_err(|err| TrainError::io(out, err))?;
+    if existing.is_none() {
+        writeln!(c, "{CSV_HEADER}").map_err(|err| TrainError::io(out, err))?;
     }
     let m = &e.metrics;
-    writeln!(
-        c,
+    let mut line = format!(
         "{},{},{},{},{},{:.1},{},{},{},{},{},{},{},{},{},{},{}",
         e.epoch,
         e.lr,
@@ -194,13 +201,70 @@ pub(crate) fn append_logs(out: &Path, e: &EpochLog) -> Result<(), TrainError> {
         m.regret_at_1_p90,
         m.seal_auc,
         m.mse_of_mean
-    )
-    .map_err(|err| TrainError::io(out, err))
+    );
+    if with_sure_pick {
+        match &m.sure_pick {
+            Some(p) => {
+                line +=
+                    &format!(",{},{},{}", p.regret_at_1, p.catastrophic, p.best_ranked_catastrophic)
+            }
+            None => line += ",,,",
+        }
+    }
+    writeln!(c, "{line}").map_err(|err| TrainError::io(out, err))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn epoch_log(epoch: u32) -> EpochLog {
+        use crate::metrics::{EvalOptions, Truth, evaluate, sure_pick};
+        let quality: Vec<f32> = (0..40).map(|i| (i % 7) as f32).collect();
+        let sealed_fraction = vec![1.0; 40];
+        let truth = Truth { quality: &quality, sealed_fraction: &sealed_fraction };
+        let opts = EvalOptions { group: 8, min_groups: 2, ..Default::default() };
+        let pred: Vec<f32> = quality.iter().rev().copied().collect();
+        let mut metrics = evaluate(&pred, &truth, &opts);
+        metrics.sure_pick = Some(sure_pick(&pred, &[0.9; 40], None, &truth, &opts));
+        EpochLog {
+            epoch,
+            lr: 1e-3,
+            train_loss: 1.0,
+            examples: 40,
+            examples_per_s: 10.0,
+            workers: 1,
+            validation_loss: 1.0,
+            validation: None,
+            metrics,
+        }
+    }
+
+    #[test]
+    fn metrics_csv_carries_the_sure_pick_and_keeps_an_older_header() {
+        let dir = tempfile::tempdir().unwrap();
+        append_logs(dir.path(), &epoch_log(1)).unwrap();
+        append_logs(dir.path(), &epoch_log(2)).unwrap();
+        let text = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], CSV_HEADER);
+        let columns = CSV_HEADER.split(',').count();
+        let sure = epoch_log(1).metrics.sure_pick.unwrap();
+        for l in &lines[1..] {
+            let f: Vec<&str> = l.split(',').collect();
+            assert_eq!(f.len(), columns, "{l}");
+            assert_eq!(f[columns - 3].parse::<f64>().unwrap(), sure.regret_at_1);
+            assert_eq!(f[columns - 1].parse::<u64>().unwrap(), sure.best_ranked_catastrophic);
+        }
+        // A run resumed from a file with the older header goes on in its columns.
+        let old = tempfile::tempdir().unwrap();
+        let header = CSV_HEADER.rsplitn(4, ',').last().unwrap();
+        std::fs::write(old.path().join("metrics.csv"), format!("{header}\n")).unwrap();
+        append_logs(old.path(), &epoch_log(3)).unwrap();
+        let text = std::fs::read_to_string(old.path().join("metrics.csv")).unwrap();
+        let columns = header.split(',').count();
+        assert!(text.lines().all(|l| l.split(',').count() == columns), "{text}");
+    }
 
     #[test]
     fn convergence_is_a_plateau_of_the_validation_loss() {

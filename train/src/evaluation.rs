@@ -4,7 +4,7 @@
 
 use crate::Scorer;
 use crate::TrainError;
-use crate::baselines::{BaselineResult, run_baselines};
+use crate::baselines::{BaselineResult, patch_metric_scores, run_baselines};
 use crate::data::{Examples, Rows, ShardSet, read_meshes, read_rows};
 use crate::metrics::{EvalOptions, Metrics, best_ranked, evaluate, groups, regret_at_1, sure_pick};
 use crate::run::eval_options;
@@ -230,15 +230,35 @@ impl ScoredRow {
 }
 
 impl Evaluation {
-    /// Writes the scored rows as CSV (`row,quality,sealed_fraction,prediction,seal_probability`;
-    /// `row` counts the selected rows in shard order; the last column is empty for a model
-    /// without a seal head), for analysis beyond the summary metrics.
+    /// Writes the scored rows as CSV
+    /// (`row,quality,sealed_fraction,prediction,seal_probability,plane_fit,patch_metric`; `row`
+    /// counts the selected rows in shard order; `seal_probability` is empty for a model without
+    /// a seal head; the last two are the baselines' scores of the same row), for analysis beyond
+    /// the summary metrics — for example, how often the model's best-ranked row is one the
+    /// patch metric would have refused.
     pub fn write_predictions(&self, path: &Path) -> Result<(), TrainError> {
         use std::fmt::Write;
-        let mut text = String::from("row,quality,sealed_fraction,prediction,seal_probability\n");
+        let baseline = |name: &str| {
+            self.baselines.iter().find(|b| b.name == name).map(|b| b.predictions.as_slice())
+        };
+        let cell = |scores: Option<&[f32]>, i: usize| {
+            scores.and_then(|s| s.get(i)).map_or(String::new(), |v| v.to_string())
+        };
+        let (plane, patch) = (baseline("plane-fit"), baseline("patch-metric"));
+        let mut text = String::from(
+            "row,quality,sealed_fraction,prediction,seal_probability,plane_fit,patch_metric\n",
+        );
         for (i, r) in self.predictions.iter().enumerate() {
             let p = r.seal_probability.map_or(String::new(), |p| p.to_string());
-            let _ = writeln!(text, "{i},{},{},{},{p}", r.quality, r.sealed_fraction, r.prediction);
+            let _ = writeln!(
+                text,
+                "{i},{},{},{},{p},{},{}",
+                r.quality,
+                r.sealed_fraction,
+                r.prediction,
+                cell(plane, i),
+                cell(patch, i)
+            );
         }
         suction_schema::write_atomic(path, text.as_bytes()).map_err(|e| TrainError::io(path, e))
     }
@@ -301,7 +321,6 @@ pub fn evaluate_run(
         raw
     });
     let mut metrics = evaluate(&pred, &ex.truth(), &opts);
-    metrics.sure_pick = seal.as_ref().map(|s| sure_pick(&pred, s, &ex.truth(), &opts));
     let ms_per_2000 = time_scoring(&scorer, &ex.patches, 2000, 5);
     // The mean predictor answers with the mean of the data the model was trained on.
     let train_mean = match ShardSet::open(Path::new(&scorer.card.dataset)) {
@@ -311,6 +330,9 @@ pub fn evaluate_run(
         Err(_) => ex.mean_quality(),
     };
     let baselines = run_baselines(&ex, &shards.metric, train_mean, &opts);
+    metrics.sure_pick = seal
+        .as_ref()
+        .map(|s| sure_pick(&pred, s, patch_metric_scores(&baselines), &ex.truth(), &opts));
     let heads = if heads { scorer.seal_heads(&ex.patches) } else { None }
         .map(|h| head_oracle(&h, &scorer.card.normalization, &ex, &opts));
     let predictions = ScoredRow::of(&ex, &pred, seal.as_deref());
@@ -441,7 +463,18 @@ pub fn sure_pick_line(m: &Metrics) -> Option<String> {
         p.catastrophic,
         m.groups,
         p.best_ranked_catastrophic,
-    ))
+    ) + &p.checked.as_ref().map_or(String::new(), |c| {
+        format!(
+            "Checked sure pick (the same candidates, surest first, passing over those the patch \
+             metric scores at {} N or more): regret@1 {} / p90 {:.2} N; catastrophic in {} \
+             groups; {} groups had no candidate passing.\n",
+            c.check_below_n,
+            with_interval(c.regret_at_1, c.regret_at_1_ci90, 2),
+            c.regret_at_1_p90,
+            c.catastrophic,
+            c.unchecked_groups,
+        )
+    }))
 }
 
 /// [`HeadOracle`] as two rows of the metrics table, under [`TABLE_HEADER`].

@@ -102,8 +102,9 @@ enum Command {
         #[arg(long, value_parser = clap::value_parser!(u8).range(1..=8))]
         symmetries: Option<u8>,
         /// Also write every scored row's label and prediction to this CSV file
-        /// (`row,quality,sealed_fraction,prediction,seal_probability`, rows in shard order;
-        /// the seal probability for a model with a seal head).
+        /// (`row,quality,sealed_fraction,prediction,seal_probability,plane_fit,patch_metric`,
+        /// rows in shard order; the seal probability for a model with a seal head; the last
+        /// two are the baselines' scores of the row).
         #[arg(long)]
         predictions: Option<PathBuf>,
         /// Also score the model with each of its two heads replaced by the truth (seal-head

@@ -103,7 +103,37 @@ pub struct SurePick {
     /// Groups whose best-ranked row's regret is above [`CATASTROPHIC_ABOVE`] N (the same count
     /// for [`Metrics::regret_at_1`], to compare).
     pub best_ranked_catastrophic: u64,
+    /// The sure pick checked by the analytic metric on the observed patch
+    /// ([`surest_checked`]), where that metric's scores were at hand (`suction-train
+    /// evaluate` and the model card; not the per-epoch logs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checked: Option<CheckedPick>,
 }
+
+/// Regret@1 of the sure pick checked by the patch metric ([`surest_checked`]).
+///
+/// Why: the CNN reads the patch at the cup's scale and cannot see the grooves that make a
+/// confident grasp leak; the project's own seal test and QP run on the same observed patch
+/// (the `patch-metric` baseline) see some of them. It ranks poorly on its own but, asked only
+/// about the few candidates the sure pick chooses among, it vetoes a share of the partial
+/// seals for well under a millisecond (`train/README.md`, session 22).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckedPick {
+    /// A candidate passes the check when the patch metric scores it below this (N).
+    pub check_below_n: f64,
+    /// Mean regret (N) over the groups.
+    pub regret_at_1: f64,
+    /// Its 90th percentile over groups (N).
+    pub regret_at_1_p90: f64,
+    /// Its 90 % bootstrap interval (N).
+    pub regret_at_1_ci90: [f64; 2],
+    /// Groups whose pick's regret is above [`CATASTROPHIC_ABOVE`] N.
+    pub catastrophic: u64,
+    /// Groups where no candidate passed the check (the sure pick itself is taken).
+    pub unchecked_groups: u64,
+}
+
+pub use suction_plan::config::CHECK_BELOW_N;
 
 /// The sure pick's tolerance (N): candidates predicted within this of a group's best are
 /// treated as equally good, and the surest seal among them is executed. Chosen in session 21
@@ -120,31 +150,86 @@ pub const CATASTROPHIC_ABOVE: f64 = 5.0;
 /// `seal`; ties to the lower prediction, then the lower index. `tolerance = 0` is
 /// [`best_ranked`] up to ties of the prediction.
 pub fn surest_within(pred: &[f32], seal: &[f32], idx: &[usize], tolerance: f32) -> Option<usize> {
-    let best = pred[best_ranked(pred, idx)?];
-    idx.iter().copied().filter(|&i| pred[i] <= best + tolerance).min_by(|&a, &b| {
+    sure_candidates(pred, seal, idx, tolerance).first().copied()
+}
+
+/// The checked sure pick of one group: the candidates [`surest_within`] chooses among, in its
+/// order, and the first whose `check` (N; the patch metric on the observed patch) is below
+/// `check_below`; `surest_within`'s pick when none passes. The `bool` says whether one passed.
+pub fn surest_checked(
+    pred: &[f32],
+    seal: &[f32],
+    check: &[f32],
+    idx: &[usize],
+    tolerance: f32,
+    check_below: f32,
+) -> Option<(usize, bool)> {
+    let order = sure_candidates(pred, seal, idx, tolerance);
+    let passed = order.iter().copied().find(|&i| check[i] < check_below);
+    passed.map(|i| (i, true)).or_else(|| order.first().map(|&i| (i, false)))
+}
+
+/// The rows of `idx` predicted within `tolerance` of the best, surest seal first (ties: the
+/// lower prediction, then the lower index).
+fn sure_candidates(pred: &[f32], seal: &[f32], idx: &[usize], tolerance: f32) -> Vec<usize> {
+    let Some(best) = best_ranked(pred, idx).map(|i| pred[i]) else { return Vec::new() };
+    let mut within: Vec<usize> =
+        idx.iter().copied().filter(|&i| pred[i] <= best + tolerance).collect();
+    within.sort_by(|&a, &b| {
         seal[b].total_cmp(&seal[a]).then(pred[a].total_cmp(&pred[b])).then(a.cmp(&b))
-    })
+    });
+    within
 }
 
 /// [`SurePick`] of predictions `pred` with seal probabilities `seal` over [`evaluate`]'s
-/// groups.
-pub fn sure_pick(pred: &[f32], seal: &[f32], truth: &Truth, opts: &EvalOptions) -> SurePick {
+/// groups; with `check` (the patch metric's score of each row, N) also the checked pick
+/// ([`CheckedPick`]).
+pub fn sure_pick(
+    pred: &[f32],
+    seal: &[f32],
+    check: Option<&[f32]>,
+    truth: &Truth,
+    opts: &EvalOptions,
+) -> SurePick {
     let q = truth.quality;
     assert_eq!((pred.len(), seal.len()), (q.len(), q.len()), "one prediction per row");
     let gs = groups(q.len(), opts.group, opts.min_groups, opts.seed);
-    let sure: Vec<f64> = gs
-        .iter()
-        .map(|g| regret_of(q, surest_within(pred, seal, g, SURE_PICK_TOLERANCE_N as f32), g))
-        .collect();
+    let tolerance = SURE_PICK_TOLERANCE_N as f32;
+    let sure: Vec<f64> =
+        gs.iter().map(|g| regret_of(q, surest_within(pred, seal, g, tolerance), g)).collect();
     let best: Vec<f64> = gs.iter().map(|g| regret_at_1(pred, q, g)).collect();
     let over = |v: &[f64]| v.iter().filter(|&&r| r > CATASTROPHIC_ABOVE).count() as u64;
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let checked = check.map(|check| {
+        assert_eq!(check.len(), q.len(), "one check per row");
+        let picks: Vec<Option<(usize, bool)>> = gs
+            .iter()
+            .map(|g| surest_checked(pred, seal, check, g, tolerance, CHECK_BELOW_N as f32))
+            .collect();
+        let regrets: Vec<f64> =
+            picks.iter().zip(&gs).map(|(p, g)| regret_of(q, p.map(|(i, _)| i), g)).collect();
+        CheckedPick {
+            check_below_n: CHECK_BELOW_N,
+            regret_at_1: mean(&regrets),
+            regret_at_1_p90: quantile(&regrets, 0.9),
+            regret_at_1_ci90: bootstrap_mean_interval(
+                &regrets,
+                0.9,
+                BOOTSTRAP_RESAMPLES,
+                opts.seed,
+            ),
+            catastrophic: over(&regrets),
+            unchecked_groups: picks.iter().filter(|p| matches!(p, Some((_, false)))).count() as u64,
+        }
+    });
     SurePick {
         tolerance_n: SURE_PICK_TOLERANCE_N,
-        regret_at_1: sure.iter().sum::<f64>() / sure.len().max(1) as f64,
+        regret_at_1: mean(&sure),
         regret_at_1_p90: quantile(&sure, 0.9),
         regret_at_1_ci90: bootstrap_mean_interval(&sure, 0.9, BOOTSTRAP_RESAMPLES, opts.seed),
         catastrophic: over(&sure),
         best_ranked_catastrophic: over(&best),
+        checked,
     }
 }
 
@@ -479,12 +564,25 @@ mod tests {
         let o = EvalOptions { group: 4, min_groups: 2, ..EvalOptions::default() };
         let m = evaluate(&pred, &truth, &o);
         assert!((m.regret_at_1 - (13.0 - 0.4) / 2.0).abs() < 1e-5); // group 1: its best row
-        let p = sure_pick(&pred, &seal, &truth, &o);
+        let p = sure_pick(&pred, &seal, None, &truth, &o);
         // Group 0 picks row 1 (0.4 − 0.4 = 0); group 1 row 5 (0.5 − 0.1 = 0.4): 0.2 N mean.
         assert!((p.regret_at_1 - 0.2).abs() < 1e-5, "{p:?}");
         assert_eq!((p.catastrophic, p.best_ranked_catastrophic), (0, 1));
         assert_eq!(p.tolerance_n, SURE_PICK_TOLERANCE_N);
         assert!(p.regret_at_1_ci90[0] <= p.regret_at_1 && p.regret_at_1 <= p.regret_at_1_ci90[1]);
+        assert_eq!(p.checked, None);
+
+        // The check: group 0's candidates within 0.2 N are rows 1 and 0 (surest first); the
+        // patch metric refuses row 1, so row 0 (13 N) is taken. Group 1's are rows 5 and 4;
+        // none passes, so the sure pick (row 5) stays.
+        let check = [1.0f32, 4.0, 0.0, 0.0, 9.0, 3.0, 0.0, 0.0];
+        let idx = [0, 1, 2, 3];
+        assert_eq!(surest_checked(&pred, &seal, &check, &idx, 0.2, 3.0), Some((0, true)));
+        assert_eq!(surest_checked(&pred, &seal, &check, &[4, 5, 6, 7], 0.2, 3.0), Some((5, false)));
+        assert_eq!(surest_checked(&pred, &seal, &check, &[], 0.2, 3.0), None);
+        let c = sure_pick(&pred, &seal, Some(&check), &truth, &o).checked.expect("checked");
+        assert!((c.regret_at_1 - (12.6 + 0.4) / 2.0).abs() < 1e-5, "{c:?}");
+        assert_eq!((c.catastrophic, c.unchecked_groups, c.check_below_n), (1, 1, CHECK_BELOW_N));
     }
 
     #[test]

@@ -9,7 +9,7 @@
 
 use crate::TrainError;
 use crate::adam::{Adam, clip_grad_norm};
-use crate::baselines::run_baselines;
+use crate::baselines::{patch_metric_scores, run_baselines};
 use crate::calibration::Calibration;
 use crate::card::{EpochLog, ModelCard, append_logs, convergence};
 use crate::config::{Head, RANK_POOL_BELOW, RANK_POOL_ROWS, TrainConfig, level};
@@ -529,7 +529,7 @@ pub fn train(
         // On the network's own predictions (the calibration is fitted once training ends).
         metrics.sure_pick = test_seal
             .as_ref()
-            .map(|seal| sure_pick(&test_pred, seal, &eval.truth(), &eval_options(cfg, f_n)));
+            .map(|seal| sure_pick(&test_pred, seal, None, &eval.truth(), &eval_options(cfg, f_n)));
         let (validation_loss, validation, val_pred) = if val.is_empty() {
             (loss_sum / batches.max(1) as f64, None, Vec::new())
         } else {
@@ -625,9 +625,6 @@ pub fn train(
         c.apply_all(&mut val_pred);
     }
     let mut metrics = held_out_metrics(&test_pred, &eval, cfg, norm.f_n);
-    metrics.sure_pick = test_seal
-        .as_ref()
-        .map(|seal| sure_pick(&test_pred, seal, &eval.truth(), &eval_options(cfg, f_n)));
     let validation = (!val.is_empty()).then(|| held_out_metrics(&val_pred, &val, cfg, norm.f_n));
     let convergence = convergence(&val_losses, recipe.plateau_tolerance, stopped_early);
     let (baselines, objects) = if cfg.class_thresholds.is_empty() {
@@ -639,6 +636,10 @@ pub fn train(
     } else {
         (Vec::new(), Vec::new())
     };
+    metrics.sure_pick = test_seal.as_ref().map(|seal| {
+        let check = patch_metric_scores(&baselines);
+        sure_pick(&test_pred, seal, check, &eval.truth(), &eval_options(cfg, f_n))
+    });
     vs.save(out.join("model.safetensors")).map_err(TrainError::Torch)?;
     let card = ModelCard {
         model: cfg.model,

@@ -123,8 +123,14 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
     assert_eq!(scored, pred);
     let seal = seal.expect("a seal head gives p̂");
     assert!(seal.iter().all(|p| (0.0..=1.0).contains(p)));
-    let sure = suction_train::metrics::sure_pick(&pred, &seal, &eval.truth(), &opts);
+    // The card's check is the patch-metric baseline's score of each test row.
+    let check =
+        suction_train::baselines::baseline_scores("patch-metric", &eval, &shards.metric, 0.0);
+    let sure =
+        suction_train::metrics::sure_pick(&pred, &seal, check.as_deref(), &eval.truth(), &opts);
     assert_eq!(m.sure_pick.as_ref(), Some(&sure));
+    let checked = sure.checked.as_ref().expect("the card checks the sure pick");
+    assert!(checked.unchecked_groups <= m.groups && checked.catastrophic <= m.groups);
     assert!(sure.catastrophic <= m.groups && sure.best_ranked_catastrophic <= m.groups);
     // The head diagnostic recombines the heads exactly as the prediction does, and with the
     // true sealed share every row that never seals scores F_N: they separate from the rest.
@@ -164,12 +170,22 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
     ev.write_predictions(&csv).unwrap();
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("row,quality,sealed_fraction,prediction,seal_probability"));
+    assert_eq!(
+        lines.next(),
+        Some("row,quality,sealed_fraction,prediction,seal_probability,plane_fit,patch_metric")
+    );
     let rows: Vec<Vec<f32>> =
         lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
     assert_eq!(rows.len(), heads.len());
     for (i, (r, &(p, _))) in rows.iter().zip(&heads).enumerate() {
         assert_eq!((r[0], r[1], r[3], r[4]), (i as f32, eval.quality[i], pred[i], p), "row {i}");
+    }
+    // The last two columns are the baselines' own scores of each row.
+    for (col, name) in [(5, "plane-fit"), (6, "patch-metric")] {
+        let scores = suction_train::baselines::baseline_scores(name, &eval, &shards.metric, 0.0)
+            .expect("a known baseline");
+        let written: Vec<f32> = rows.iter().map(|r| r[col]).collect();
+        assert_eq!(written, scores, "{name}");
     }
     // Averaged over the 8 symmetries, the network's score of a patch is the mean of its 8
     // views' plain scores, and the same for every view: the averaged model is exactly
@@ -400,7 +416,9 @@ fn a_model_scores_over_its_recipes_symmetries_everywhere() {
     // So is its sure pick: p̂ is averaged over the same 4 views as the score.
     let (s4, p4) = scorer.score_with_seal(&eval.patches);
     let p4 = p4.expect("a seal head");
-    let sure = suction_train::metrics::sure_pick(&s4, &p4, &eval.truth(), &opts);
+    let check =
+        suction_train::baselines::baseline_scores("patch-metric", &eval, &shards.metric, 0.0);
+    let sure = suction_train::metrics::sure_pick(&s4, &p4, check.as_deref(), &eval.truth(), &opts);
     assert_eq!(card4.metrics.sure_pick, Some(sure));
     let one_view = scorer.with_symmetries(1);
     assert_ne!(one_view.score_with_seal(&eval.patches).1, Some(p4), "p̂ of one view differs");

@@ -112,6 +112,12 @@ pub struct Args {
     /// the best-ranked one for a baseline scorer).
     #[arg(long, value_parser = parse_strategy, help_heading = "Algorithm")]
     strategy: Option<Strategy>,
+    /// Check the top k with the analytic metric on their observed patches and choose only
+    /// among those it scores below this quality (N; 3 is what was measured, with
+    /// `--strategy surest`): a second opinion on leaks the network cannot see. Not the
+    /// paper's; off by default.
+    #[arg(long, value_name = "N", help_heading = "Algorithm")]
+    check_below: Option<f64>,
 
     /// The feedback state file: the strategy and attempt carry over between calls.
     #[arg(long, value_name = "FILE", help_heading = "Feedback")]
@@ -192,6 +198,9 @@ pub fn run(a: Args) -> Result<()> {
     }
     if let Some(v) = a.top_k {
         cfg.top_k = v;
+    }
+    if a.check_below.is_some() {
+        cfg.check_below_n = a.check_below;
     }
     cfg.table_z_m = a.table_z;
     cfg.validate()?;
@@ -285,7 +294,8 @@ pub fn run(a: Args) -> Result<()> {
         g.cluster,
         g.quality,
         g.quality_smoothed,
-        g.seal_probability.map_or(String::new(), |p| format!(", seal probability {p:.3}")),
+        g.seal_probability.map_or(String::new(), |p| format!(", seal probability {p:.3}"))
+            + &g.patch_metric.map_or(String::new(), |q| format!(", patch check {q:.2} N")),
         plan.counts.scored,
         plan.counts.sampled,
         plan.scorer,
