@@ -86,7 +86,8 @@ pub struct PlanConfig {
     /// the observed patch of each top-k candidate, and the strategy chooses only among those
     /// it scores below this (N); among all of them when none passes. The network cannot see
     /// some leaks the analytic test on the same patch does (`train/README.md`, "the checked
-    /// sure pick", where 3 N was chosen); it costs about 0.02 ms per candidate checked.
+    /// sure pick", where 3 N was chosen); it costs about 0.05 ms of one core per candidate
+    /// checked.
     pub check_below_n: Option<f64>,
 }
 

@@ -136,6 +136,24 @@ pub struct Planned {
     pub pre: Preprocessed,
 }
 
+/// The patch check ([`PlanConfig::check_below_n`]): the analytic metric (the label's seal test
+/// and QP, with the metric's default constants) on the observed patch of each candidate in
+/// `top`, in its order. Only the top k are checked (about 0.05 ms each on one core): all
+/// 2,000 would cost about as much as the network's scoring.
+fn patch_check(top: &[usize], patches: &[f32], table_mm: &[f32], radius: Radius) -> Vec<f32> {
+    let metric = suction_grasp::MetricConfig::default();
+    top.iter()
+        .map(|&i| {
+            let o = Observation {
+                patch: &patches[i * PATCH_LEN..(i + 1) * PATCH_LEN],
+                radius,
+                table_mm: table_mm[i],
+            };
+            patch_metric_quality(&o, &metric) as f32
+        })
+        .collect()
+}
+
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1000.0
 }
@@ -256,33 +274,26 @@ pub fn plan(
     let top = top_k(&smoothed, &quality, cfg.top_k);
     let strategy = state.strategy();
     let clusters_of: Vec<usize> = candidates.iter().map(|c| c.cluster).collect();
-    let check = cfg.check_below_n.map(|bar| {
-        let metric = suction_grasp::MetricConfig::default();
-        let scores: Vec<f32> = top
-            .iter()
-            .map(|&i| {
-                let o = Observation {
-                    patch: &patches[i * PATCH_LEN..(i + 1) * PATCH_LEN],
-                    radius,
-                    table_mm: table_mm[i],
-                };
-                patch_metric_quality(&o, &metric) as f32
-            })
-            .collect();
-        (bar as f32, scores)
-    });
-    let eligible: Vec<usize> = match &check {
-        Some((bar, scores)) if scores.iter().any(|s| s < bar) => {
-            top.iter().zip(scores).filter(|(_, s)| *s < bar).map(|(&i, _)| i).collect()
+    let check = cfg.check_below_n.map(|_| patch_check(&top, &patches, &table_mm, radius));
+    let eligible: Vec<usize> = match (&check, cfg.check_below_n) {
+        (Some(scores), Some(bar)) => {
+            let passed: Vec<usize> = top
+                .iter()
+                .zip(scores)
+                .filter(|(_, s)| f64::from(**s) < bar)
+                .map(|(&i, _)| i)
+                .collect();
+            if passed.is_empty() {
+                warnings.push(format!(
+                    "none of the top {} passed the patch check (analytic quality < {bar} N); chose among all of them",
+                    top.len()
+                ));
+                top.clone()
+            } else {
+                passed
+            }
         }
-        Some((bar, _)) => {
-            warnings.push(format!(
-                "none of the top {} passed the patch check (analytic quality < {bar} N); chose among all of them",
-                top.len()
-            ));
-            top.clone()
-        }
-        None => top.clone(),
+        _ => top.clone(),
     };
     let pick =
         select(strategy, &eligible, &positions, &clusters_of, &pre.clusters, seal.as_deref(), seed);
@@ -308,7 +319,7 @@ pub fn plan(
             seal_probability: seal.as_ref().map(|s| s[i]),
             patch_metric: check
                 .as_ref()
-                .and_then(|(_, s)| top.iter().position(|&j| j == i).map(|r| s[r])),
+                .and_then(|s| top.iter().position(|&j| j == i).map(|r| s[r])),
             cluster: candidates[i].cluster,
         }
     };
