@@ -467,11 +467,12 @@ pub fn sure_pick_line(m: &Metrics) -> Option<String> {
         format!(
             "Checked sure pick (the same candidates, surest first, passing over those the patch \
              metric scores at {} N or more): regret@1 {} / p90 {:.2} N; catastrophic in {} \
-             groups; {} groups had no candidate passing.\n",
+             of {} groups; no candidate passed in {}.\n",
             c.check_below_n,
             with_interval(c.regret_at_1, c.regret_at_1_ci90, 2),
             c.regret_at_1_p90,
             c.catastrophic,
+            m.groups,
             c.unchecked_groups,
         )
     }))
