@@ -343,10 +343,13 @@ impl Bench {
         );
         let _ = writeln!(s, "## Does feedback help most at Levels 3 and 6?\n");
         s.push_str(&feedback_verdict(&cells));
+        s.push_str(&paired_line(&records, PlannerKind::CnnbCl, PlannerKind::CnnNoFeedback));
         let _ = writeln!(s, "\n## Does picking the surest seal first help?\n");
         s.push_str(&surest_verdict(&cells));
+        s.push_str(&paired_line(&records, PlannerKind::CnnbClSurest, PlannerKind::CnnbCl));
         let _ = writeln!(s, "\n## Does checking the top 10 with the analytic metric help?\n");
         s.push_str(&checked_verdict(&cells));
+        s.push_str(&paired_line(&records, PlannerKind::CnnbClChecked, PlannerKind::CnnbClSurest));
         let _ = writeln!(s, "\n## The scenes\n");
         for &l in &c.levels {
             if self.dir.join(format!("level-{l}.png")).exists() {
@@ -396,6 +399,80 @@ fn success_gains(cells: &[Cell], a: PlannerKind, b: PlannerKind) -> Vec<(u8, f64
             Some((l, a.success_pct - b.success_pct, overlap))
         })
         .collect()
+}
+
+/// Successes and attempts of one episode.
+type Tally = (f64, f64);
+/// One scene's [`Tally`] for planners `a` and `b`.
+type Paired = [Tally; 2];
+
+/// Planner `a`'s success rate per attempt minus `b`'s over every level both ran (points,
+/// attempts pooled), with a 95 % interval from a paired bootstrap: the episodes both played
+/// (the same scenes) are resampled together, within each level. Pairing removes the scenes'
+/// own spread, which the per-level intervals of [`success_gains`] carry, so it resolves
+/// smaller gains. `None` when no episode was played by both.
+pub fn paired_gain(
+    records: &[EpisodeRecord],
+    a: PlannerKind,
+    b: PlannerKind,
+) -> Option<(f64, [f64; 2])> {
+    use rand::{RngExt, SeedableRng};
+    use std::collections::BTreeMap;
+    let tally = |r: &EpisodeRecord| {
+        (r.attempts.iter().filter(|t| t.success).count() as f64, r.attempts.len() as f64)
+    };
+    let mut by_level: BTreeMap<u8, BTreeMap<u64, [Option<Tally>; 2]>> = BTreeMap::new();
+    for r in records {
+        let side = if r.planner == a {
+            0
+        } else if r.planner == b {
+            1
+        } else {
+            continue;
+        };
+        by_level.entry(r.level).or_default().entry(r.episode).or_default()[side] = Some(tally(r));
+    }
+    let levels: Vec<Vec<Paired>> = by_level
+        .into_values()
+        .map(|eps| eps.into_values().filter_map(|[x, y]| Some([x?, y?])).collect::<Vec<_>>())
+        .filter(|eps| !eps.is_empty())
+        .collect();
+    if levels.is_empty() {
+        return None;
+    }
+    let gain = |pick: &mut dyn FnMut(&[Paired]) -> Vec<usize>| {
+        let mut sum = [(0.0, 0.0); 2];
+        for eps in &levels {
+            for i in pick(eps) {
+                for side in 0..2 {
+                    sum[side].0 += eps[i][side].0;
+                    sum[side].1 += eps[i][side].1;
+                }
+            }
+        }
+        let rate = |(s, n): Tally| if n > 0.0 { s / n } else { 0.0 };
+        100.0 * (rate(sum[0]) - rate(sum[1]))
+    };
+    let point = gain(&mut |eps| (0..eps.len()).collect());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0xB007);
+    let mut draws: Vec<f64> = (0..2000)
+        .map(|_| gain(&mut |eps| (0..eps.len()).map(|_| rng.random_range(0..eps.len())).collect()))
+        .collect();
+    draws.sort_by(f64::total_cmp);
+    Some((point, [draws[49], draws[1949]]))
+}
+
+/// [`paired_gain`] as a sentence of the report ("" when not measured).
+fn paired_line(records: &[EpisodeRecord], a: PlannerKind, b: PlannerKind) -> String {
+    let Some((g, [lo, hi])) = paired_gain(records, a, b) else { return String::new() };
+    let verdict =
+        if lo > 0.0 || hi < 0.0 { "resolved" } else { "not resolved: the interval spans 0" };
+    format!(
+        "\nAll levels, paired on the same scenes: {} − {} = {g:+.1} points, 95 % interval \
+         [{lo:+.1}, {hi:+.1}] (bootstrap over the episodes within each level; {verdict}).\n",
+        a.name(),
+        b.name()
+    )
 }
 
 fn gain_lines(gains: &[(u8, f64, bool)], what: &str) -> String {
@@ -499,6 +576,62 @@ mod tests {
             plan_ms_median: 0.0,
             plan_ms_p95: 0.0,
         }
+    }
+
+    fn record(level: u8, planner: PlannerKind, episode: u64, outcomes: &[bool]) -> EpisodeRecord {
+        let attempt = |success: bool| crate::episode::Attempt {
+            strategy: "nearest-center".into(),
+            position: [0.0; 3],
+            object: Some(0),
+            success,
+            failure: None,
+            predicted: 0.0,
+            quality_true: 0.0,
+            speed_scale: 1.0,
+            plan_ms: 1.0,
+        };
+        EpisodeRecord {
+            level,
+            planner,
+            episode,
+            scene_seed: episode,
+            objects: outcomes.len(),
+            picked: outcomes.iter().filter(|&&s| s).count(),
+            attempts: outcomes.iter().map(|&s| attempt(s)).collect(),
+            stop: crate::episode::Stop::Cleared,
+        }
+    }
+
+    #[test]
+    fn the_paired_gain_pools_attempts_and_its_interval_resolves_a_steady_gain() {
+        let (a, b) = (PlannerKind::CnnbClSurest, PlannerKind::CnnbCl);
+        assert_eq!(paired_gain(&[], a, b), None);
+        // On every scene a picks 3 of 4 attempts and b 2 of 4: +25 points, whatever the
+        // resampling, so the interval is the point.
+        let mut rs = Vec::new();
+        for e in 0..30 {
+            rs.push(record(1, a, e, &[true, true, true, false]));
+            rs.push(record(1, b, e, &[true, true, false, false]));
+        }
+        rs.push(record(2, a, 0, &[true])); // played by a alone: left out
+        let (g, ci) = paired_gain(&rs, a, b).unwrap();
+        assert!((g - 25.0).abs() < 1e-9, "{g}");
+        assert!((ci[0] - 25.0).abs() < 1e-9 && (ci[1] - 25.0).abs() < 1e-9, "{ci:?}");
+        assert!(
+            paired_line(&rs, a, b).contains("+25.0 points")
+                && paired_line(&rs, a, b).contains("; resolved")
+        );
+        // Scenes that go either way: a wins on half, loses on half; the mean gain is 0 and the
+        // interval spans it.
+        let mut rs = Vec::new();
+        for e in 0..40 {
+            let (x, y) = if e % 2 == 0 { (true, false) } else { (false, true) };
+            rs.push(record(3, a, e, &[x, true]));
+            rs.push(record(3, b, e, &[y, true]));
+        }
+        let (g, [lo, hi]) = paired_gain(&rs, a, b).unwrap();
+        assert!(g.abs() < 1e-9 && lo < 0.0 && hi > 0.0, "{g} [{lo}, {hi}]");
+        assert!(paired_line(&rs, a, b).contains("not resolved"));
     }
 
     #[test]
