@@ -370,12 +370,12 @@ impl Bench {
 /// What the data say about the paper's claim that feedback (CNNB-CL over the CNN without
 /// it) helps most at Levels 3 and 6, with the intervals' overlap stated.
 pub fn feedback_verdict(cells: &[Cell]) -> String {
-    let gains = success_gains(cells, PlannerKind::CnnbCl, PlannerKind::CnnNoFeedback);
+    let (a, b) = (PlannerKind::CnnbCl, PlannerKind::CnnNoFeedback);
+    let gains = success_gains(cells, a, b);
+    let mut s = comparison(&gains, a, b, "CNNB-CL − CNN without feedback");
     if gains.is_empty() {
-        return "Not measured: it needs both cnnb-cl and cnn-no-feedback, which need --model.\n"
-            .into();
+        return s;
     }
-    let mut s = gain_lines(&gains, "CNNB-CL − CNN without feedback");
     let mut by_gain = gains.clone();
     by_gain.sort_by(|a, b| b.1.total_cmp(&a.1));
     let top: Vec<u8> = by_gain.iter().take(2).map(|g| g.0).collect();
@@ -494,24 +494,29 @@ fn gain_lines(gains: &[(u8, f64, bool)], what: &str) -> String {
 /// Whether picking the surest seal of the top 10 first (cnnb-cl-surest) changes CNNB-CL's
 /// success rate, level by level.
 pub fn surest_verdict(cells: &[Cell]) -> String {
-    let gains = success_gains(cells, PlannerKind::CnnbClSurest, PlannerKind::CnnbCl);
-    if gains.is_empty() {
-        return "Not measured: it needs both cnnb-cl-surest and cnnb-cl, which need --model.\n"
-            .into();
-    }
-    gain_lines(&gains, "CNNB-CL with the surest seal first − CNNB-CL")
+    let (a, b) = (PlannerKind::CnnbClSurest, PlannerKind::CnnbCl);
+    comparison(&success_gains(cells, a, b), a, b, "CNNB-CL with the surest seal first − CNNB-CL")
 }
 
 /// Whether passing over the top-10 grasps the analytic metric on their observed patch refuses
 /// (cnnb-cl-checked) changes the success rate of cnnb-cl-surest, the same planner without the
 /// check, level by level.
 pub fn checked_verdict(cells: &[Cell]) -> String {
-    let gains = success_gains(cells, PlannerKind::CnnbClChecked, PlannerKind::CnnbClSurest);
+    let (a, b) = (PlannerKind::CnnbClChecked, PlannerKind::CnnbClSurest);
+    comparison(&success_gains(cells, a, b), a, b, "checked − unchecked (both surest first)")
+}
+
+/// `a`'s [`success_gains`] over `b` as the report's lines, each headed `what`; a "Not
+/// measured" line when they did not both run.
+fn comparison(gains: &[(u8, f64, bool)], a: PlannerKind, b: PlannerKind, what: &str) -> String {
     if gains.is_empty() {
-        return "Not measured: it needs both cnnb-cl-checked and cnnb-cl-surest, which need --model.\n"
-            .into();
+        return format!(
+            "Not measured: it needs both {} and {}, which need --model.\n",
+            a.name(),
+            b.name()
+        );
     }
-    gain_lines(&gains, "checked − unchecked (both surest first)")
+    gain_lines(gains, what)
 }
 
 fn failure_table(records: &[EpisodeRecord]) -> String {

@@ -65,12 +65,13 @@ pub fn baseline_scores(
     })
 }
 
-/// The patch metric's score of each row in `results` (empty predictions, as in a file read
-/// back, give `None`): the check of [`crate::metrics::surest_checked`].
-pub fn patch_metric_scores(results: &[BaselineResult]) -> Option<&[f32]> {
+/// Baseline `name`'s score of each row in `results` (`None` when absent, or read back from a
+/// file, which does not keep them). The patch metric's are the check of
+/// [`crate::metrics::surest_checked`].
+pub fn scores_of<'a>(results: &'a [BaselineResult], name: &str) -> Option<&'a [f32]> {
     results
         .iter()
-        .find(|b| b.name == "patch-metric" && !b.predictions.is_empty())
+        .find(|b| b.name == name && !b.predictions.is_empty())
         .map(|b| b.predictions.as_slice())
 }
 

@@ -4,7 +4,7 @@
 
 use crate::Scorer;
 use crate::TrainError;
-use crate::baselines::{BaselineResult, patch_metric_scores, run_baselines};
+use crate::baselines::{BaselineResult, run_baselines, scores_of};
 use crate::data::{Examples, Rows, ShardSet, read_meshes, read_rows};
 use crate::metrics::{EvalOptions, Metrics, best_ranked, evaluate, groups, regret_at_1, sure_pick};
 use crate::run::eval_options;
@@ -238,13 +238,11 @@ impl Evaluation {
     /// patch metric would have refused.
     pub fn write_predictions(&self, path: &Path) -> Result<(), TrainError> {
         use std::fmt::Write;
-        let baseline = |name: &str| {
-            self.baselines.iter().find(|b| b.name == name).map(|b| b.predictions.as_slice())
-        };
         let cell = |scores: Option<&[f32]>, i: usize| {
             scores.and_then(|s| s.get(i)).map_or(String::new(), |v| v.to_string())
         };
-        let (plane, patch) = (baseline("plane-fit"), baseline("patch-metric"));
+        let (plane, patch) =
+            (scores_of(&self.baselines, "plane-fit"), scores_of(&self.baselines, "patch-metric"));
         let mut text = String::from(
             "row,quality,sealed_fraction,prediction,seal_probability,plane_fit,patch_metric\n",
         );
@@ -332,7 +330,7 @@ pub fn evaluate_run(
     let baselines = run_baselines(&ex, &shards.metric, train_mean, &opts);
     metrics.sure_pick = seal
         .as_ref()
-        .map(|s| sure_pick(&pred, s, patch_metric_scores(&baselines), &ex.truth(), &opts));
+        .map(|s| sure_pick(&pred, s, scores_of(&baselines, "patch-metric"), &ex.truth(), &opts));
     let heads = if heads { scorer.seal_heads(&ex.patches) } else { None }
         .map(|h| head_oracle(&h, &scorer.card.normalization, &ex, &opts));
     let predictions = ScoredRow::of(&ex, &pred, seal.as_deref());

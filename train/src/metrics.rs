@@ -164,7 +164,11 @@ pub fn surest_checked(
     tolerance: f32,
     check_below: f32,
 ) -> Option<(usize, bool)> {
-    let order = sure_candidates(pred, seal, idx, tolerance);
+    first_passing(&sure_candidates(pred, seal, idx, tolerance), check, check_below)
+}
+
+/// The first of `order` whose `check` is below `check_below`, else the first of all.
+fn first_passing(order: &[usize], check: &[f32], check_below: f32) -> Option<(usize, bool)> {
     let passed = order.iter().copied().find(|&i| check[i] < check_below);
     passed.map(|i| (i, true)).or_else(|| order.first().map(|&i| (i, false)))
 }
@@ -194,18 +198,18 @@ pub fn sure_pick(
     let q = truth.quality;
     assert_eq!((pred.len(), seal.len()), (q.len(), q.len()), "one prediction per row");
     let gs = groups(q.len(), opts.group, opts.min_groups, opts.seed);
-    let tolerance = SURE_PICK_TOLERANCE_N as f32;
+    // Each group's candidates, surest first, serve both picks.
+    let orders: Vec<Vec<usize>> =
+        gs.iter().map(|g| sure_candidates(pred, seal, g, SURE_PICK_TOLERANCE_N as f32)).collect();
     let sure: Vec<f64> =
-        gs.iter().map(|g| regret_of(q, surest_within(pred, seal, g, tolerance), g)).collect();
+        orders.iter().zip(&gs).map(|(o, g)| regret_of(q, o.first().copied(), g)).collect();
     let best: Vec<f64> = gs.iter().map(|g| regret_at_1(pred, q, g)).collect();
     let over = |v: &[f64]| v.iter().filter(|&&r| r > CATASTROPHIC_ABOVE).count() as u64;
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let checked = check.map(|check| {
         assert_eq!(check.len(), q.len(), "one check per row");
-        let picks: Vec<Option<(usize, bool)>> = gs
-            .iter()
-            .map(|g| surest_checked(pred, seal, check, g, tolerance, CHECK_BELOW_N as f32))
-            .collect();
+        let picks: Vec<Option<(usize, bool)>> =
+            orders.iter().map(|o| first_passing(o, check, CHECK_BELOW_N as f32)).collect();
         let regrets: Vec<f64> =
             picks.iter().zip(&gs).map(|(p, g)| regret_of(q, p.map(|(i, _)| i), g)).collect();
         CheckedPick {

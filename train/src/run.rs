@@ -9,7 +9,7 @@
 
 use crate::TrainError;
 use crate::adam::{Adam, clip_grad_norm};
-use crate::baselines::{patch_metric_scores, run_baselines};
+use crate::baselines::{run_baselines, scores_of};
 use crate::calibration::Calibration;
 use crate::card::{EpochLog, ModelCard, append_logs, convergence};
 use crate::config::{Head, RANK_POOL_BELOW, RANK_POOL_ROWS, TrainConfig, level};
@@ -637,7 +637,7 @@ pub fn train(
         (Vec::new(), Vec::new())
     };
     metrics.sure_pick = test_seal.as_ref().map(|seal| {
-        let check = patch_metric_scores(&baselines);
+        let check = scores_of(&baselines, "patch-metric");
         sure_pick(&test_pred, seal, check, &eval.truth(), &eval_options(cfg, f_n))
     });
     vs.save(out.join("model.safetensors")).map_err(TrainError::Torch)?;
