@@ -24,6 +24,12 @@ use suction_scene::{GenerateConfig, Level, SceneFile, generate};
 /// The config file inside a benchmark folder.
 pub const CONFIG_FILE: &str = "bench.toml";
 
+/// The version of the planners' rules: raised whenever a planner of this build would play a
+/// finished episode differently (1: session 23, `cnnb-cl-surest` and `cnnb-cl-checked` take
+/// the sure pick's 0.2 N tolerance instead of the surest of the whole top 10). A folder of
+/// another version is refused, so its episodes never mix with this build's.
+pub const PLANNER_RULES: u32 = 1;
+
 /// What a benchmark runs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -44,6 +50,9 @@ pub struct BenchConfig {
     pub model: Option<String>,
     /// Per-episode settings.
     pub episode: EpisodeConfig,
+    /// [`PLANNER_RULES`] of the build that ran it (0: before the field existed).
+    #[serde(default)]
+    pub planner_rules: u32,
 }
 
 impl BenchConfig {
@@ -67,6 +76,7 @@ impl BenchConfig {
             typical_meshes: "../shared/meshes/ycb".into(),
             model: None,
             episode: EpisodeConfig::default(),
+            planner_rules: PLANNER_RULES,
         }
     }
 }
@@ -142,8 +152,17 @@ impl Bench {
         if path.exists() {
             let old = std::fs::read_to_string(&path).map_err(io(&path))?;
             if old != text {
-                let same_settings = toml::from_str::<BenchConfig>(&old)
-                    .is_ok_and(|old| old.with_extent_of(&config) == config);
+                let old = toml::from_str::<BenchConfig>(&old).ok();
+                if let Some(o) = old.as_ref().filter(|o| o.planner_rules != config.planner_rules) {
+                    return Err(BenchError::Format {
+                        path,
+                        problem: format!(
+                            "was run by planners of rule version {} and this build's are version {} (they would play its episodes differently); use another --out",
+                            o.planner_rules, config.planner_rules
+                        ),
+                    });
+                }
+                let same_settings = old.is_some_and(|old| old.with_extent_of(&config) == config);
                 if !same_settings {
                     return Err(BenchError::Format {
                         path,
@@ -660,6 +679,27 @@ mod tests {
         let mut other_episode = more;
         other_episode.episode.attempts_per_object += 1;
         assert!(Bench::create(dir.path(), other_episode).is_err());
+    }
+
+    #[test]
+    fn a_benchmark_of_older_planner_rules_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let config = BenchConfig::new(vec![1], vec![PlannerKind::CnnbClSurest], 2);
+        // What a build before the field wrote: the same settings, no `planner_rules`.
+        let text = toml::to_string(&config).unwrap();
+        let old: String = text
+            .lines()
+            .filter(|l| !l.starts_with("planner_rules"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_ne!(old, text);
+        std::fs::write(dir.path().join(CONFIG_FILE), old).unwrap();
+        let e = Bench::create(dir.path(), config.clone()).err().expect("older rules are refused");
+        assert!(e.to_string().contains("rule version 0"), "{e}");
+        // The same build's folder resumes.
+        let fresh = tempfile::tempdir().unwrap();
+        Bench::create(fresh.path(), config.clone()).unwrap();
+        assert_eq!(Bench::create(fresh.path(), config.clone()).unwrap().config, config);
     }
 
     #[test]

@@ -13,11 +13,12 @@ pub enum Strategy {
     Highest,
     /// A random top-k candidate: breaks a loop of repeated failures on one spot.
     Random,
-    /// The top-k candidate the scorer's seal head is surest of (the highest seal
-    /// probability; the best-ranked one for a scorer without a seal head). Not one of the
-    /// paper's: the network's seal probability is calibrated among good grasps but misses
-    /// leaks it cannot see, and among good grasps the surest seal is the better bet
-    /// (`train/README.md`, "the sure pick").
+    /// The sure pick ([`crate::select::sure_order`]): among the top-k candidates scored within
+    /// [`PlanConfig::sure_tolerance_n`] of the best, the one the scorer's seal head is surest
+    /// of (the best-ranked one for a scorer without a seal head). Not one of the paper's: the
+    /// network's seal probability is calibrated among good grasps but misses leaks it cannot
+    /// see, and among equally good grasps the surest seal is the better bet (`train/README.md`,
+    /// "the sure pick"; the same rule as the metric `suction-train` reports).
     Surest,
 }
 
@@ -39,6 +40,12 @@ impl Strategy {
         }
     }
 }
+
+/// The sure pick's tolerance (N): candidates scored within this of the best are treated as
+/// equally good, and [`Strategy::Surest`] executes the surest seal among them. Chosen in
+/// session 21 on fresh sets of seeds 9, 7 and 8 and held to on sets made after it was fixed
+/// (`train/README.md`, "the sure pick"); the metric `suction-train` reports uses it too.
+pub const SURE_PICK_TOLERANCE_N: f64 = 0.2;
 
 /// The bar of the patch check ([`PlanConfig::check_below_n`]) the project measured (N): a
 /// candidate whose observed patch the analytic metric scores at or above it is passed over.
@@ -89,6 +96,9 @@ pub struct PlanConfig {
     /// sure pick", where 3 N was chosen); it costs about 0.05 ms of one core per candidate
     /// checked.
     pub check_below_n: Option<f64>,
+    /// [`Strategy::Surest`] chooses among the top-k candidates whose (smoothed) score is
+    /// within this of the best (N; [`SURE_PICK_TOLERANCE_N`]); infinite: the whole top k.
+    pub sure_tolerance_n: f64,
 }
 
 impl Default for PlanConfig {
@@ -111,6 +121,7 @@ impl Default for PlanConfig {
             f_n: suction_grasp::MetricConfig::default().normal_force(),
             strategies: Strategy::ORDER.to_vec(),
             check_below_n: None,
+            sure_tolerance_n: SURE_PICK_TOLERANCE_N,
         }
     }
 }
@@ -152,6 +163,13 @@ impl PlanConfig {
             && !(c.is_finite() && c > 0.0)
         {
             return bad("check-below", c.to_string(), "must be a positive quality in N");
+        }
+        if self.sure_tolerance_n.is_nan() || self.sure_tolerance_n < 0.0 {
+            return bad(
+                "sure-tolerance",
+                self.sure_tolerance_n.to_string(),
+                "must be 0 or a positive quality in N",
+            );
         }
         if let Some(s) = self.smoothing_radius_mm
             && !(s.is_finite() && s >= 0.0)

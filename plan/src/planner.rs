@@ -8,7 +8,7 @@ use crate::config::{PlanConfig, Strategy};
 use crate::error::PlanError;
 use crate::preprocess::{Preprocessed, preprocess};
 use crate::score::Scorer;
-use crate::select::{FeedbackState, select, smooth, top_k};
+use crate::select::{FeedbackState, SureScores, first_passing, select, smooth, sure_order, top_k};
 use parry3d_f64::glamx::DVec3;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -275,29 +275,49 @@ pub fn plan(
     let strategy = state.strategy();
     let clusters_of: Vec<usize> = candidates.iter().map(|c| c.cluster).collect();
     let check = cfg.check_below_n.map(|_| patch_check(&top, &patches, &table_mm, radius));
-    let eligible: Vec<usize> = match (&check, cfg.check_below_n) {
+    let passes = |i: usize| match (&check, cfg.check_below_n) {
         (Some(scores), Some(bar)) => {
-            let passed: Vec<usize> = top
-                .iter()
-                .zip(scores)
-                .filter(|(_, s)| f64::from(**s) < bar)
-                .map(|(&i, _)| i)
-                .collect();
-            if passed.is_empty() {
+            top.iter().position(|&j| j == i).is_some_and(|r| f64::from(scores[r]) < bar)
+        }
+        _ => true,
+    };
+    let sure = seal.as_deref().map(|seal| SureScores {
+        score: &smoothed,
+        seal,
+        tolerance: cfg.sure_tolerance_n as f32,
+    });
+    let selected = match (strategy, sure, check.is_some()) {
+        // The checked sure pick, as `suction-train` measures it: the sure pick's candidates,
+        // surest first, and the first that passes the check.
+        (Strategy::Surest, Some(s), true) => {
+            let order = sure_order(s.score, s.seal, &top, s.tolerance);
+            let (i, passed) = first_passing(&order, passes).expect("top k is not empty");
+            if !passed {
                 warnings.push(format!(
-                    "none of the top {} passed the patch check (analytic quality < {bar} N); chose among all of them",
-                    top.len()
+                    "none of the {} grasps the surest strategy chooses among passed the patch check (analytic quality < {} N); chose the surest",
+                    order.len(),
+                    cfg.check_below_n.expect("checked")
+                ));
+            }
+            i
+        }
+        _ => {
+            let passed: Vec<usize> = top.iter().copied().filter(|&i| passes(i)).collect();
+            let eligible = if passed.is_empty() {
+                warnings.push(format!(
+                    "none of the top {} passed the patch check (analytic quality < {} N); chose among all of them",
+                    top.len(),
+                    cfg.check_below_n.expect("only a check fails candidates")
                 ));
                 top.clone()
             } else {
                 passed
-            }
+            };
+            let pick =
+                select(strategy, &eligible, &positions, &clusters_of, &pre.clusters, sure, seed);
+            eligible[pick]
         }
-        _ => top.clone(),
     };
-    let pick =
-        select(strategy, &eligible, &positions, &clusters_of, &pre.clusters, seal.as_deref(), seed);
-    let selected = eligible[pick];
     let selected_rank = top.iter().position(|&i| i == selected).expect("eligible ⊆ top") + 1;
     t.select = ms(step);
     t.total = ms(start);

@@ -1,5 +1,6 @@
 //! Steps 2.8–2.10: smoothing the scores, the top k, and choosing one grasp with the paper's
-//! three strategies, switched by the result of the previous trial.
+//! three strategies, switched by the result of the previous trial, or with the sure pick
+//! ([`sure_order`]: the one definition the planner and `suction-train`'s metric share).
 //!
 //! The feedback loop lives in [`FeedbackState`], a small JSON file a robot loop or script keeps
 //! between calls: `suction plan --state s.json` plans with its current strategy, `suction plan
@@ -50,16 +51,54 @@ pub fn top_k(smoothed: &[f32], raw: &[f32], k: usize) -> Vec<usize> {
     idx
 }
 
+/// What [`Strategy::Surest`] needs: each candidate's score (N, lower is better; the planner's
+/// smoothed score), its seal probability, and the tolerance (N) within which two scores count
+/// as equally good.
+#[derive(Debug, Clone, Copy)]
+pub struct SureScores<'a> {
+    /// Per candidate (indexed like `positions`).
+    pub score: &'a [f32],
+    /// Per candidate.
+    pub seal: &'a [f32],
+    /// [`crate::config::PlanConfig::sure_tolerance_n`].
+    pub tolerance: f32,
+}
+
+/// The sure pick's order: the candidates of `idx` scored within `tolerance` of the best
+/// (lowest) score among them, the highest seal probability first (ties: the lower score, then
+/// the lower index). Its first is the sure pick; `tolerance = 0` gives the best-ranked
+/// candidate up to ties of the score. The planner's [`Strategy::Surest`] takes it over the
+/// top k, `suction-train`'s metric over a group of 2,000 rows.
+pub fn sure_order(score: &[f32], seal: &[f32], idx: &[usize], tolerance: f32) -> Vec<usize> {
+    let Some(best) = idx.iter().map(|&i| score[i]).min_by(f32::total_cmp) else {
+        return Vec::new();
+    };
+    let mut within: Vec<usize> =
+        idx.iter().copied().filter(|&i| score[i] <= best + tolerance).collect();
+    within.sort_by(|&a, &b| {
+        seal[b].total_cmp(&seal[a]).then(score[a].total_cmp(&score[b])).then(a.cmp(&b))
+    });
+    within
+}
+
+/// The first of `order` that `passes` (and `true`), else the first of all (and `false`);
+/// `None` for an empty order. The checked sure pick is `first_passing(&sure_order(..), check)`.
+pub fn first_passing(order: &[usize], passes: impl Fn(usize) -> bool) -> Option<(usize, bool)> {
+    let passed = order.iter().copied().find(|&i| passes(i));
+    passed.map(|i| (i, true)).or_else(|| order.first().map(|&i| (i, false)))
+}
+
 /// Step 2.10: the position in `top` (indices into `positions`) that `strategy` picks.
-/// `random_seed` seeds the random strategy; `seal` holds each candidate's seal probability
-/// when the scorer has one (for [`Strategy::Surest`], which without it takes the first).
+/// `random_seed` seeds the random strategy; `sure` holds the scores and seal probabilities
+/// when the scorer has a seal head (for [`Strategy::Surest`], which without it takes the
+/// first).
 pub fn select(
     strategy: Strategy,
     top: &[usize],
     positions: &[DVec3],
     clusters_of: &[usize],
     clusters: &[Cluster],
-    seal: Option<&[f32]>,
+    sure: Option<SureScores<'_>>,
     random_seed: u64,
 ) -> usize {
     assert!(!top.is_empty(), "select needs at least one candidate");
@@ -77,8 +116,11 @@ pub fn select(
         Strategy::Random => {
             ChaCha8Rng::seed_from_u64(random_seed ^ 0x5E1EC7).random_range(0..top.len())
         }
-        // Ties (and a scorer without a seal head) keep the ranking's order.
-        Strategy::Surest => seal.map_or(0, |p| best_by(&|i| -f64::from(p[i]))),
+        // A scorer without a seal head keeps the ranking's order.
+        Strategy::Surest => sure
+            .and_then(|s| sure_order(s.score, s.seal, top, s.tolerance).first().copied())
+            .and_then(|i| top.iter().position(|&j| j == i))
+            .unwrap_or(0),
     }
 }
 
@@ -206,17 +248,37 @@ mod tests {
         let cluster = Cluster { id: 0, points: vec![], centroid: DVec3::ZERO, top_z: 0.1 };
         let top = [0, 1, 2];
         let clusters = [cluster];
+        let score = [0.30, 0.42, 0.55];
         let pick = |s: Strategy, seal: Option<&[f32]>, seed: u64| {
-            select(s, &top, &pos, &[0; 3], &clusters, seal, seed)
+            let sure = seal.map(|seal| SureScores { score: &score, seal, tolerance: 0.2 });
+            select(s, &top, &pos, &[0; 3], &clusters, sure, seed)
         };
         assert_eq!(pick(Strategy::Highest, None, 0), 0);
         assert_eq!(pick(Strategy::NearestCenter, None, 0), 1);
         let r = pick(Strategy::Random, None, 9);
         assert!(r < 3);
         assert_eq!(r, pick(Strategy::Random, None, 9), "seeded");
-        // The surest seal, whatever its rank; the first of equals; the first without p̂.
-        assert_eq!(pick(Strategy::Surest, Some(&[0.98, 0.95, 0.999]), 0), 2);
-        assert_eq!(pick(Strategy::Surest, Some(&[0.99, 0.999, 0.999]), 0), 1);
+        // The surest seal within 0.2 N of the best score; the better score of equals; the
+        // first without p̂. Candidate 2 (0.55 N) is 0.05 N too far to be chosen, however sure.
+        assert_eq!(pick(Strategy::Surest, Some(&[0.98, 0.95, 0.9999]), 0), 0);
+        assert_eq!(pick(Strategy::Surest, Some(&[0.98, 0.99, 0.9999]), 0), 1);
+        assert_eq!(pick(Strategy::Surest, Some(&[0.99, 0.99, 0.999]), 0), 0);
         assert_eq!(pick(Strategy::Surest, None, 0), 0);
+    }
+
+    #[test]
+    fn the_sure_order_keeps_the_candidates_within_the_tolerance_surest_first() {
+        let score = [0.48, 0.30, 0.45, 0.31, 2.0];
+        let seal = [0.999, 0.98, 0.9999, 0.999, 1.0];
+        let all = [0, 1, 2, 3, 4];
+        assert_eq!(sure_order(&score, &seal, &all, 0.2), vec![2, 3, 0, 1]);
+        assert_eq!(sure_order(&score, &seal, &all, 0.0), vec![1], "the best-ranked alone");
+        assert_eq!(sure_order(&score, &seal, &all, f32::INFINITY)[0], 4, "the whole set");
+        // Over a subset the best is the subset's own; equal seals go to the lower score.
+        assert_eq!(sure_order(&score, &seal, &[0, 3], 0.2), vec![3, 0]);
+        assert!(sure_order(&score, &seal, &[], 0.2).is_empty());
+        assert_eq!(first_passing(&[2, 0, 3], |i| i != 2), Some((0, true)));
+        assert_eq!(first_passing(&[2, 0], |_| false), Some((2, false)));
+        assert_eq!(first_passing(&[], |_| true), None);
     }
 }

@@ -412,3 +412,94 @@ fn the_patch_check_chooses_only_among_the_top_k_it_passes() {
     let bad = PlanConfig { check_below_n: Some(-1.0), ..plain_cfg };
     assert!(bad.validate().unwrap_err().to_string().contains("check-below"));
 }
+
+/// Plane-fit scores with a seal probability that disagrees with them (the worse the score, the
+/// surer the seal), so the surest grasp is not the best-ranked one.
+struct ContrarySeal(PlaneFit);
+
+impl suction_plan::score::Scorer for ContrarySeal {
+    fn name(&self) -> String {
+        "plane-fit with a contrary seal".into()
+    }
+    fn score(&mut self, p: &[f32], r: Radius, t: &[f32]) -> Result<Vec<f32>, PlanError> {
+        self.0.score(p, r, t)
+    }
+    fn score_with_seal(
+        &mut self,
+        p: &[f32],
+        r: Radius,
+        t: &[f32],
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>), PlanError> {
+        let q = self.0.score(p, r, t)?;
+        let seal = q.iter().map(|q| 0.9 + 0.1 * q / self.0.f_n as f32).collect();
+        Ok((q, Some(seal)))
+    }
+}
+
+#[test]
+fn the_surest_strategy_executes_the_sure_pick_over_the_top_k() {
+    use suction_plan::select::{first_passing, sure_order};
+    let r = rendered_box();
+    let run = |cfg: &PlanConfig| {
+        let mut state = FeedbackState::new(cfg.strategies.clone());
+        let mut s = ContrarySeal(PlaneFit { f_n: cfg.f_n });
+        plan(&r.cloud, None, &mut s, &mut state, cfg).unwrap().plan
+    };
+    let surest = PlanConfig { strategies: vec![Strategy::Surest], ..PlanConfig::default() };
+    // The rule the metric measures, recomputed from what the plan reports of its top k.
+    let expected = |p: &suction_plan::Plan, tolerance: f32| {
+        let score: Vec<f32> = p.top.iter().map(|g| g.quality_smoothed).collect();
+        let seal: Vec<f32> = p.top.iter().map(|g| g.seal_probability.unwrap()).collect();
+        let all: Vec<usize> = (0..p.top.len()).collect();
+        sure_order(&score, &seal, &all, tolerance)
+    };
+    let p = run(&surest);
+    assert_eq!(p.strategy, Strategy::Surest);
+    let order = expected(&p, 0.2);
+    assert_eq!(p.selected.rank, order[0] + 1, "{:?}", p.top);
+    // No tolerance: the best-ranked grasp; an infinite one: the surest of the whole top k.
+    let exact = run(&PlanConfig { sure_tolerance_n: 0.0, ..surest.clone() });
+    assert_eq!(exact.selected.rank, 1);
+    let whole = run(&PlanConfig { sure_tolerance_n: f64::INFINITY, ..surest.clone() });
+    let surest_of_all = expected(&whole, f32::INFINITY)[0];
+    assert_eq!(whole.selected.rank, surest_of_all + 1);
+    assert!(
+        whole.top.iter().all(|g| g.seal_probability <= whole.selected.seal_probability),
+        "the surest of the top k"
+    );
+    // A tolerance that takes in the best three only chooses among them.
+    let t = whole.top[2].quality_smoothed - whole.top[0].quality_smoothed + 1e-6;
+    let narrow = run(&PlanConfig { sure_tolerance_n: f64::from(t), ..surest.clone() });
+    assert_eq!(narrow.selected.rank, expected(&narrow, t)[0] + 1);
+    assert!(narrow.selected.rank <= 3);
+    assert_ne!(narrow.selected.rank, whole.selected.rank, "the tolerance decides here");
+
+    // With the patch check: the first of the sure order whose patch passes.
+    let scores: Vec<f32> = run(&PlanConfig { check_below_n: Some(35.1), ..surest.clone() })
+        .top
+        .iter()
+        .map(|g| g.patch_metric.unwrap())
+        .collect();
+    let mut sorted = scores.clone();
+    sorted.sort_by(f32::total_cmp);
+    let bar = (sorted[0] + sorted[sorted.len() - 1]) / 2.0;
+    let checked = run(&PlanConfig { check_below_n: Some(f64::from(bar)), ..surest.clone() });
+    let (i, passed) = first_passing(&expected(&checked, 0.2), |i| scores[i] < bar).unwrap();
+    assert_eq!(checked.selected.rank, i + 1);
+    assert_eq!(
+        passed,
+        !checked.warnings.iter().any(|w| w.contains("patch check")),
+        "a warning exactly when no sure candidate passes: {:?}",
+        checked.warnings
+    );
+    let strict = run(&PlanConfig { check_below_n: Some(1e-9), ..surest.clone() });
+    assert_eq!(strict.selected.rank, p.selected.rank, "none passes: the sure pick");
+    assert!(
+        strict.warnings.iter().any(|w| w.contains("chose the surest")),
+        "{:?}",
+        strict.warnings
+    );
+
+    let bad = PlanConfig { sure_tolerance_n: -0.1, ..surest };
+    assert!(bad.validate().unwrap_err().to_string().contains("sure-tolerance"));
+}

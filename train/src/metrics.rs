@@ -9,7 +9,8 @@
 //! - sealing: seal AUC, how well the predicted quality separates sealed from unsealed rows.
 //!
 //! - the sure pick ([`SurePick`], seal-head models): regret@1 of a planner that executes the
-//!   surest seal among the candidates predicted within [`SURE_PICK_TOLERANCE_N`] of the best.
+//!   surest seal among the candidates predicted within [`SURE_PICK_TOLERANCE_N`] of the best
+//!   (`suction_plan::select::sure_order`, the rule the planner's `surest` strategy executes).
 //!
 //! The planning figures come with a 90 % bootstrap interval over the groups
 //! ([`bootstrap_mean_interval`]): at 50 groups one catastrophic pick (a partial seal ranked
@@ -133,13 +134,8 @@ pub struct CheckedPick {
     pub unchecked_groups: u64,
 }
 
-pub use suction_plan::config::CHECK_BELOW_N;
-
-/// The sure pick's tolerance (N): candidates predicted within this of a group's best are
-/// treated as equally good, and the surest seal among them is executed. Chosen in session 21
-/// on the selection set and the two check sets (seeds 9, 7, 8) and held to on fresh sets
-/// made after it was fixed (`train/README.md`).
-pub const SURE_PICK_TOLERANCE_N: f64 = 0.2;
+pub use suction_plan::config::{CHECK_BELOW_N, SURE_PICK_TOLERANCE_N};
+use suction_plan::select::{first_passing, sure_order};
 
 /// A regret above this (N) is a catastrophic pick: a partial seal where a good grasp was
 /// promised (a sealed grasp costs at most a few N, an unsealed one `F_N`).
@@ -150,7 +146,7 @@ pub const CATASTROPHIC_ABOVE: f64 = 5.0;
 /// `seal`; ties to the lower prediction, then the lower index. `tolerance = 0` is
 /// [`best_ranked`] up to ties of the prediction.
 pub fn surest_within(pred: &[f32], seal: &[f32], idx: &[usize], tolerance: f32) -> Option<usize> {
-    sure_candidates(pred, seal, idx, tolerance).first().copied()
+    sure_order(pred, seal, idx, tolerance).first().copied()
 }
 
 /// The checked sure pick of one group: the candidates [`surest_within`] chooses among, in its
@@ -164,25 +160,7 @@ pub fn surest_checked(
     tolerance: f32,
     check_below: f32,
 ) -> Option<(usize, bool)> {
-    first_passing(&sure_candidates(pred, seal, idx, tolerance), check, check_below)
-}
-
-/// The first of `order` whose `check` is below `check_below`, else the first of all.
-fn first_passing(order: &[usize], check: &[f32], check_below: f32) -> Option<(usize, bool)> {
-    let passed = order.iter().copied().find(|&i| check[i] < check_below);
-    passed.map(|i| (i, true)).or_else(|| order.first().map(|&i| (i, false)))
-}
-
-/// The rows of `idx` predicted within `tolerance` of the best, surest seal first (ties: the
-/// lower prediction, then the lower index).
-fn sure_candidates(pred: &[f32], seal: &[f32], idx: &[usize], tolerance: f32) -> Vec<usize> {
-    let Some(best) = best_ranked(pred, idx).map(|i| pred[i]) else { return Vec::new() };
-    let mut within: Vec<usize> =
-        idx.iter().copied().filter(|&i| pred[i] <= best + tolerance).collect();
-    within.sort_by(|&a, &b| {
-        seal[b].total_cmp(&seal[a]).then(pred[a].total_cmp(&pred[b])).then(a.cmp(&b))
-    });
-    within
+    first_passing(&sure_order(pred, seal, idx, tolerance), |i| check[i] < check_below)
 }
 
 /// [`SurePick`] of predictions `pred` with seal probabilities `seal` over [`evaluate`]'s
@@ -200,7 +178,7 @@ pub fn sure_pick(
     let gs = groups(q.len(), opts.group, opts.min_groups, opts.seed);
     // Each group's candidates, surest first, serve both picks.
     let orders: Vec<Vec<usize>> =
-        gs.iter().map(|g| sure_candidates(pred, seal, g, SURE_PICK_TOLERANCE_N as f32)).collect();
+        gs.iter().map(|g| sure_order(pred, seal, g, SURE_PICK_TOLERANCE_N as f32)).collect();
     let sure: Vec<f64> =
         orders.iter().zip(&gs).map(|(o, g)| regret_of(q, o.first().copied(), g)).collect();
     let best: Vec<f64> = gs.iter().map(|g| regret_at_1(pred, q, g)).collect();
@@ -209,7 +187,7 @@ pub fn sure_pick(
     let checked = check.map(|check| {
         assert_eq!(check.len(), q.len(), "one check per row");
         let picks: Vec<Option<(usize, bool)>> =
-            orders.iter().map(|o| first_passing(o, check, CHECK_BELOW_N as f32)).collect();
+            orders.iter().map(|o| first_passing(o, |i| check[i] < CHECK_BELOW_N as f32)).collect();
         let regrets: Vec<f64> =
             picks.iter().zip(&gs).map(|(p, g)| regret_of(q, p.map(|(i, _)| i), g)).collect();
         CheckedPick {

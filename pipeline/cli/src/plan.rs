@@ -108,8 +108,9 @@ pub struct Args {
     #[arg(long, help_heading = "Algorithm")]
     top_k: Option<usize>,
     /// Use this strategy for this plan instead of the state's: nearest-center, highest,
-    /// random (the paper's), or surest (the top-k grasp the model's seal head is surest of;
-    /// the best-ranked one for a baseline scorer).
+    /// random (the paper's), or surest (the sure pick: among the top-k grasps scored within
+    /// --sure-tolerance of the best, the one the model's seal head is surest of; the
+    /// best-ranked one for a baseline scorer).
     #[arg(long, value_parser = parse_strategy, help_heading = "Algorithm")]
     strategy: Option<Strategy>,
     /// Check the top k with the analytic metric on their observed patches and choose only
@@ -118,6 +119,10 @@ pub struct Args {
     /// paper's; off by default.
     #[arg(long, value_name = "N", help_heading = "Algorithm")]
     check_below: Option<f64>,
+    /// The surest strategy's tolerance (N; default 0.2, the measured one): grasps scored
+    /// within it of the best count as equally good. `inf`: the whole top k.
+    #[arg(long, value_name = "N", help_heading = "Algorithm")]
+    sure_tolerance: Option<f64>,
 
     /// The feedback state file: the strategy and attempt carry over between calls.
     #[arg(long, value_name = "FILE", help_heading = "Feedback")]
@@ -201,6 +206,9 @@ pub fn run(a: Args) -> Result<()> {
     }
     if a.check_below.is_some() {
         cfg.check_below_n = a.check_below;
+    }
+    if let Some(v) = a.sure_tolerance {
+        cfg.sure_tolerance_n = v;
     }
     cfg.table_z_m = a.table_z;
     cfg.validate()?;
