@@ -98,7 +98,7 @@ pub fn noise_study(sweep: &Sweep) -> Result<NoiseStudy, EvalError> {
     let (reg, cls) = (find(&members, &reg_id), find(&members, &cls_id));
     let device = suction_train::infer::device(cfg.train.device)?;
     if cfg.train.threads > 0 {
-        tch::set_num_threads(cfg.train.threads);
+        suction_train::parallel::set_intra_op_threads(cfg.train.threads);
     }
     let reg_scorer = Scorer::load(&sweep.member_dir(reg), device)?;
     let cls_scorer = Scorer::load(&sweep.member_dir(cls), device)?;

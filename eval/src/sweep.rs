@@ -299,7 +299,7 @@ impl Sweep {
     fn evaluate_member(&self, m: &Member, dir: &Path) -> Result<MemberResult, EvalError> {
         let device = suction_train::infer::device(m.train.device)?;
         if m.train.threads > 0 {
-            tch::set_num_threads(m.train.threads);
+            suction_train::parallel::set_intra_op_threads(m.train.threads);
         }
         let scorer = Scorer::load(dir, device)?;
         let shards = ShardSet::open(&self.data.path)?;

@@ -44,6 +44,17 @@ pub fn threads_per_worker(threads: i32, workers: usize) -> i32 {
     (threads / workers.max(1) as i32).max(1)
 }
 
+/// Sets libtorch's intra-op threads of the calling thread to `threads`, for good. libtorch
+/// gives each thread the process-wide count lazily, at its first parallel operation (or
+/// first query), and `set_num_threads` does not count as that: a thread that only set its
+/// count could still take whatever another run in the process set last (concurrent tests, a
+/// sweep's members), and another count sums floats in another order. Querying first makes the
+/// lazy step happen now, so the count set after it is the one this thread keeps.
+pub fn set_intra_op_threads(threads: i32) {
+    let _ = tch::get_num_threads();
+    tch::set_num_threads(threads);
+}
+
 /// Sets libtorch's intra-op threads on this thread until dropped, then restores the count it
 /// found: the workers must share the machine's threads, not each start a full team.
 pub struct IntraOpThreads(i32);
@@ -52,7 +63,7 @@ impl IntraOpThreads {
     /// Switches to `threads` threads.
     pub fn set(threads: i32) -> Self {
         let before = tch::get_num_threads();
-        tch::set_num_threads(threads);
+        set_intra_op_threads(threads);
         Self(before)
     }
 }
@@ -87,7 +98,7 @@ impl Worker {
         let (jobs, inbox) = channel::<Job>();
         let (reply, replies) = channel::<Tensor>();
         let thread = std::thread::spawn(move || {
-            tch::set_num_threads(threads);
+            set_intra_op_threads(threads);
             let mut last: Option<Tensor> = None;
             for job in inbox {
                 let answer = match job {
@@ -257,6 +268,28 @@ fn row_slices(rows: i64, workers: usize) -> Vec<(i64, i64)> {
 mod tests {
     use super::*;
     use crate::ModelConfig;
+
+    #[test]
+    fn a_thread_keeps_the_thread_count_it_set_whatever_the_process_sets_later() {
+        let before = tch::get_num_threads();
+        let (ready, is_ready) = channel::<()>();
+        let (go, gone) = channel::<()>();
+        let t = std::thread::spawn(move || {
+            set_intra_op_threads(1);
+            ready.send(()).unwrap();
+            gone.recv().unwrap();
+            // The thread's first parallel work: libtorch's lazy step would apply 3 here to a
+            // thread that had only called `tch::set_num_threads(1)`.
+            let _ = Tensor::ones([256, 256], (Kind::Float, Device::Cpu))
+                .matmul(&Tensor::ones([256, 256], (Kind::Float, Device::Cpu)));
+            tch::get_num_threads()
+        });
+        is_ready.recv().unwrap();
+        tch::set_num_threads(3); // another run in the process
+        go.send(()).unwrap();
+        assert_eq!(t.join().unwrap(), 1);
+        tch::set_num_threads(before);
+    }
 
     #[test]
     fn slices_cover_the_rows_in_order() {

@@ -376,7 +376,7 @@ pub fn train(
     }
     let device = device(cfg.device)?;
     if cfg.threads > 0 {
-        tch::set_num_threads(cfg.threads);
+        crate::parallel::set_intra_op_threads(cfg.threads);
     }
     let f_n = shards.metric.normal_force() as f32;
     let recipe = cfg.recipe;
