@@ -114,9 +114,9 @@ pub struct Args {
     #[arg(long, value_parser = parse_strategy, help_heading = "Algorithm")]
     strategy: Option<Strategy>,
     /// Check the top k with the analytic metric on their observed patches and choose only
-    /// among those it scores below this quality (N; 3 is what was measured, with
-    /// `--strategy surest`): a second opinion on leaks the network cannot see. Not the
-    /// paper's; off by default.
+    /// among those it scores below this quality (N): a second opinion on leaks the network
+    /// cannot see. With `--strategy surest`, the first of the sure pick's candidates (surest
+    /// first) that passes, the measured rule at 3 N. Not the paper's; off by default.
     #[arg(long, value_name = "N", help_heading = "Algorithm")]
     check_below: Option<f64>,
     /// The surest strategy's tolerance (N; default 0.2, the measured one): grasps scored
