@@ -30,12 +30,16 @@ fn convergence_cell(r: &MemberResult) -> String {
     }
 }
 
-/// The sure pick's regret@1 with its interval; `–` for a member without a seal head (or
-/// scored before the sure pick was measured).
+/// The sure pick's regret@1 with its interval, and the checked sure pick's where measured;
+/// `–` for a member without a seal head (or scored before the sure pick was measured).
 fn sure_pick_cell(m: &Metrics) -> String {
-    m.sure_pick
-        .as_ref()
-        .map_or("–".into(), |p| with_interval(p.regret_at_1, p.regret_at_1_ci90, 2))
+    m.sure_pick.as_ref().map_or("–".into(), |p| {
+        let sure = with_interval(p.regret_at_1, p.regret_at_1_ci90, 2);
+        match &p.checked {
+            Some(c) => format!("{sure}; checked {:.2}", c.regret_at_1),
+            None => sure,
+        }
+    })
 }
 
 fn architecture_table(rows: &[&MemberResult]) -> String {
@@ -112,7 +116,7 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
 
     // Architecture results as CSV.
     let mut csv = String::from(
-        "id,width,kernel,units,classifier,parameters,converged,last_epoch_gain,mse,abs_error,rel_error,rmse,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,top10_ci90_lo,top10_ci90_hi,regret_at_1,regret_at_1_ci90_lo,regret_at_1_ci90_hi,regret_at_1_p90,sure_pick_regret_at_1,sure_pick_regret_at_1_ci90_lo,sure_pick_regret_at_1_ci90_hi,seal_auc,accuracy,score_ms,candidates,train_seconds,train_examples,eval_rows\n",
+        "id,width,kernel,units,classifier,parameters,converged,last_epoch_gain,mse,abs_error,rel_error,rmse,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,top10_ci90_lo,top10_ci90_hi,regret_at_1,regret_at_1_ci90_lo,regret_at_1_ci90_hi,regret_at_1_p90,sure_pick_regret_at_1,sure_pick_regret_at_1_ci90_lo,sure_pick_regret_at_1_ci90_hi,checked_sure_pick_regret_at_1,seal_auc,accuracy,score_ms,candidates,train_seconds,train_examples,eval_rows\n",
     );
     for r in &results {
         let m = &r.metrics;
@@ -121,7 +125,7 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
         };
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{},{}",
             r.id,
             r.width,
             r.kernel,
@@ -147,6 +151,10 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
             sure(|p| p.regret_at_1),
             sure(|p| p.regret_at_1_ci90[0]),
             sure(|p| p.regret_at_1_ci90[1]),
+            m.sure_pick
+                .as_ref()
+                .and_then(|p| p.checked.as_ref())
+                .map_or(String::new(), |c| c.regret_at_1.to_string()),
             m.seal_auc,
             m.accuracy.map(|a| a.to_string()).unwrap_or_default(),
             r.score_ms,

@@ -12,7 +12,7 @@ use crate::{EvalError, write_file};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use suction_batch::{SlurmJob, follow_up_script, job_array_script, quote};
-use suction_train::baselines::{BaselineResult, run_baselines};
+use suction_train::baselines::{BaselineResult, baseline_scores, run_baselines};
 use suction_train::data::{Rows, ShardSet, read_rows, read_test};
 use suction_train::evaluation::time_scoring;
 use suction_train::metrics::{Metrics, sure_pick};
@@ -311,7 +311,13 @@ impl Sweep {
         let f_n = shards.metric.normal_force() as f32;
         let mut metrics = suction_train::run::held_out_metrics(&pred, &held, &m.train, f_n);
         let opts = suction_train::run::eval_options(&m.train, f_n);
-        metrics.sure_pick = seal.map(|s| sure_pick(&pred, &s, None, &held.truth(), &opts));
+        // The checked sure pick vets candidates with the patch metric on their observed patch
+        // (about 0.05 ms of one core a row, against the member's training minutes). The
+        // training mean is the mean baseline's alone, so none is passed.
+        let check =
+            seal.as_ref().and_then(|_| baseline_scores("patch-metric", &held, &shards.metric, 0.0));
+        metrics.sure_pick =
+            seal.map(|s| sure_pick(&pred, &s, check.as_deref(), &held.truth(), &opts));
         // Timed on the first `candidates` held-out patches (repeated if fewer).
         let n = self.config.eval.candidates;
         let score_ms = time_scoring(&scorer, &held.patches, n, self.config.eval.timing_repeats);

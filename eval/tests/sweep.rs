@@ -112,10 +112,11 @@ fn a_tiny_sweep_trains_evaluates_and_reports() {
             v("sure_pick_regret_at_1_ci90_hi"),
         );
         assert!(l <= m + 1e-9 && m <= h + 1e-9 && m >= 0.0, "sure pick {l} {m} {h} in {line}");
+        assert!(v("checked_sure_pick_regret_at_1") >= 0.0, "the checked sure pick in {line}");
         with += 1;
     }
     assert!(with > 0, "a regressor member has a sure pick");
-    assert!(md.contains("regret@1 of the sure pick (N)"));
+    assert!(md.contains("regret@1 of the sure pick (N)") && md.contains("; checked "));
     assert!(md.contains("**The sure pick**") && md.contains("of the 2 members with a seal head"));
     assert_eq!(without, 1, "the classifier member");
     let noise = std::fs::read_to_string(out.path().join("noise.csv")).unwrap();
