@@ -106,7 +106,7 @@ pub struct SurePick {
     pub best_ranked_catastrophic: u64,
     /// The sure pick checked by the analytic metric on the observed patch
     /// ([`surest_checked`]), where that metric's scores were at hand (`suction-train
-    /// evaluate` and the model card; not the per-epoch logs).
+    /// evaluate`, the model card, the per-epoch logs and the sweep's members since session 23).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub checked: Option<CheckedPick>,
 }

@@ -9,7 +9,7 @@
 
 use crate::TrainError;
 use crate::adam::{Adam, clip_grad_norm};
-use crate::baselines::{run_baselines, scores_of};
+use crate::baselines::{baseline_scores, run_baselines, scores_of};
 use crate::calibration::Calibration;
 use crate::card::{EpochLog, ModelCard, append_logs, convergence};
 use crate::config::{Head, RANK_POOL_BELOW, RANK_POOL_ROWS, TrainConfig, level};
@@ -468,6 +468,8 @@ pub fn train(
     // The last epoch's predictions on the test and validation splits, kept for the final
     // report when that epoch's weights are the ones kept.
     let mut last_scored: Option<EpochPredictions> = None;
+    // The patch metric's score of each test row, for every epoch's checked sure pick.
+    let mut epoch_check: Option<Vec<f32>> = None;
     while epoch <= cfg.epochs && !stopped_early {
         let t0 = Instant::now();
         let rx = train_batches(Stream {
@@ -527,9 +529,22 @@ pub fn train(
         drop(test_out);
         let mut metrics = held_out_metrics(&test_pred, &eval, cfg, norm.f_n);
         // On the network's own predictions (the calibration is fitted once training ends).
-        metrics.sure_pick = test_seal
-            .as_ref()
-            .map(|seal| sure_pick(&test_pred, seal, None, &eval.truth(), &eval_options(cfg, f_n)));
+        metrics.sure_pick = match &test_seal {
+            Some(seal) => {
+                let check = epoch_check.get_or_insert_with(|| {
+                    baseline_scores("patch-metric", &eval, &shards.metric, 0.0)
+                        .expect("a known baseline")
+                });
+                Some(sure_pick(
+                    &test_pred,
+                    seal,
+                    Some(check),
+                    &eval.truth(),
+                    &eval_options(cfg, f_n),
+                ))
+            }
+            None => None,
+        };
         let (validation_loss, validation, val_pred) = if val.is_empty() {
             (loss_sum / batches.max(1) as f64, None, Vec::new())
         } else {

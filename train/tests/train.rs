@@ -103,10 +103,10 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
     let epochs: Vec<u32> = logs.iter().map(|e| e.epoch).collect();
     assert_eq!(epochs, (1..=tiny().epochs).collect::<Vec<_>>());
     assert!(logs.iter().all(|e| e.examples > 0 && e.examples_per_s > 0.0));
-    // Every epoch's log has the sure pick of that epoch's (uncalibrated) predictions.
-    assert!(
-        logs.iter().all(|e| e.metrics.sure_pick.as_ref().is_some_and(|p| p.regret_at_1 >= 0.0))
-    );
+    // Every epoch's log has the sure pick of that epoch's (uncalibrated) predictions, checked.
+    assert!(logs.iter().all(|e| e.metrics.sure_pick.as_ref().is_some_and(|p| {
+        p.regret_at_1 >= 0.0 && p.checked.as_ref().is_some_and(|c| c.regret_at_1 >= 0.0)
+    })));
     // The saved model scores the same as the trained one.
     let scorer = suction_train::Scorer::load(out.path(), Device::Cpu).unwrap();
     let shards = suction_train::data::ShardSet::open(dataset()).unwrap();
