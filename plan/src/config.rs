@@ -97,7 +97,8 @@ pub struct PlanConfig {
     /// checked.
     pub check_below_n: Option<f64>,
     /// [`Strategy::Surest`] chooses among the top-k candidates whose (smoothed) score is
-    /// within this of the best (N; [`SURE_PICK_TOLERANCE_N`]); infinite: the whole top k.
+    /// within this of the best (N; [`SURE_PICK_TOLERANCE_N`]); `f_n` or more: the whole top k
+    /// (every score is in `[0, F_N]`).
     pub sure_tolerance_n: f64,
 }
 
@@ -164,11 +165,11 @@ impl PlanConfig {
         {
             return bad("check-below", c.to_string(), "must be a positive quality in N");
         }
-        if self.sure_tolerance_n.is_nan() || self.sure_tolerance_n < 0.0 {
+        if !(self.sure_tolerance_n.is_finite() && self.sure_tolerance_n >= 0.0) {
             return bad(
                 "sure-tolerance",
                 self.sure_tolerance_n.to_string(),
-                "must be 0 or a positive quality in N",
+                "must be 0 or a positive quality in N (F_N takes in the whole top k)",
             );
         }
         if let Some(s) = self.smoothing_radius_mm

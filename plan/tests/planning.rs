@@ -460,7 +460,7 @@ fn the_surest_strategy_executes_the_sure_pick_over_the_top_k() {
     // No tolerance: the best-ranked grasp; an infinite one: the surest of the whole top k.
     let exact = run(&PlanConfig { sure_tolerance_n: 0.0, ..surest.clone() });
     assert_eq!(exact.selected.rank, 1);
-    let whole = run(&PlanConfig { sure_tolerance_n: f64::INFINITY, ..surest.clone() });
+    let whole = run(&PlanConfig { sure_tolerance_n: surest.f_n, ..surest.clone() });
     let surest_of_all = expected(&whole, f32::INFINITY)[0];
     assert_eq!(whole.selected.rank, surest_of_all + 1);
     assert!(
@@ -500,6 +500,8 @@ fn the_surest_strategy_executes_the_sure_pick_over_the_top_k() {
         strict.warnings
     );
 
-    let bad = PlanConfig { sure_tolerance_n: -0.1, ..surest };
-    assert!(bad.validate().unwrap_err().to_string().contains("sure-tolerance"));
+    for v in [-0.1, f64::INFINITY, f64::NAN] {
+        let bad = PlanConfig { sure_tolerance_n: v, ..surest.clone() };
+        assert!(bad.validate().unwrap_err().to_string().contains("sure-tolerance"), "{v}");
+    }
 }

@@ -120,7 +120,7 @@ pub struct Args {
     #[arg(long, value_name = "N", help_heading = "Algorithm")]
     check_below: Option<f64>,
     /// The surest strategy's tolerance (N; default 0.2, the measured one): grasps scored
-    /// within it of the best count as equally good. `inf`: the whole top k.
+    /// within it of the best count as equally good. 35 (F_N): the whole top k.
     #[arg(long, value_name = "N", help_heading = "Algorithm")]
     sure_tolerance: Option<f64>,
 
