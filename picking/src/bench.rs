@@ -378,7 +378,9 @@ impl Bench {
                 );
             }
         }
-        let _ = writeln!(s, "## Failures\n");
+        let _ = writeln!(s, "## Attempts by strategy\n");
+        s.push_str(&strategy_table(&records));
+        let _ = writeln!(s, "\n## Failures\n");
         s.push_str(&failure_table(&records));
         let path = self.dir.join("index.md");
         write(&path, s.as_bytes())?;
@@ -538,6 +540,64 @@ fn comparison(gains: &[(u8, f64, bool)], a: PlannerKind, b: PlannerKind, what: &
     gain_lines(gains, what)
 }
 
+/// For the planners whose attempts used more than one strategy (the feedback planners), each
+/// strategy's success rate per attempt by level, and its share of attempts dropped on the
+/// cup's elastic torque limit: a first strategy is judged by its own attempts, not by the
+/// fallbacks that follow its failures (the least-torque nearest-centre against the sure pick,
+/// `train/README.md`, "Session 23").
+pub fn strategy_table(records: &[EpisodeRecord]) -> String {
+    use std::collections::{BTreeMap, BTreeSet};
+    // (planner, strategy) → level → (successes, attempts, torque drops)
+    let mut by: BTreeMap<(&'static str, String), BTreeMap<u8, [usize; 3]>> = BTreeMap::new();
+    let mut used: BTreeMap<&'static str, BTreeSet<String>> = BTreeMap::new();
+    for r in records {
+        for a in &r.attempts {
+            used.entry(r.planner.name()).or_default().insert(a.strategy.clone());
+            let c = by.entry((r.planner.name(), a.strategy.clone())).or_default();
+            let c = c.entry(r.level).or_default();
+            c[0] += usize::from(a.success);
+            c[1] += 1;
+            let torque = matches!(
+                &a.failure,
+                Some(crate::Failure::Dropped { limit }) if limit == crate::execute::ELASTIC_TORQUE
+            );
+            c[2] += usize::from(torque);
+        }
+    }
+    let levels: BTreeSet<u8> = records.iter().map(|r| r.level).collect();
+    let mut s = String::new();
+    let multi: Vec<&(&str, String)> =
+        by.keys().filter(|(p, _)| used.get(p).is_some_and(|u| u.len() > 1)).collect();
+    if multi.is_empty() {
+        s.push_str("No planner here switches strategies.\n");
+        return s;
+    }
+    s.push_str(
+        "Success per attempt, % (attempts), and the share dropped on the elastic torque limit, \
+         by the strategy that chose the grasp (planners that switch strategies only):\n\n| planner | strategy |",
+    );
+    for l in &levels {
+        let _ = write!(s, " Level {l} |");
+    }
+    s.push_str("\n|---|---|");
+    s.push_str(&"---:|".repeat(levels.len()));
+    s.push('\n');
+    for key in multi {
+        let _ = write!(s, "| {} | {} |", key.0, key.1);
+        for l in &levels {
+            match by[key].get(l) {
+                Some(&[ok, n, torque]) if n > 0 => {
+                    let pct = |k: usize| 100.0 * k as f64 / n as f64;
+                    let _ = write!(s, " {:.1} ({n}); torque {:.1} |", pct(ok), pct(torque));
+                }
+                _ => s.push_str(" – |"),
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
 fn failure_table(records: &[EpisodeRecord]) -> String {
     use std::collections::BTreeMap;
     let mut counts: BTreeMap<(u8, &'static str), BTreeMap<String, usize>> = BTreeMap::new();
@@ -679,6 +739,25 @@ mod tests {
         let mut other_episode = more;
         other_episode.episode.attempts_per_object += 1;
         assert!(Bench::create(dir.path(), other_episode).is_err());
+    }
+
+    #[test]
+    fn the_strategy_table_judges_each_strategy_by_its_own_attempts() {
+        let mut switching = record(4, PlannerKind::CnnbClSurest, 0, &[false, true, true, false]);
+        for (a, s) in
+            switching.attempts.iter_mut().zip(["surest", "nearest-center", "surest", "surest"])
+        {
+            a.strategy = s.into();
+        }
+        switching.attempts[0].failure =
+            Some(crate::Failure::Dropped { limit: crate::execute::ELASTIC_TORQUE.into() });
+        let fixed = record(4, PlannerKind::PlaneFit, 0, &[true, false]);
+        let t = strategy_table(&[switching.clone(), fixed.clone()]);
+        // surest: 1 of 3 lifted, 1 of 3 dropped on the torque limit; nearest-centre 1 of 1.
+        assert!(t.contains("| cnnb-cl-surest | surest | 33.3 (3); torque 33.3 |"), "{t}");
+        assert!(t.contains("| cnnb-cl-surest | nearest-center | 100.0 (1); torque 0.0 |"), "{t}");
+        assert!(!t.contains("plane-fit"), "a planner with one strategy is left out: {t}");
+        assert!(strategy_table(&[fixed]).starts_with("No planner here switches"));
     }
 
     #[test]

@@ -239,6 +239,10 @@ pub fn load(m: f64, com: Vector, contact: Vector, accel: f64) -> Wrench {
     Wrench { force: force.to_array(), torque: torque.to_array() }
 }
 
+/// The limit [`holds`] names when the bending torque exceeds the cup's elastic limit (the
+/// report counts these drops per strategy).
+pub const ELASTIC_TORQUE: &str = "elastic torque";
+
 /// Rule 5: whether the sealed `ring` (with QP quality `q`) holds `load`. The vacuum force is
 /// derated to `F_V (1 − q/F_N)` (a worse seal geometry transmits less of it); in the ring's
 /// plane, the pull along its normal must not exceed that, the tangential force must stay
@@ -260,7 +264,7 @@ pub fn holds(load: &Wrench, ring: &Ring, q: f64, cfg: &ExecConfig) -> Result<(),
         return Err("friction");
     }
     if (t - n * t.dot(n)).length() > PI * r.mm() * m.elastic_k {
-        return Err("elastic torque");
+        return Err(ELASTIC_TORQUE);
     }
     if t.dot(n).abs() > m.friction * r.m() * normal {
         return Err("torsion");
