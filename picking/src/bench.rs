@@ -549,10 +549,8 @@ pub fn strategy_table(records: &[EpisodeRecord]) -> String {
     use std::collections::{BTreeMap, BTreeSet};
     // (planner, strategy) → level → (successes, attempts, torque drops)
     let mut by: BTreeMap<(&'static str, String), BTreeMap<u8, [usize; 3]>> = BTreeMap::new();
-    let mut used: BTreeMap<&'static str, BTreeSet<String>> = BTreeMap::new();
     for r in records {
         for a in &r.attempts {
-            used.entry(r.planner.name()).or_default().insert(a.strategy.clone());
             let c = by.entry((r.planner.name(), a.strategy.clone())).or_default();
             let c = c.entry(r.level).or_default();
             c[0] += usize::from(a.success);
@@ -566,8 +564,8 @@ pub fn strategy_table(records: &[EpisodeRecord]) -> String {
     }
     let levels: BTreeSet<u8> = records.iter().map(|r| r.level).collect();
     let mut s = String::new();
-    let multi: Vec<&(&str, String)> =
-        by.keys().filter(|(p, _)| used.get(p).is_some_and(|u| u.len() > 1)).collect();
+    let strategies_of = |planner: &str| by.keys().filter(|(p, _)| *p == planner).count();
+    let multi: Vec<&(&str, String)> = by.keys().filter(|(p, _)| strategies_of(p) > 1).collect();
     if multi.is_empty() {
         s.push_str("No planner here switches strategies.\n");
         return s;

@@ -300,10 +300,18 @@ fn a_float32_npy_depth_and_a_mask_are_read() {
     assert!(e.contains("mask.png") && e.contains("10×10"), "{e}");
 }
 
-/// A plane fit that also reports a seal probability (`1 − q / F_N`), or a wrong number of them.
+/// A plane fit that also reports a seal probability, `seal(q / F_N)` of its own score (`1 − q /
+/// F_N` agrees with the ranking), or a wrong number of them.
 struct WithSeal {
     inner: PlaneFit,
     short: bool,
+    seal: fn(f32) -> f32,
+}
+
+impl WithSeal {
+    fn agreeing(f_n: f64, short: bool) -> Self {
+        Self { inner: PlaneFit { f_n }, short, seal: |share| 1.0 - share }
+    }
 }
 
 impl suction_plan::score::Scorer for WithSeal {
@@ -320,7 +328,7 @@ impl suction_plan::score::Scorer for WithSeal {
         t: &[f32],
     ) -> Result<(Vec<f32>, Option<Vec<f32>>), PlanError> {
         let q = self.inner.score(p, r, t)?;
-        let mut s: Vec<f32> = q.iter().map(|q| 1.0 - q / self.inner.f_n as f32).collect();
+        let mut s: Vec<f32> = q.iter().map(|q| (self.seal)(q / self.inner.f_n as f32)).collect();
         if self.short {
             s.pop();
         }
@@ -340,7 +348,7 @@ fn the_plan_reports_the_seal_probability_when_the_scorer_has_one() {
     assert!(!json.contains("seal_probability"), "absent, not null, without a seal head");
 
     let mut state = FeedbackState::new(cfg.strategies.clone());
-    let mut s = WithSeal { inner: PlaneFit { f_n: cfg.f_n }, short: false };
+    let mut s = WithSeal::agreeing(cfg.f_n, false);
     let p = plan(&r.cloud, None, &mut s, &mut state, &cfg).unwrap().plan;
     for g in p.top.iter().chain([&p.selected]) {
         let expected = 1.0 - g.quality / cfg.f_n as f32;
@@ -348,7 +356,7 @@ fn the_plan_reports_the_seal_probability_when_the_scorer_has_one() {
     }
 
     let mut state = FeedbackState::new(cfg.strategies.clone());
-    let mut short = WithSeal { inner: PlaneFit { f_n: cfg.f_n }, short: true };
+    let mut short = WithSeal::agreeing(cfg.f_n, true);
     let name = short.name();
     match plan(&r.cloud, None, &mut short, &mut state, &cfg) {
         Err(PlanError::Scorer { scorer, problem }) => {
@@ -413,36 +421,16 @@ fn the_patch_check_chooses_only_among_the_top_k_it_passes() {
     assert!(bad.validate().unwrap_err().to_string().contains("check-below"));
 }
 
-/// Plane-fit scores with a seal probability that disagrees with them (the worse the score, the
-/// surer the seal), so the surest grasp is not the best-ranked one.
-struct ContrarySeal(PlaneFit);
-
-impl suction_plan::score::Scorer for ContrarySeal {
-    fn name(&self) -> String {
-        "plane-fit with a contrary seal".into()
-    }
-    fn score(&mut self, p: &[f32], r: Radius, t: &[f32]) -> Result<Vec<f32>, PlanError> {
-        self.0.score(p, r, t)
-    }
-    fn score_with_seal(
-        &mut self,
-        p: &[f32],
-        r: Radius,
-        t: &[f32],
-    ) -> Result<(Vec<f32>, Option<Vec<f32>>), PlanError> {
-        let q = self.0.score(p, r, t)?;
-        let seal = q.iter().map(|q| 0.9 + 0.1 * q / self.0.f_n as f32).collect();
-        Ok((q, Some(seal)))
-    }
-}
-
 #[test]
 fn the_surest_strategy_executes_the_sure_pick_over_the_top_k() {
     use suction_plan::select::{first_passing, sure_order};
     let r = rendered_box();
     let run = |cfg: &PlanConfig| {
         let mut state = FeedbackState::new(cfg.strategies.clone());
-        let mut s = ContrarySeal(PlaneFit { f_n: cfg.f_n });
+        // A seal that disagrees with the score (the worse, the surer), so the surest grasp
+        // is not the best-ranked one.
+        let mut s =
+            WithSeal { seal: |share| 0.9 + 0.1 * share, ..WithSeal::agreeing(cfg.f_n, false) };
         plan(&r.cloud, None, &mut s, &mut state, cfg).unwrap().plan
     };
     let surest = PlanConfig { strategies: vec![Strategy::Surest], ..PlanConfig::default() };

@@ -529,22 +529,13 @@ pub fn train(
         drop(test_out);
         let mut metrics = held_out_metrics(&test_pred, &eval, cfg, norm.f_n);
         // On the network's own predictions (the calibration is fitted once training ends).
-        metrics.sure_pick = match &test_seal {
-            Some(seal) => {
-                let check = epoch_check.get_or_insert_with(|| {
-                    baseline_scores("patch-metric", &eval, &shards.metric, 0.0)
-                        .expect("a known baseline")
-                });
-                Some(sure_pick(
-                    &test_pred,
-                    seal,
-                    Some(check),
-                    &eval.truth(),
-                    &eval_options(cfg, f_n),
-                ))
-            }
-            None => None,
-        };
+        metrics.sure_pick = test_seal.as_ref().map(|seal| {
+            let check = epoch_check.get_or_insert_with(|| {
+                baseline_scores("patch-metric", &eval, &shards.metric, 0.0)
+                    .expect("a known baseline")
+            });
+            sure_pick(&test_pred, seal, Some(check), &eval.truth(), &eval_options(cfg, f_n))
+        });
         let (validation_loss, validation, val_pred) = if val.is_empty() {
             (loss_sum / batches.max(1) as f64, None, Vec::new())
         } else {
