@@ -18,6 +18,9 @@
 #   make bench-plan         planning time per step, median of 20 runs, each scorer (MODEL if it exists)
 #   make bench-picking      simulated random picking, levels 1-6, every planner (Table 4), into reports/picking
 #   make bench-picking LEVELS=1-3 EPISODES=5 OUT=/tmp/picking
+#   make tree-baseline DATA=shards/ycb TEST="shards/ycb-seed13 shards/ycb-seed14"
+#                           issue 9's tree model (LightGBM on hand features, own venv .venv-trees)
+#                           scored like `make evaluate`, for the table beside the CNN
 #
 # Variables (all optional):
 #   PRESET   paper | default | tiny (default: default)
@@ -65,7 +68,7 @@ endif
 GEN_ARGS := --preset $(PRESET) --out $(DATA_OUT) \
             $(if $(MESHES),--meshes $(MESHES)) $(if $(ROWS),--examples $(ROWS)) $(if $(THREADS),--threads $(THREADS))
 
-.PHONY: release build build-torch plan-demo bench-plan bench-picking build-eval dataset verify stats meshes venv venv-data train evaluate sweep test test-pipeline test-torch lint lint-pipeline bench bench-metric bench-dataset bench-train clean
+.PHONY: venv-trees tree-baseline release build build-torch plan-demo bench-plan bench-picking build-eval dataset verify stats meshes venv venv-data train evaluate sweep test test-pipeline test-torch lint lint-pipeline bench bench-metric bench-dataset bench-train clean
 
 build:
 	$(CARGO) build --release -p suction-cli
@@ -142,6 +145,18 @@ $(VENV)/.installed: requirements.txt $(VENV)/.data-installed
 venv-data: $(VENV)/.data-installed
 
 venv: $(VENV)/.installed
+
+# The tree baseline's environment, apart from the project's (it is a measurement tool).
+.venv-trees/.installed: eval/tools/requirements-trees.txt
+	test -x .venv-trees/bin/python || $(PYTHON) -m venv .venv-trees
+	.venv-trees/bin/python -m pip install --quiet -r eval/tools/requirements-trees.txt
+	touch $@
+
+venv-trees: .venv-trees/.installed
+
+tree-baseline: venv-trees
+	.venv-trees/bin/python eval/tools/tree_baseline.py --train $(DATA) --test $(TEST) \
+	  $(if $(ROWS),--rows $(ROWS)) $(if $(THREADS),--threads $(THREADS)) $(if $(OUT),--out $(OUT))
 
 train: release
 	$(TORCH_ENV) target/release/suction-train train --preset $(PRESET) --data $(DATA) --out $(RUN_OUT) \

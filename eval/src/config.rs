@@ -274,9 +274,10 @@ impl SweepConfig {
             };
             out.push(Member { id, model, classifier, train });
         };
-        let readout = self.train.model.readout;
+        let (readout, summaries) = (self.train.model.readout, self.train.model.summaries);
         let model = |width, kernel, units| ModelConfig {
             readout,
+            summaries,
             ..ModelConfig::new(width, kernel, units)
         };
         for &width in &self.grid.widths {

@@ -16,12 +16,18 @@ pub struct ModelConfig {
     /// How the last layer reads the reduced features (the paper leaves it open).
     #[serde(default, skip_serializing_if = "Readout::is_mean")]
     pub readout: Readout,
+    /// Whether the linear layer also reads [`crate::model::SUMMARIES`] summaries of the
+    /// patch's height inside the cup (plane and quadratic fit residuals, the ring's range,
+    /// the height's extremes; [`crate::model::patch_summaries`]). They are invariant under the
+    /// patch's 8 symmetries, so augmentation and symmetric scoring see the same values.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub summaries: bool,
 }
 
 impl ModelConfig {
     /// Width `c`, kernel `k` and `u` units, with the mean readout.
     pub const fn new(width: i64, kernel: i64, units: i64) -> Self {
-        Self { width, kernel, units, readout: Readout::Mean }
+        Self { width, kernel, units, readout: Readout::Mean, summaries: false }
     }
 }
 
@@ -36,10 +42,13 @@ impl Default for ModelConfig {
 impl std::fmt::Display for ModelConfig {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "c={}, k={}, u={}", self.width, self.kernel, self.units)?;
-        match self.readout {
-            Readout::Mean => Ok(()),
-            Readout::Flatten => write!(f, ", flatten readout"),
+        if self.readout == Readout::Flatten {
+            write!(f, ", flatten readout")?;
         }
+        if self.summaries {
+            write!(f, ", patch summaries")?;
+        }
+        Ok(())
     }
 }
 
@@ -418,7 +427,7 @@ impl TrainConfig {
             // scores 2,000 candidates in ~200 ms against ~470. The cosine schedule is per
             // batch, so a shorter run anneals earlier instead of stopping half-way.
             "default" => Some(Self {
-                model: ModelConfig { width: 1, kernel: 3, units: 2, readout: Readout::Flatten },
+                model: ModelConfig { readout: Readout::Flatten, ..ModelConfig::new(1, 3, 2) },
                 epochs: 12,
                 examples_per_epoch: 400_000,
                 lr: 0.001,

@@ -5,7 +5,7 @@ use std::path::Path;
 use std::sync::OnceLock;
 use suction_train::config::{Readout, Recipe};
 use suction_train::input::apply_symmetry;
-use suction_train::model::{GraspNet, parameter_count};
+use suction_train::model::{GraspNet, SUMMARIES, parameter_count, patch_summaries};
 use suction_train::{ModelConfig, TrainConfig, TrainOptions, train};
 use tch::nn::{Module, VarStore};
 use tch::{Device, Kind, Tensor};
@@ -40,13 +40,93 @@ fn the_flatten_readout_reads_every_position() {
     // instead of their mean: 30 × 16c more weights per output.
     for (c, outputs) in [(1, 1), (2, 2)] {
         let vs = VarStore::new(Device::Cpu);
-        let cfg = ModelConfig { width: c, kernel: 3, units: 2, readout: Readout::Flatten };
+        let cfg = ModelConfig { readout: Readout::Flatten, ..ModelConfig::new(c, 3, 2) };
         let net = GraspNet::with_outputs(&vs.root(), &cfg, outputs);
         let y = net.forward(&Tensor::randn([5, 3, 11, 11], (Kind::Float, Device::Cpu)));
         let shape: Vec<i64> = if outputs == 1 { vec![5] } else { vec![5, outputs] };
         assert_eq!(y.size(), shape, "c={c}");
         let mean_readout = expected_parameters(c, 3, 2) + (outputs - 1) * (16 * c + 1);
         assert_eq!(parameter_count(&vs), mean_readout + outputs * 30 * 16 * c, "c={c}");
+    }
+}
+
+/// A raw patch on the ideal grid in cup radii (`r` = 1) with height `z(x, y)`.
+fn grid_patch(z: impl Fn(f64, f64) -> f64) -> Vec<f32> {
+    let mut p = vec![0f32; 363];
+    for row in 0..11 {
+        for col in 0..11 {
+            let (x, y) = ((col as f64 - 5.0) / 5.0, (row as f64 - 5.0) / 5.0);
+            p[row * 11 + col] = x as f32;
+            p[121 + row * 11 + col] = y as f32;
+            p[242 + row * 11 + col] = z(x, y) as f32;
+        }
+    }
+    p
+}
+
+/// [`patch_summaries`] of raw patches, one `Vec` per patch.
+fn summaries_of(patches: &[Vec<f32>]) -> Vec<Vec<f32>> {
+    let flat: Vec<f32> = patches.concat();
+    let s = patch_summaries(&Tensor::from_slice(&flat).reshape([patches.len() as i64, 3, 11, 11]));
+    (0..patches.len() as i64)
+        .map(|i| (0..SUMMARIES).map(|j| s.double_value(&[i, j]) as f32).collect())
+        .collect()
+}
+
+#[test]
+fn patch_summaries_read_a_plane_a_quadric_and_a_bump_under_the_lip() {
+    let plane = summaries_of(&[grid_patch(|x, y| 0.3 * x - 0.1 * y + 0.2)])[0].clone();
+    assert!((plane[0] - 0.1f32.sqrt()).abs() < 1e-4, "slope {}", plane[0]);
+    for (j, v) in plane.iter().enumerate().take(7).skip(1) {
+        assert!(v.abs() < 1e-3, "a plane leaves no residual: summary {j} = {v}");
+    }
+    assert!(plane[7] > 0.29 && plane[8] < -0.29 && plane[9] > 0.1, "{plane:?}");
+    // A bowl: the plane leaves a residual, the quadratic none.
+    let bowl = summaries_of(&[grid_patch(|x, y| 0.2 * (x * x + y * y))])[0].clone();
+    assert!(bowl[0] < 1e-3 && bowl[1] > 0.01 && bowl[4] > 0.01, "{bowl:?}");
+    assert!(bowl[5] < 1e-3 && bowl[6] < 1e-3, "{bowl:?}");
+    // One raised cell on the ring (grid (5, 0), under the lip) against one at the centre.
+    let bump = |row: usize, col: usize| {
+        let mut p = grid_patch(|_, _| 0.0);
+        p[242 + row * 11 + col] = 0.2;
+        p
+    };
+    let s = summaries_of(&[bump(5, 0), bump(5, 5)]);
+    assert!(s[0][2] > 0.15 && s[1][2] > 0.15, "{s:?}");
+    assert!(s[0][4] > 0.15, "the ring's range sees the lip's bump: {:?}", s[0]);
+    assert!(s[1][4] < 0.01, "and not the centre's: {:?}", s[1]);
+}
+
+#[test]
+fn patch_summaries_are_invariant_under_the_patch_symmetries() {
+    // A patch with no symmetry of its own: every summary must come out the same for each of
+    // the 8 views augmentation and symmetric scoring use.
+    let p = grid_patch(|x, y| 0.3 * x + 0.05 * y * y * y - 0.2 * x * y + 0.1 * (7.0 * x).sin());
+    let views: Vec<Vec<f32>> = (0..8).map(|g| apply_symmetry(&p, g).to_vec()).collect();
+    let s = summaries_of(&views);
+    for (g, v) in s.iter().enumerate() {
+        for j in 0..SUMMARIES as usize {
+            assert!(
+                (v[j] - s[0][j]).abs() < 1e-5,
+                "symmetry {g}, summary {j}: {v:?} vs {:?}",
+                s[0]
+            );
+        }
+    }
+}
+
+#[test]
+fn the_summaries_add_their_weights_to_the_linear_layer() {
+    for (c, outputs) in [(1, 1), (1, 2)] {
+        let vs = VarStore::new(Device::Cpu);
+        let cfg =
+            ModelConfig { readout: Readout::Flatten, summaries: true, ..ModelConfig::new(c, 3, 2) };
+        let net = GraspNet::with_outputs(&vs.root(), &cfg, outputs);
+        let y = net.forward(&Tensor::randn([4, 3, 11, 11], (Kind::Float, Device::Cpu)));
+        assert_eq!(y.size()[0], 4);
+        let flatten =
+            expected_parameters(c, 3, 2) + (outputs - 1) * (16 * c + 1) + outputs * 30 * 16 * c;
+        assert_eq!(parameter_count(&vs), flatten + outputs * SUMMARIES, "c={c}");
     }
 }
 
