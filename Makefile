@@ -21,6 +21,7 @@
 #   make tree-baseline DATA=shards/ycb TEST="shards/ycb-seed13 shards/ycb-seed14"
 #                           issue 9's tree model (LightGBM on hand features, own venv .venv-trees)
 #                           scored like `make evaluate`, for the table beside the CNN
+#                           (CNN=DIR: also the CNN and a CNN + trees ensemble, from make evaluate's PREDICTIONS CSVs)
 #
 # Variables (all optional):
 #   PRESET   paper | default | tiny (default: default)
@@ -31,6 +32,7 @@
 #   MESHES   builtin or a mesh folder (dataset)      ROWS     number of examples (dataset)
 #   THREADS  worker threads (dataset, train)         QUICK=1  footers and hashes only (verify)
 #   MODEL    the run folder evaluate, plan-demo, bench-plan, bench-picking use (default runs/<preset>)
+#   PREDICTIONS  a CSV of every scored row (evaluate)   TEST  the sets tree-baseline scores
 #   LEVELS   clutter levels, e.g. 1-6 or 1,3,6 (bench-picking)   EPISODES  per level and planner (bench-picking)
 #   YCB      the YCB mesh folder of levels 4-6 (bench-picking, default ../shared/meshes/ycb)
 #   RESUME=1, DEVICE=cpu|cuda (train)                BENCH_DATASET_EXAMPLES (bench-dataset)
@@ -156,14 +158,15 @@ venv-trees: .venv-trees/.installed
 
 tree-baseline: venv-trees
 	.venv-trees/bin/python eval/tools/tree_baseline.py --train $(DATA) --test $(TEST) \
-	  $(if $(ROWS),--rows $(ROWS)) $(if $(THREADS),--threads $(THREADS)) $(if $(OUT),--out $(OUT))
+	  $(if $(ROWS),--rows $(ROWS)) $(if $(THREADS),--threads $(THREADS)) $(if $(OUT),--out $(OUT)) $(if $(CNN),--cnn $(CNN))
 
 train: release
 	$(TORCH_ENV) target/release/suction-train train --preset $(PRESET) --data $(DATA) --out $(RUN_OUT) \
 	  $(if $(RESUME),--resume) $(if $(DEVICE),--device $(DEVICE)) $(if $(THREADS),--threads $(THREADS))
 
 evaluate: release
-	$(TORCH_ENV) target/release/suction-train evaluate --model $(or $(MODEL),runs/$(PRESET)) --data $(DATA) --rows all
+	$(TORCH_ENV) target/release/suction-train evaluate --model $(or $(MODEL),runs/$(PRESET)) --data $(DATA) --rows all --examples 0 \
+	  $(if $(PREDICTIONS),--predictions $(PREDICTIONS))
 
 # Every member is trained, evaluated and skipped when done: run it again to resume.
 sweep: build-eval
