@@ -243,6 +243,13 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(n) = symmetries.filter(|n| !suction_train::infer::VIEW_COUNTS.contains(n)) {
                 anyhow::bail!("--symmetries {n}: expected 1, 2, 4 or 8");
             }
+            // Made before the evaluation (minutes), so that a missing folder costs no run.
+            for path in out.iter().chain(&predictions) {
+                if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                    std::fs::create_dir_all(dir)
+                        .with_context(|| format!("creating {}", dir.display()))?;
+                }
+            }
             let which = if rows == "all" {
                 suction_train::data::Rows::All
             } else {
