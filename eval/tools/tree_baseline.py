@@ -199,7 +199,8 @@ def main():
         p = seal.predict(xt, num_threads=args.threads)
         pred = (1 - p) * F_N + p * np.expm1(quality.predict(xt, num_threads=args.threads))
         score_s = time.time() - t0
-        res = {'plain': metrics(plain.predict(xt, num_threads=args.threads), qt, st),
+        plain_pred = plain.predict(xt, num_threads=args.threads)
+        res = {'plain': metrics(plain_pred, qt, st),
                'seal-quality': metrics(pred, qt, st, seal=p.astype(np.float32)),
                'score_s_per_2000': score_s / len(qt) * 2000}
         name = os.path.basename(os.path.normpath(folder))
@@ -213,7 +214,7 @@ def main():
         if args.predictions:
             os.makedirs(args.predictions, exist_ok=True)
             path = os.path.join(args.predictions, f'{name}.csv')
-            table = np.column_stack([np.arange(len(qt)), qt, st, plain.predict(xt, num_threads=args.threads), pred, p])
+            table = np.column_stack([np.arange(len(qt)), qt, st, plain_pred, pred, p])
             np.savetxt(path + '.tmp', table, delimiter=',', fmt=['%d'] + ['%.7g'] * 5,
                        header='row,quality,sealed_fraction,plain,prediction,seal_probability', comments='')
             os.replace(path + '.tmp', path)
