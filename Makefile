@@ -36,6 +36,7 @@
 #   LEVELS   clutter levels, e.g. 1-6 or 1,3,6 (bench-picking)   EPISODES  per level and planner (bench-picking)
 #   YCB      the YCB mesh folder of levels 4-6 (bench-picking, default ../shared/meshes/ycb)
 #   RESUME=1, DEVICE=cpu|cuda (train)                BENCH_DATASET_EXAMPLES (bench-dataset)
+#   TREES=0  train the network alone, without the trees mixed into its scores (train)
 #   LIBTORCH=/path/to/libtorch uses your own libtorch instead of the venv's torch.
 
 SHELL    := /bin/bash
@@ -160,9 +161,11 @@ tree-baseline: venv-trees
 	.venv-trees/bin/python eval/tools/tree_baseline.py --train $(DATA) --test $(TEST) \
 	  $(if $(ROWS),--rows $(ROWS)) $(if $(THREADS),--threads $(THREADS)) $(if $(OUT),--out $(OUT)) $(if $(CNN),--cnn $(CNN))
 
+# Then the trees beside the network (TREES=0 leaves them out): train/README.md, "Session 26".
 train: release
 	$(TORCH_ENV) target/release/suction-train train --preset $(PRESET) --data $(DATA) --out $(RUN_OUT) \
 	  $(if $(RESUME),--resume) $(if $(DEVICE),--device $(DEVICE)) $(if $(THREADS),--threads $(THREADS))
+	$(if $(filter 0,$(TREES)),,$(TORCH_ENV) target/release/suction-train trees --model $(RUN_OUT) --data $(DATA))
 
 evaluate: release
 	$(TORCH_ENV) target/release/suction-train evaluate --model $(or $(MODEL),runs/$(PRESET)) --data $(DATA) --rows all --examples 0 \

@@ -376,6 +376,7 @@ fn model_note(cfg: &suction_picking::BenchConfig, model: Option<&suction_train::
                 Path::new(run),
                 &m.card.dataset_manifest_sha256,
                 m.symmetries(),
+                m.trees_weight(),
             );
             model_text(run, &m.card, fresh.first())
         }

@@ -34,6 +34,13 @@ pub struct Evaluation {
     /// Symmetries each prediction was averaged over (1: none).
     #[serde(default = "one")]
     pub symmetries: u8,
+    /// The CNN's weight in its mix with the run's trees ([`crate::trees`]); `None`: the
+    /// network alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trees_weight: Option<f32>,
+    /// With trees: the network alone (calibrated) on the same rows.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub without_trees: Option<Metrics>,
     /// The baselines.
     pub baselines: Vec<BaselineResult>,
     /// Which of the two heads limits the model (`suction-train evaluate --heads`).
@@ -287,7 +294,9 @@ pub fn time_scoring(scorer: &Scorer, patches: &[f32], n: usize, repeats: usize) 
 
 /// Scores up to `limit` rows (`0`: all) of `data` selected by `rows` with the model in `run`
 /// and with every baseline; each prediction averaged over `symmetries` views of the patch, or
-/// as the model's recipe says (`None`).
+/// as the model's recipe says (`None`); mixed with the run's trees if it has them and `trees`
+/// (then the network alone is scored beside it, [`Evaluation::without_trees`]).
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate_run(
     run: &Path,
     data: &Path,
@@ -296,12 +305,14 @@ pub fn evaluate_run(
     device: tch::Device,
     symmetries: Option<u8>,
     heads: bool,
+    trees: bool,
 ) -> Result<Evaluation, TrainError> {
     let scorer = Scorer::load(run, device)?;
     let scorer = match symmetries {
         Some(n) => scorer.with_symmetries(n),
         None => scorer,
     };
+    let scorer = if trees { scorer } else { scorer.without_trees() };
     if scorer.is_classifier() {
         return Err(TrainError::NotARegressor { run: run.into() });
     }
@@ -312,12 +323,15 @@ pub fn evaluate_run(
     }
     let f_n = shards.metric.normal_force() as f32;
     let opts = eval_options(&scorer.card.config, f_n);
-    let (mut pred, seal) = scorer.score_with_seal_uncalibrated(&ex.patches);
-    let uncalibrated = scorer.calibration().map(|c| {
-        let raw = evaluate(&pred, &ex.truth(), &opts);
-        c.apply_all(&mut pred);
-        raw
+    let (mut pred, mut seal) = scorer.score_with_seal_uncalibrated(&ex.patches);
+    let uncalibrated = scorer.calibration().map(|_| evaluate(&pred, &ex.truth(), &opts));
+    scorer.calibrate(&mut pred);
+    let without_trees = scorer.trees().map(|_| {
+        let mut m = evaluate(&pred, &ex.truth(), &opts);
+        m.sure_pick = seal.as_ref().map(|s| sure_pick(&pred, s, None, &ex.truth(), &opts));
+        m
     });
+    scorer.mix_trees(&ex.patches, &mut pred, seal.as_mut());
     let mut metrics = evaluate(&pred, &ex.truth(), &opts);
     let ms_per_2000 = time_scoring(&scorer, &ex.patches, 2000, 5);
     // The mean predictor answers with the mean of the data the model was trained on.
@@ -347,6 +361,8 @@ pub fn evaluate_run(
         uncalibrated,
         ms_per_2000,
         symmetries: scorer.symmetries(),
+        trees_weight: scorer.trees_weight(),
+        without_trees,
         baselines,
         heads,
         objects,
@@ -365,7 +381,8 @@ pub fn evaluation_file(run: &Path, data: &Path) -> std::path::PathBuf {
 }
 
 /// The evaluations stored in a run folder (`evaluation-*.json`) that scored the model as it
-/// scores (averaged over its `symmetries` views of each patch, [`Scorer::symmetries`]) on a
+/// scores (averaged over its `symmetries` views of each patch, [`Scorer::symmetries`], and
+/// mixed with its trees at `trees_weight`, [`Scorer::trees_weight`]) on a
 /// dataset other than the one it was trained on (another manifest): the
 /// fresh-seed check of `train/README.md`. Most rows first; unreadable files are skipped (the
 /// folder is the user's, and a half-written file must not stop a report).
@@ -373,6 +390,7 @@ pub fn other_dataset_evaluations(
     run: &Path,
     trained_on_sha256: &str,
     symmetries: u8,
+    trees_weight: Option<f32>,
 ) -> Vec<Evaluation> {
     let Ok(dir) = std::fs::read_dir(run) else { return Vec::new() };
     let mut found: Vec<Evaluation> = dir
@@ -382,7 +400,8 @@ pub fn other_dataset_evaluations(
             n.starts_with("evaluation-") && n.ends_with(".json")
         })
         .filter_map(|e| serde_json::from_slice::<Evaluation>(&std::fs::read(e.path()).ok()?).ok())
-        .filter(|e| e.symmetries == symmetries && e.dataset_manifest_sha256 != trained_on_sha256)
+        .filter(|e| e.symmetries == symmetries && e.trees_weight == trees_weight)
+        .filter(|e| e.dataset_manifest_sha256 != trained_on_sha256)
         .collect();
     found.sort_by(|a, b| b.metrics.rows.cmp(&a.metrics.rows).then(a.dataset.cmp(&b.dataset)));
     found
@@ -431,10 +450,23 @@ pub fn table(
     ms: Option<f64>,
     baselines: &[BaselineResult],
 ) -> String {
+    let before = uncalibrated.map(|u| (format!("{model}, before calibration"), u));
+    table_with(model, m, before.as_slice(), ms, baselines)
+}
+
+/// [`table`] with other rows of the model's after its own (`(name, metrics)`: before its
+/// calibration, the network without its trees).
+pub fn table_with(
+    model: &str,
+    m: &Metrics,
+    others: &[(String, &Metrics)],
+    ms: Option<f64>,
+    baselines: &[BaselineResult],
+) -> String {
     let mut s = String::from(TABLE_HEADER);
     s += &table_row(model, m, ms);
-    if let Some(u) = uncalibrated {
-        s += &table_row(&format!("{model}, before calibration"), u, None);
+    for (name, o) in others {
+        s += &table_row(name, o, None);
     }
     for b in baselines {
         let ms = (b.name != "mean").then_some(b.ms_per_2000);
@@ -566,14 +598,14 @@ mod tests {
         write(d, "evaluation-sym.json", "shards/seed9", "other9", 900_000, 8);
         write(d, "notes.json", "shards/seed10", "other10", 900_000, 1);
         std::fs::write(d.join("evaluation-broken.json"), b"{ half a file").unwrap();
-        let found = other_dataset_evaluations(d, "trained", 1);
+        let found = other_dataset_evaluations(d, "trained", 1, None);
         let names: Vec<_> = found.iter().map(|e| e.dataset.as_str()).collect();
         // The training set's own split, scoring other than the model's (8 views), other
         // files and a broken file are left out; the largest evaluation comes first.
         assert_eq!(names, ["shards/seed8", "shards/seed7"]);
-        let eight = other_dataset_evaluations(d, "trained", 8);
+        let eight = other_dataset_evaluations(d, "trained", 8, None);
         assert_eq!(eight.iter().map(|e| e.dataset.as_str()).collect::<Vec<_>>(), ["shards/seed9"]);
-        assert!(other_dataset_evaluations(&d.join("missing"), "trained", 1).is_empty());
+        assert!(other_dataset_evaluations(&d.join("missing"), "trained", 1, None).is_empty());
         assert_eq!(
             evaluation_file(Path::new("runs/a"), Path::new("shards/ycb-seed7/")),
             Path::new("runs/a/evaluation-ycb-seed7.json")

@@ -146,6 +146,7 @@ pub struct Scorer {
     norm: Normalization,
     device: Device,
     symmetries: u8,
+    trees: Option<crate::trees::Trees>,
     /// The model card.
     pub card: ModelCard,
 }
@@ -153,7 +154,8 @@ pub struct Scorer {
 impl Scorer {
     /// Loads `model.json` and `model.safetensors` from a run folder. It scores as its
     /// recipe says: averaged over `[recipe] score_symmetries` views (1 for models made
-    /// before that field).
+    /// before that field); and mixed with the run's trees when the folder has
+    /// `trees.json` (`suction-train trees`; [`crate::trees`]).
     pub fn load(run: &Path, device: Device) -> Result<Self, TrainError> {
         let card_path = run.join("model.json");
         let text = std::fs::read(&card_path).map_err(|e| TrainError::io(&card_path, e))?;
@@ -163,7 +165,24 @@ impl Scorer {
         let net = GraspNet::for_config(&vs.root(), &card.config);
         vs.load(run.join("model.safetensors")).map_err(TrainError::Torch)?;
         let symmetries = card.config.recipe.score_symmetries;
-        Ok(Self { _vs: vs, net, norm: card.normalization, device, symmetries, card })
+        let trees = crate::trees::Trees::load_from_run(run)?;
+        Ok(Self { _vs: vs, net, norm: card.normalization, device, symmetries, trees, card })
+    }
+
+    /// Scores with the network alone, leaving out the run's trees if it has them.
+    pub fn without_trees(mut self) -> Self {
+        self.trees = None;
+        self
+    }
+
+    /// The trees mixed into every prediction, if the run has them.
+    pub fn trees(&self) -> Option<&crate::trees::Trees> {
+        self.trees.as_ref().filter(|_| !self.is_classifier())
+    }
+
+    /// The CNN's weight in the mix with the trees; `None` without trees.
+    pub fn trees_weight(&self) -> Option<f32> {
+        self.trees().map(|t| t.settings().weight)
     }
 
     /// Averages each prediction over `n` symmetries of the patch instead of the model's own
@@ -189,7 +208,7 @@ impl Scorer {
 
     /// Scores flattened raw patches (`n × 363`, mm, the schema's layout): predicted quality
     /// in N, lower is better; for a classifier, the predicted level (0 best). The mean over
-    /// the symmetric views, then the calibration.
+    /// the symmetric views, then the calibration, then the mix with the trees (if any).
     pub fn score(&self, patches: &[f32]) -> Vec<f32> {
         self.score_with_seal(patches).0
     }
@@ -197,15 +216,29 @@ impl Scorer {
     /// [`Scorer::score`] and, for a seal-head model, each patch's seal probability `p̂` over
     /// the same views (what [`crate::metrics::surest_within`] picks by), from one pass.
     pub fn score_with_seal(&self, patches: &[f32]) -> (Vec<f32>, Option<Vec<f32>>) {
-        let (mut pred, seal) = self.score_with_seal_uncalibrated(patches);
-        if let Some(c) = self.calibration() {
-            c.apply_all(&mut pred);
-        }
+        let (mut pred, mut seal) = self.score_with_seal_uncalibrated(patches);
+        self.calibrate(&mut pred);
+        self.mix_trees(patches, &mut pred, seal.as_mut());
         (pred, seal)
     }
 
-    /// [`Scorer::score`] before the calibration: the mean over the symmetric views of the
-    /// network's own predictions.
+    /// Applies the model's calibration (if any) to the network's predictions.
+    pub fn calibrate(&self, pred: &mut [f32]) {
+        if let Some(c) = self.calibration() {
+            c.apply_all(pred);
+        }
+    }
+
+    /// Mixes calibrated predictions of `patches` (and their seal probabilities) with the
+    /// run's trees, if it has them ([`crate::trees::Trees::mix`]).
+    pub fn mix_trees(&self, patches: &[f32], pred: &mut [f32], seal: Option<&mut Vec<f32>>) {
+        if let Some(t) = self.trees() {
+            t.mix(patches, pred, seal);
+        }
+    }
+
+    /// [`Scorer::score`] before the calibration (and without the trees): the mean over the
+    /// symmetric views of the network's own predictions.
     pub fn score_uncalibrated(&self, patches: &[f32]) -> Vec<f32> {
         self.score_with_seal_uncalibrated(patches).0
     }
@@ -236,10 +269,10 @@ impl Scorer {
 /// benchmark's CNN planners score through this.
 impl suction_plan::score::Scorer for Scorer {
     fn name(&self) -> String {
-        if self.is_classifier() {
-            "model (classifier: predicted level)".into()
-        } else {
-            "model".into()
+        match self.trees_weight() {
+            _ if self.is_classifier() => "model (classifier: predicted level)".into(),
+            Some(w) => format!("model + trees (weight {w})"),
+            None => "model".into(),
         }
     }
 

@@ -12,6 +12,7 @@
 //! - [`baselines`]: the mean, plane-fit and patch-metric scorers beside every model.
 //! - [`run`]: the training job, checkpoints, resume and the model card.
 //! - [`calibration`]: the monotone map that puts the predictions back on the labels' scale.
+//! - [`trees`]: gradient-boosted trees on hand features, mixed into a model's scores.
 //! - [`infer`]: a saved model scoring patches.
 //! - [`evaluation`]: a model beside the baselines on any dataset, and the table.
 
@@ -31,6 +32,7 @@ pub mod metrics;
 pub mod model;
 pub mod parallel;
 pub mod run;
+pub mod trees;
 
 pub use card::{EpochLog, ModelCard};
 pub use config::{ModelConfig, TrainConfig};
@@ -103,6 +105,9 @@ pub enum TrainError {
         /// The run folder.
         run: PathBuf,
     },
+    /// Fitting, reading or checking a model's trees ([`trees`]) failed.
+    #[error("trees: {0}")]
+    Trees(String),
     /// libtorch failed.
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),

@@ -111,6 +111,41 @@ enum Command {
         /// models): which head limits the ranking. One more pass over the rows.
         #[arg(long)]
         heads: bool,
+        /// Score the network alone, leaving out the run's trees (`trees.json`) if it has them.
+        /// With trees, the table shows the network alone beside the mix anyway.
+        #[arg(long)]
+        no_trees: bool,
+    },
+    /// Fit gradient-boosted trees beside a trained model and mix them into its scores.
+    ///
+    /// The trees (a seal classifier and a sealed-quality regressor on 144 hand features of the
+    /// patch: plane and quadratic fits, residuals, the rim, the heights) make fewer confident
+    /// leaks than the network, which ranks the best grasps better; the mix, `exp(w ln(1 +
+    /// q_cnn) + (1 − w) ln(1 + q_trees)) − 1`, keeps most of both (train/README.md, "Session
+    /// 26"). Writes <model>/trees.json: from then on `evaluate`, `suction plan` and the
+    /// picking benchmark score with the mix (`evaluate --no-trees` for the network alone;
+    /// delete the file to undo). Then scores the held-out test split with and without them.
+    ///
+    /// Example: suction-train trees --model runs/ycb --data shards/ycb
+    Trees {
+        /// The run folder (with model.json and model.safetensors).
+        #[arg(long)]
+        model: PathBuf,
+        /// The dataset the model was trained on (checked by its manifest).
+        #[arg(long)]
+        data: PathBuf,
+        /// Training rows: every 2nd row of the training split, up to this many.
+        #[arg(long, default_value_t = suction_train::trees::TreeSettings::default().rows)]
+        rows: usize,
+        /// Boosting rounds per model.
+        #[arg(long, default_value_t = suction_train::trees::TreeSettings::default().iterations)]
+        iterations: usize,
+        /// The network's weight in the mix (0: the trees alone, 1: the network alone).
+        #[arg(long, default_value_t = suction_train::trees::TreeSettings::default().weight)]
+        weight: f32,
+        /// Test rows scored afterwards (0: none).
+        #[arg(long, default_value_t = 100_000)]
+        examples: u64,
     },
     /// Training throughput and the time to score 2,000 candidates, for c = 1, 2, 4, 8.
     Bench {
@@ -131,6 +166,42 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// The table of an evaluation: the model (with its trees, when it has them, and the network
+/// alone beside it), before calibration, and the baselines.
+fn print_evaluation(
+    ev: &suction_train::evaluation::Evaluation,
+    data: &std::path::Path,
+) -> Result<()> {
+    let name = match ev.trees_weight {
+        Some(w) => format!("model + trees (network weight {w})"),
+        None => "model".into(),
+    };
+    let mut others: Vec<(String, &suction_train::metrics::Metrics)> =
+        ev.without_trees.iter().map(|m| ("network alone (no trees)".to_string(), m)).collect();
+    let before = if ev.trees_weight.is_some() {
+        "network alone, before calibration".to_string()
+    } else {
+        "model, before calibration".to_string()
+    };
+    others.extend(ev.uncalibrated.iter().map(|m| (before.clone(), m)));
+    writeln!(
+        std::io::stdout().lock(),
+        "{} rows ({}) of {} ({} groups of 2,000):\n\n{}",
+        ev.metrics.rows,
+        ev.rows,
+        data.display(),
+        ev.metrics.groups,
+        suction_train::evaluation::table_with(
+            &name,
+            &ev.metrics,
+            &others,
+            Some(ev.ms_per_2000),
+            &ev.baselines
+        )
+    )?;
+    Ok(())
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -239,7 +310,52 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Evaluate { model, data, rows, examples, out, symmetries, predictions, heads } => {
+        Command::Trees { model, data, rows, iterations, weight, examples } => {
+            let settings = suction_train::trees::TreeSettings {
+                rows,
+                iterations,
+                weight,
+                ..Default::default()
+            };
+            let t0 = std::time::Instant::now();
+            eprintln!("fitting trees on {} for {} ({settings:?})", data.display(), model.display());
+            suction_train::trees::fit_for_run(&model, &data, settings)?;
+            eprintln!(
+                "wrote {} in {:.0} s",
+                model.join(suction_train::trees::TREES_FILE).display(),
+                t0.elapsed().as_secs_f64()
+            );
+            if examples == 0 {
+                return Ok(());
+            }
+            let ev = suction_train::evaluation::evaluate_run(
+                &model,
+                &data,
+                suction_train::data::Rows::Test,
+                examples,
+                tch::Device::cuda_if_available(),
+                None,
+                false,
+                true,
+            )?;
+            let out = evaluation_file(&model, &data);
+            suction_schema::write_atomic(&out, &serde_json::to_vec_pretty(&ev)?)
+                .with_context(|| format!("writing {}", out.display()))?;
+            print_evaluation(&ev, &data)?;
+            eprintln!("wrote {}", out.display());
+            Ok(())
+        }
+        Command::Evaluate {
+            model,
+            data,
+            rows,
+            examples,
+            out,
+            symmetries,
+            predictions,
+            heads,
+            no_trees,
+        } => {
             if let Some(n) = symmetries.filter(|n| !suction_train::infer::VIEW_COUNTS.contains(n)) {
                 anyhow::bail!("--symmetries {n}: expected 1, 2, 4 or 8");
             }
@@ -263,6 +379,7 @@ fn run(cli: Cli) -> Result<()> {
                 tch::Device::cuda_if_available(),
                 symmetries,
                 heads,
+                !no_trees,
             )?;
             let out = out.unwrap_or_else(|| evaluation_file(&model, &data));
             suction_schema::write_atomic(&out, &serde_json::to_vec_pretty(&ev)?)
@@ -270,21 +387,7 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(path) = &predictions {
                 ev.write_predictions(path)?;
             }
-            writeln!(
-                std::io::stdout().lock(),
-                "{} rows ({}) of {} ({} groups of 2,000):\n\n{}",
-                ev.metrics.rows,
-                ev.rows,
-                data.display(),
-                ev.metrics.groups,
-                suction_train::evaluation::table(
-                    "model",
-                    &ev.metrics,
-                    ev.uncalibrated.as_ref(),
-                    Some(ev.ms_per_2000),
-                    &ev.baselines
-                )
-            )?;
+            print_evaluation(&ev, &data)?;
             match &ev.heads {
                 Some(h) => writeln!(
                     std::io::stdout().lock(),

@@ -234,6 +234,7 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
         Device::Cpu,
         None,
         true,
+        true,
     )
     .unwrap();
     // The per-object breakdown reads the shards' mesh column in the rows' order: every row
@@ -522,4 +523,68 @@ fn a_model_scores_over_its_recipes_symmetries_everywhere() {
     assert_eq!(again.metrics.mse, card4.metrics.mse);
     assert_eq!(again.calibration, card4.calibration);
     assert_same_weights(four.path(), refit.path(), "between the re-finalised and the 4-view run");
+}
+
+#[test]
+fn trees_fitted_beside_a_model_are_mixed_into_every_score_and_can_be_left_out() {
+    let run = tempfile::tempdir().unwrap();
+    let cfg = TrainConfig { epochs: 1, ..tiny() };
+    train(&cfg, dataset(), run.path(), TrainOptions::default(), |_| {}).unwrap().unwrap();
+    let shards = suction_train::data::ShardSet::open(dataset()).unwrap();
+    let test = suction_train::data::read_test(&shards.files, 0).unwrap();
+    let alone = suction_train::Scorer::load(run.path(), Device::Cpu).unwrap();
+    assert_eq!(alone.trees_weight(), None);
+    let (cnn, cnn_seal) = alone.score_with_seal(&test.patches);
+
+    let settings =
+        suction_train::trees::TreeSettings { rows: 1_000, iterations: 20, ..Default::default() };
+    // Only on the model's own training data.
+    let other = suction_dataset::testing::tiny_dataset(600);
+    let err = suction_train::trees::fit_for_run(run.path(), &other, settings.clone())
+        .err()
+        .expect("another dataset is refused")
+        .to_string();
+    assert!(err.contains("is not the dataset"), "{err}");
+    assert!(!run.path().join(suction_train::trees::TREES_FILE).exists());
+
+    let trees = suction_train::trees::fit_for_run(run.path(), dataset(), settings).unwrap();
+    assert_eq!(trees.settings().weight, 0.8);
+    let (tq, tp) = trees.predict(&test.patches);
+    let mixed = suction_train::Scorer::load(run.path(), Device::Cpu).unwrap();
+    assert_eq!(mixed.trees_weight(), Some(0.8));
+    let (score, seal) = mixed.score_with_seal(&test.patches);
+    let seal = seal.expect("a seal head");
+    for i in 0..test.len() {
+        let want = (0.8 * cnn[i].max(0.0).ln_1p() + 0.2 * tq[i].ln_1p()).exp_m1();
+        assert!(
+            (score[i] - want).abs() <= 1e-4 * want.max(1.0),
+            "row {i}: {} against {want}",
+            score[i]
+        );
+        let p = 0.8 * cnn_seal.as_ref().unwrap()[i] + 0.2 * tp[i];
+        assert!((seal[i] - p).abs() < 1e-5);
+    }
+    assert_eq!(mixed.without_trees().score(&test.patches), cnn);
+
+    // `evaluate` scores the mix and the network alone beside it; `--no-trees` the network.
+    let eval = |trees| {
+        suction_train::evaluation::evaluate_run(
+            run.path(),
+            dataset(),
+            suction_train::data::Rows::Test,
+            0,
+            Device::Cpu,
+            None,
+            false,
+            trees,
+        )
+        .unwrap()
+    };
+    let (with, without) = (eval(true), eval(false));
+    assert_eq!(with.trees_weight, Some(0.8));
+    assert_eq!(without.trees_weight, None);
+    assert!(without.without_trees.is_none());
+    let alone_metrics = with.without_trees.as_ref().expect("the network alone beside the mix");
+    assert_eq!(alone_metrics.mse, without.metrics.mse);
+    assert_ne!(with.metrics.mse, without.metrics.mse);
 }
