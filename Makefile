@@ -5,7 +5,8 @@
 #   make verify DATA=shards/default [QUICK=1]
 #   make stats  DATA=shards/default
 #   make meshes             download the paper-like YCB list into meshes/ycb, export the built-ins to meshes/procedural
-#   make train              train the default preset on shards/default into runs/default
+#   make train              train the default preset on shards/default into runs/default,
+#                           then fit the trees mixed into its scores (suction-train trees; TREES=0: not)
 #   make train PRESET=tiny DATA=shards/tiny OUT=runs/tiny
 #   make evaluate MODEL=runs/ycb DATA=shards/ycb-seed7   a model and the baselines on every row of another dataset
 #   make sweep              architecture sweep + noise study on shards/default, report in reports/default (under 2 h)

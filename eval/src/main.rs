@@ -378,7 +378,7 @@ fn model_note(cfg: &suction_picking::BenchConfig, model: Option<&suction_train::
                 m.symmetries(),
                 m.trees_weight(),
             );
-            model_text(run, &m.card, fresh.first())
+            model_text(run, &m.card, m.trees_weight(), fresh.first())
         }
         _ => "The CNN planners did not run (no --model): train one with `make train` and pass MODEL=runs/default.".into(),
     }
@@ -394,6 +394,7 @@ const TOP10_TARGET: f64 = 0.45;
 fn model_text(
     run: &str,
     c: &suction_train::ModelCard,
+    trees_weight: Option<f32>,
     fresh: Option<&suction_train::evaluation::Evaluation>,
 ) -> String {
     let mut s = format!(
@@ -406,6 +407,12 @@ fn model_text(
         c.metrics.spearman_sealed,
         c.metrics.top10_precision,
     );
+    if let Some(w) = trees_weight {
+        s += &format!(
+            " (the network alone); the planners score with it mixed with the gradient-boosted \
+             trees fitted beside it (`trees.json`, network weight {w}; `suction-train trees`)"
+        );
+    }
     if let Some(e) = fresh {
         s += &format!(
             "; on `{}`, a dataset it was not trained on ({} rows, `suction-train evaluate`), {:.3} and {:.3}",

@@ -88,6 +88,10 @@ pub struct Args {
         help_heading = "Scoring"
     )]
     symmetries: Option<u8>,
+    /// Score with the network alone, leaving out the trees the run mixes into its scores
+    /// (`trees.json`, written by `suction-train trees` and `make train`).
+    #[arg(long, requires = "model", help_heading = "Scoring")]
+    no_trees: bool,
 
     /// Settings TOML (the keys of PlanConfig: radius_mm, candidates, voxel_mm, …); flags win.
     #[arg(long, value_name = "FILE", help_heading = "Algorithm")]
@@ -177,6 +181,9 @@ struct ModelRef {
     sha256: String,
     /// The views each score was averaged over.
     symmetries: u8,
+    /// The network's weight in its mix with the run's trees; absent: the network alone.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    trees_weight: Option<f32>,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -244,7 +251,7 @@ pub fn run(a: Args) -> Result<()> {
             let Some(run) = a.model.as_deref() else {
                 bail!("--scorer model needs --model RUN (a training run folder)")
             };
-            let (s, m) = load_model(run, a.device, a.symmetries)?;
+            let (s, m) = load_model(run, a.device, a.symmetries, a.no_trees)?;
             (s, Some(m))
         }
         ScorerKind::PlaneFit => (Box::new(PlaneFit { f_n: cfg.f_n }), None),
@@ -419,12 +426,18 @@ fn check_run(run: &Path) -> Result<(PathBuf, PathBuf)> {
 }
 
 #[cfg_attr(not(feature = "torch"), allow(dead_code))]
-fn model_ref(run: &Path, weights: &Path, symmetries: u8) -> Result<ModelRef> {
+fn model_ref(
+    run: &Path,
+    weights: &Path,
+    symmetries: u8,
+    trees_weight: Option<f32>,
+) -> Result<ModelRef> {
     let bytes = std::fs::read(weights).with_context(|| format!("reading {}", weights.display()))?;
     Ok(ModelRef {
         run: run.display().to_string(),
         sha256: suction_mesh::sha256_hex(&bytes),
         symmetries,
+        trees_weight,
     })
 }
 
@@ -433,6 +446,7 @@ fn load_model(
     run: &Path,
     device: DeviceArg,
     symmetries: Option<u8>,
+    no_trees: bool,
 ) -> Result<(Box<dyn Scorer>, ModelRef)> {
     use suction_train::config::DeviceChoice;
     let (_, weights) = check_run(run)?;
@@ -449,8 +463,9 @@ fn load_model(
         Some(n) => scorer.with_symmetries(n),
         None => scorer,
     };
-    let views = scorer.symmetries();
-    Ok((Box::new(scorer), model_ref(run, &weights, views)?))
+    let scorer = if no_trees { scorer.without_trees() } else { scorer };
+    let (views, trees) = (scorer.symmetries(), scorer.trees_weight());
+    Ok((Box::new(scorer), model_ref(run, &weights, views, trees)?))
 }
 
 #[cfg(not(feature = "torch"))]
@@ -458,6 +473,7 @@ fn load_model(
     run: &Path,
     _device: DeviceArg,
     _symmetries: Option<u8>,
+    _no_trees: bool,
 ) -> Result<(Box<dyn Scorer>, ModelRef)> {
     check_run(run)?;
     bail!(
@@ -480,7 +496,7 @@ mod tests {
         assert!(e.contains("model.json"), "{e}");
         std::fs::write(d.path().join("model.json"), "{}").unwrap();
         std::fs::write(d.path().join("model.safetensors"), "").unwrap();
-        let e = load_model(d.path(), DeviceArg::Cpu, None).err().unwrap().to_string();
+        let e = load_model(d.path(), DeviceArg::Cpu, None, false).err().unwrap().to_string();
         assert!(e.contains("without libtorch") && e.contains("make build-torch"), "{e}");
     }
     #[test]
@@ -502,7 +518,7 @@ mod torch_tests {
         let d = tempfile::tempdir().unwrap();
         std::fs::write(d.path().join("model.json"), r#"{"model": "not a card"}"#).unwrap();
         std::fs::write(d.path().join("model.safetensors"), "junk").unwrap();
-        let e = format!("{:#}", load_model(d.path(), DeviceArg::Cpu, None).err().unwrap());
+        let e = format!("{:#}", load_model(d.path(), DeviceArg::Cpu, None, false).err().unwrap());
         assert!(
             e.contains("cannot load the model") && e.contains(&d.path().display().to_string()),
             "{e}"
