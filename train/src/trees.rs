@@ -454,6 +454,42 @@ pub fn fit_for_run(run: &Path, data: &Path, settings: TreeSettings) -> Result<Tr
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Any finite patch gives finite features (a NaN would silently take the booster's
+        /// missing-value branch), and lifting the surface by less than the clip margin moves
+        /// only the plane's offset, the quadratic's constant and the extremes: the fit
+        /// residuals, slopes and the rim feature the trees read are unchanged.
+        #[test]
+        fn features_are_finite_and_the_residuals_ignore_a_lift(
+            r in 5.0f32..30.0,
+            noise in prop::collection::vec(-0.05f32..0.05, 242),
+            z in prop::collection::vec(-1.5f32..1.5, CELLS),
+            lift in -0.5f32..0.5,
+        ) {
+            let base = patch(r, |_, _| 0.0);
+            let mut p = base.clone();
+            for k in 0..2 * CELLS {
+                p[k] += noise[k] * r;
+            }
+            for k in 0..CELLS {
+                p[2 * CELLS + k] = z[k] * r;
+            }
+            let f = features(&p);
+            prop_assert!(f.iter().all(|v| v.is_finite()), "{f:?}");
+            let mut lifted = p.clone();
+            for k in 0..CELLS {
+                lifted[2 * CELLS + k] += lift * r;
+            }
+            let g = features(&lifted);
+            for i in [1, 2, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 15, 16, 19, 20] {
+                prop_assert!((f[i] - g[i]).abs() < 2e-3, "feature {i}: {} against {}", f[i], g[i]);
+            }
+            // In radii of the estimated radius `f[0]`, which the x, y noise moves off `r`.
+            prop_assert!((g[3] - f[3] - lift * r / f[0]).abs() < 2e-3, "plane offset");
+        }
+    }
 
     /// A raw patch of radius `r` mm whose heights are `h(gx, gy)` (grid in cup radii) in mm.
     fn patch(r: f32, h: impl Fn(f32, f32) -> f32) -> Vec<f32> {
