@@ -125,6 +125,8 @@ enum Command {
     /// 26"). Writes <model>/trees.json: from then on `evaluate`, `suction plan` and the
     /// picking benchmark score with the mix (`evaluate --no-trees` for the network alone;
     /// delete the file to undo). Then scores the held-out test split with and without them.
+    /// In simulated picking the mix did 2 points worse than the network alone (session 26),
+    /// so `make train` runs this only with TREES=1.
     ///
     /// Example: suction-train trees --model runs/ycb --data shards/ycb
     Trees {

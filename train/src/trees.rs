@@ -6,7 +6,10 @@
 //! ranks the best sealed grasps better (top-10, fully sealed Spearman). A weighted mean of
 //! the two on the log scale, `q = exp(w ln(1 + q_cnn) + (1 − w) ln(1 + q_trees)) − 1`, keeps
 //! most of both. `suction-train trees` fits them beside a trained model (`trees.json` in its
-//! run folder) and [`crate::Scorer::load`] then scores with the mix.
+//! run folder) and [`crate::Scorer::load`] then scores with the mix. On the labels the mix
+//! meets issue 9's targets where the network alone does not; in simulated picking it did 2
+//! points worse (train/README.md, "Session 26"), so `make train` fits trees only with
+//! `TREES=1`.
 //!
 //! The trees copy the CNN's decomposition of the label `(1 − s) F_N + s q_s`: a classifier
 //! with the logistic loss on the sealed share `s`, and a regressor on `ln(1 + q_s)` over the
