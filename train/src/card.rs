@@ -61,6 +61,15 @@ pub struct ModelCard {
     pub output: String,
 }
 
+impl ModelCard {
+    /// Reads `run/model.json`.
+    pub fn read(run: &Path) -> Result<Self, TrainError> {
+        let path = run.join("model.json");
+        let text = std::fs::read(&path).map_err(|e| TrainError::io(&path, e))?;
+        serde_json::from_slice(&text).map_err(|source| TrainError::Json { path, source })
+    }
+}
+
 /// Whether a run converged: its validation loss stopped improving.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Convergence {

@@ -157,10 +157,7 @@ impl Scorer {
     /// before that field); and mixed with the run's trees when the folder has
     /// `trees.json` (`suction-train trees`; [`crate::trees`]).
     pub fn load(run: &Path, device: Device) -> Result<Self, TrainError> {
-        let card_path = run.join("model.json");
-        let text = std::fs::read(&card_path).map_err(|e| TrainError::io(&card_path, e))?;
-        let card: ModelCard = serde_json::from_slice(&text)
-            .map_err(|source| TrainError::Json { path: card_path.clone(), source })?;
+        let card = ModelCard::read(run)?;
         let mut vs = VarStore::new(device);
         let net = GraspNet::for_config(&vs.root(), &card.config);
         vs.load(run.join("model.safetensors")).map_err(TrainError::Torch)?;

@@ -112,6 +112,16 @@ fn pinv<const K: usize>(basis: &[[f64; K]]) -> Vec<[f64; K]> {
     (0..basis.len()).map(|i| std::array::from_fn(|k| p[(k, i)])).collect()
 }
 
+/// Least-squares coefficients of heights `z` from a fit's pseudo-inverse.
+fn solve<const K: usize>(pinv: &[[f64; K]], z: &[f64]) -> [f64; K] {
+    std::array::from_fn(|k| pinv.iter().zip(z).map(|(p, v)| p[k] * v).sum())
+}
+
+/// What is left of heights `z` after the fit `c` over `basis`.
+fn residuals<const K: usize>(basis: &[[f64; K]], c: &[f64; K], z: &[f64]) -> Vec<f64> {
+    basis.iter().zip(z).map(|(b, v)| v - b.iter().zip(c).map(|(x, y)| x * y).sum::<f64>()).collect()
+}
+
 fn fits() -> &'static Fits {
     static FITS: OnceLock<Fits> = OnceLock::new();
     FITS.get_or_init(|| {
@@ -154,24 +164,8 @@ pub fn features(patch: &[f32]) -> [f32; FEATURES] {
         (0..CELLS).map(|k| (patch[2 * CELLS + k] / r).clamp(-Z_CLIP, Z_CLIP) as f64).collect();
     let zi: Vec<f64> = f.inside.iter().map(|&k| z[k]).collect();
     let n = zi.len() as f64;
-    let fit = |pinv: &[[f64; 3]]| -> [f64; 3] {
-        std::array::from_fn(|k| pinv.iter().zip(&zi).map(|(p, v)| p[k] * v).sum())
-    };
-    let c1 = fit(&f.plane_pinv);
-    let c2: [f64; 6] =
-        std::array::from_fn(|k| f.quad_pinv.iter().zip(&zi).map(|(p, v)| p[k] * v).sum());
-    let res1: Vec<f64> = f
-        .plane_basis
-        .iter()
-        .zip(&zi)
-        .map(|(b, v)| v - (0..3).map(|k| b[k] * c1[k]).sum::<f64>())
-        .collect();
-    let res2: Vec<f64> = f
-        .quad_basis
-        .iter()
-        .zip(&zi)
-        .map(|(b, v)| v - (0..6).map(|k| b[k] * c2[k]).sum::<f64>())
-        .collect();
+    let (c1, c2) = (solve(&f.plane_pinv, &zi), solve(&f.quad_pinv, &zi));
+    let (res1, res2) = (residuals(&f.plane_basis, &c1, &zi), residuals(&f.quad_basis, &c2, &zi));
     let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / n).sqrt();
     let max = |v: &[f64]| v.iter().copied().fold(f64::MIN, f64::max);
     let min = |v: &[f64]| v.iter().copied().fold(f64::MAX, f64::min);
@@ -420,10 +414,7 @@ impl Trees {
 /// the same rows.
 pub fn fit_for_run(run: &Path, data: &Path, settings: TreeSettings) -> Result<Trees, TrainError> {
     settings.validate()?;
-    let card_path = run.join("model.json");
-    let text = std::fs::read(&card_path).map_err(|e| TrainError::io(&card_path, e))?;
-    let card: crate::ModelCard = serde_json::from_slice(&text)
-        .map_err(|source| TrainError::Json { path: card_path.clone(), source })?;
+    let card = crate::ModelCard::read(run)?;
     let shards = crate::data::ShardSet::open(data)?;
     if shards.manifest_sha256 != card.dataset_manifest_sha256 {
         return Err(TrainError::Trees(format!(
