@@ -19,6 +19,9 @@
 #   make bench-plan         planning time per step, median of 20 runs, each scorer (MODEL if it exists)
 #   make bench-picking      simulated random picking, levels 1-6, every planner (Table 4), into reports/picking
 #   make bench-picking LEVELS=1-3 EPISODES=5 OUT=/tmp/picking
+#   make bench-ranking      how MODEL and the baselines rank the planner's own candidates in the
+#                           benchmark's scenes (levels 1-6, 10 each), against their labels on the
+#                           true scene, into $(OUT or reports/picking)/ranking/index.md
 #   make tree-baseline DATA=shards/ycb TEST="shards/ycb-seed13 shards/ycb-seed14"
 #                           issue 9's tree model (LightGBM on hand features, own venv .venv-trees)
 #                           scored like `make evaluate`, for the table beside the CNN
@@ -34,7 +37,7 @@
 #   THREADS  worker threads (dataset, train)         QUICK=1  footers and hashes only (verify)
 #   MODEL    the run folder evaluate, plan-demo, bench-plan, bench-picking use (default runs/<preset>)
 #   PREDICTIONS  a CSV of every scored row (evaluate)   TEST  the sets tree-baseline scores
-#   LEVELS   clutter levels, e.g. 1-6 or 1,3,6 (bench-picking)   EPISODES  per level and planner (bench-picking)
+#   LEVELS   clutter levels, e.g. 1-6 or 1,3,6 (bench-picking, bench-ranking)   EPISODES  per level and planner (bench-picking; scenes per level, bench-ranking)
 #   YCB      the YCB mesh folder of levels 4-6 (bench-picking, default ../shared/meshes/ycb)
 #   RESUME=1, DEVICE=cpu|cuda (train)                BENCH_DATASET_EXAMPLES (bench-dataset)
 #   TREES=1  after training, fit the trees the model then mixes into its scores (train)
@@ -72,7 +75,7 @@ endif
 GEN_ARGS := --preset $(PRESET) --out $(DATA_OUT) \
             $(if $(MESHES),--meshes $(MESHES)) $(if $(ROWS),--examples $(ROWS)) $(if $(THREADS),--threads $(THREADS))
 
-.PHONY: venv-trees tree-baseline release build build-torch plan-demo bench-plan bench-picking build-eval dataset verify stats meshes venv venv-data train evaluate sweep test test-pipeline test-torch lint lint-pipeline bench bench-metric bench-dataset bench-train clean
+.PHONY: venv-trees tree-baseline release build build-torch plan-demo bench-plan bench-picking bench-ranking build-eval dataset verify stats meshes venv venv-data train evaluate sweep test test-pipeline test-torch lint lint-pipeline bench bench-metric bench-dataset bench-train clean
 
 build:
 	$(CARGO) build --release -p suction-cli
@@ -119,6 +122,12 @@ bench-picking: build-eval
 	  --episodes $(or $(EPISODES),20) --out $(PICK_OUT) --typical-meshes $(or $(YCB),../shared/meshes/ycb) \
 	  $$(if [ -f $(MODEL_RUN)/model.json ]; then echo --model $(MODEL_RUN); \
 	     else echo "no trained model at $(MODEL_RUN) (MODEL=...): CNN planners left out" >&2; fi)
+
+bench-ranking: build-eval
+	@[ -f $(MODEL_RUN)/model.json ] || { echo "no trained model at $(MODEL_RUN): pass MODEL=RUN" >&2; exit 1; }
+	$(TORCH_ENV) target/release/suction-eval ranking --levels $(or $(LEVELS),1-6) \
+	  --scenes $(or $(EPISODES),10) --out $(PICK_OUT) --typical-meshes $(or $(YCB),../shared/meshes/ycb) \
+	  --model $(MODEL_RUN)
 
 dataset: build
 	$(SUCTION) generate $(GEN_ARGS)

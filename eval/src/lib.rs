@@ -25,6 +25,7 @@ pub mod noise;
 pub mod noise_study;
 pub mod picking;
 pub mod plot;
+pub mod ranking;
 pub mod report;
 pub mod stats;
 pub mod sweep;

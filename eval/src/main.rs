@@ -109,6 +109,46 @@ enum Command {
     ///
     /// Example: suction-eval picking --levels 1-6 --episodes 3 --model runs/default
     Picking(PickingArgs),
+    /// How well each scorer ranks the planner's own candidates in rendered picking scenes:
+    /// the first view of each benchmark scene, the candidates CNNB-CL draws and crops,
+    /// scored by the model (and, when the run has trees.json, the model + trees and the trees
+    /// alone), the plane fit and the patch metric, against each candidate's label on the
+    /// true scene. Writes OUT/ranking/index.md and scenes.csv (with --candidates, every
+    /// candidate's label and scores: candidates.csv). OUT may be a picking benchmark folder:
+    /// its scenes are reused.
+    ///
+    /// Example: suction-eval ranking --model runs/ycb --levels 1-6 --scenes 20 --out reports/picking
+    Ranking(RankingArgs),
+}
+
+#[derive(Args)]
+struct RankingArgs {
+    /// The trained model's run folder.
+    #[arg(long)]
+    model: PathBuf,
+    /// Clutter levels: 1-6, 3 or 1,3,6 (4–6 use the YCB meshes).
+    #[arg(long, default_value = "1-6")]
+    levels: String,
+    /// Scenes per level.
+    #[arg(long, default_value_t = 10)]
+    scenes: u64,
+    /// The benchmark folder whose scenes are used (created when absent).
+    #[arg(long, default_value = "reports/picking")]
+    out: PathBuf,
+    /// The YCB mesh folder of the typical levels (a new folder only).
+    #[arg(long, default_value = "../shared/meshes/ycb")]
+    typical_meshes: PathBuf,
+    /// Seed of the scenes (a new folder only).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Also write every candidate's label and scores (candidates.csv) and both of its patches
+    /// (camera.f32: as the planner cropped it; dataset.f32: as the generator renders it), 363
+    /// little-endian float32 values each in the dataset's layout, in candidates.csv's order.
+    #[arg(long)]
+    candidates: bool,
+    /// Where the model runs: cpu, cuda or auto.
+    #[arg(long, default_value = "cpu")]
+    device: suction_train::config::DeviceChoice,
 }
 
 #[derive(Args)]
@@ -200,6 +240,7 @@ impl Which {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Picking(a) => picking(a),
+        Command::Ranking(a) => ranking(a),
         Command::Sweep { which, no_report } => {
             let sweep = which.open()?;
             let members = sweep.members();
@@ -365,6 +406,109 @@ fn picking(a: PickingArgs) -> Result<()> {
     suction_eval::picking::write_chart(&chart, &cells)?;
     let (path, _) = bench.write_report(Some("success.png"), Some(&note))?;
     writeln!(std::io::stdout(), "{}", path.display())?;
+    Ok(())
+}
+
+fn ranking(a: RankingArgs) -> Result<()> {
+    use suction_eval::ranking::{
+        SceneScore, candidates_csv, csv, markdown, score_scene, summarize,
+    };
+    use suction_picking::{Bench, BenchConfig, ShapeCache, rank_scene};
+    use suction_plan::score::{PatchMetric, PlaneFit};
+    let levels = suction_eval::picking::parse_levels(&a.levels)
+        .map_err(|e| anyhow::anyhow!("--levels {e}"))?;
+    let bench = if a.out.join(suction_picking::bench::CONFIG_FILE).exists() {
+        Bench::open(&a.out)?
+    } else {
+        if levels.iter().any(|&l| l >= 4) && !a.typical_meshes.is_dir() {
+            bail!(
+                "levels 4–6 use the YCB meshes at {}, which is absent: run `make meshes` and pass --typical-meshes meshes/ycb, or choose --levels 1-3",
+                a.typical_meshes.display()
+            );
+        }
+        let mut cfg = BenchConfig::new(levels.clone(), Vec::new(), a.scenes);
+        cfg.seed = a.seed;
+        cfg.typical_meshes = std::fs::canonicalize(&a.typical_meshes)
+            .unwrap_or(a.typical_meshes.clone())
+            .display()
+            .to_string();
+        Bench::create(&a.out, cfg)?
+    };
+    let dev = suction_train::infer::device(a.device)?;
+    let load = || {
+        suction_train::Scorer::load(&a.model, dev).with_context(|| {
+            format!(
+                "{}: cannot load the model (trained by an incompatible version?)",
+                a.model.display()
+            )
+        })
+    };
+    let mut network = load()?.without_trees();
+    let mut mixed = load()?;
+    let mut trees = suction_train::trees::Trees::load_from_run(&a.model)?;
+    let cfg = bench.config.episode.clone();
+    let f_n = cfg.plan.f_n;
+    let mut plane = PlaneFit { f_n };
+    let mut patch = PatchMetric { metric: cfg.exec.metric.clone() };
+    let mut scorers: Vec<&mut dyn suction_plan::score::Scorer> = vec![&mut network];
+    if let Some(t) = trees.as_mut() {
+        scorers.push(&mut mixed);
+        scorers.push(t);
+    }
+    scorers.push(&mut plane);
+    scorers.push(&mut patch);
+    let names: Vec<String> = scorers.iter().map(|s| s.name()).collect();
+    log(&format!("scorers: {}", names.join(", ")));
+    let dir = bench.dir.join("ranking");
+    let mut shapes = ShapeCache::default();
+    let mut scores: Vec<SceneScore> = Vec::new();
+    let mut all_candidates = String::new();
+    let (mut camera, mut dataset): (Vec<u8>, Vec<u8>) = (Vec::new(), Vec::new());
+    for &level in &levels {
+        for e in 0..a.scenes {
+            let scene = bench.scene(level, e)?;
+            let (c, views) = rank_scene(&scene, e, &mut scorers, &mut shapes, &cfg)
+                .with_context(|| format!("level {level}, scene {e}"))?;
+            let rows: Vec<SceneScore> =
+                views.iter().map(|v| score_scene(&c, v, f_n as f32)).collect();
+            log(&format!(
+                "level {level} scene {e}: {} candidates, {} sealing; pick regret {}",
+                c.positions.len(),
+                rows.first().map_or(0, |r| r.sealing),
+                rows.iter()
+                    .map(|r| format!("{:.2}", r.pick_regret))
+                    .collect::<Vec<_>>()
+                    .join(" / ")
+            ));
+            if a.candidates {
+                all_candidates += &candidates_csv(&c, &views, all_candidates.is_empty());
+                camera.extend(c.patches.iter().flat_map(|v| v.to_le_bytes()));
+                dataset.extend(c.dataset_patches.iter().flat_map(|v| v.to_le_bytes()));
+            }
+            scores.extend(rows);
+        }
+    }
+    let summary = summarize(&scores);
+    let table = markdown(&summary);
+    let text = format!(
+        "# Ranking the planner's candidates\n\nModel `{}`; scenes of `{}` (the first view of each, as a picking episode's first attempt sees it: {} per level); candidates drawn and cropped by CNNB-CL's planner, each labelled by the metric on the true scene (neighbours and table included). Mean over scenes; `top-10` tie-aware; `regret@1` the label of the best-scored candidate minus the scene's best; `pick` the grasp the planner selects (smoothed scores, first strategy); confident leak: predicted < 1 N, labelled > 5 N.\n\n{table}",
+        a.model.display(),
+        bench.dir.display(),
+        a.scenes,
+    );
+    let write = |name: &str, body: &[u8]| {
+        let path = dir.join(name);
+        std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
+        suction_schema::write_atomic(&path, body).with_context(|| format!("{}", path.display()))
+    };
+    write("scenes.csv", csv(&scores).as_bytes())?;
+    if a.candidates {
+        write("candidates.csv", all_candidates.as_bytes())?;
+        write("camera.f32", &camera)?;
+        write("dataset.f32", &dataset)?;
+    }
+    write("index.md", text.as_bytes())?;
+    writeln!(std::io::stdout(), "{table}")?;
     Ok(())
 }
 

@@ -148,13 +148,9 @@ pub fn run_episode(
     shapes: &mut ShapeCache,
     cfg: &EpisodeConfig,
 ) -> Result<EpisodeOutput, PickError> {
-    let mut loaded = scene.load(None)?;
+    let (mut loaded, mut physics) = settled(scene, shapes, cfg)?;
     let n = loaded.objects.len();
     let mut ids: Vec<usize> = (0..n).collect();
-    let mut physics =
-        Physics::new(loaded.table, &shapes.bodies(&loaded, &cfg.physics), &cfg.physics);
-    // Settling also finds the contacts the support rule reads.
-    resettle(&mut physics, &mut loaded, &ids);
     let plan_cfg = kind.plan_config(&PlanConfig { seed: scene.seed ^ episode, ..cfg.plan.clone() });
     let camera = Camera::overhead(cfg.camera_height_m);
     let mut state = FeedbackState::new(plan_cfg.strategies.clone());
@@ -172,10 +168,7 @@ pub fn run_episode(
             break Stop::FailureStreak;
         }
         let a = attempts.len() as u64;
-        let render_cfg = RenderConfig {
-            seed: cfg.render.seed ^ scene.seed ^ (episode << 32) ^ (a << 16),
-            ..cfg.render
-        };
+        let render_cfg = RenderConfig { seed: render_seed(cfg, scene, episode, a), ..cfg.render };
         let rendered = render(&loaded, &camera, &render_cfg)?;
         let objects: Vec<TrueObject> = loaded
             .objects
@@ -264,6 +257,26 @@ pub fn run_episode(
         },
         first_plan,
     })
+}
+
+/// The scene loaded and settled on the table, with its physics (object `k` of the scene is
+/// body `k`). Settling also finds the contacts the support rule reads.
+pub(crate) fn settled(
+    scene: &SceneFile,
+    shapes: &mut ShapeCache,
+    cfg: &EpisodeConfig,
+) -> Result<(LoadedScene, Physics), PickError> {
+    let mut loaded = scene.load(None)?;
+    let ids: Vec<usize> = (0..loaded.objects.len()).collect();
+    let mut physics =
+        Physics::new(loaded.table, &shapes.bodies(&loaded, &cfg.physics), &cfg.physics);
+    resettle(&mut physics, &mut loaded, &ids);
+    Ok((loaded, physics))
+}
+
+/// The sensor noise's seed at attempt `a` of an episode.
+pub(crate) fn render_seed(cfg: &EpisodeConfig, scene: &SceneFile, episode: u64, a: u64) -> u64 {
+    cfg.render.seed ^ scene.seed ^ (episode << 32) ^ (a << 16)
 }
 
 /// Lets the physics settle and copies the poses back into the scene the camera renders.

@@ -15,6 +15,7 @@ pub mod episode;
 pub mod execute;
 pub mod field;
 pub mod planners;
+pub mod ranking;
 pub mod report;
 
 pub use bench::{Bench, BenchConfig, BenchError};
@@ -22,6 +23,7 @@ pub use episode::{EpisodeConfig, EpisodeRecord, ShapeCache, run_episode};
 pub use execute::{ExecConfig, Failure, Trial, execute};
 pub use field::{SceneField, TrueObject};
 pub use planners::PlannerKind;
+pub use ranking::{SceneCandidates, ScorerView, rank_scene};
 
 /// Why an episode could not run.
 #[derive(Debug, thiserror::Error)]

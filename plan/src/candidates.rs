@@ -120,6 +120,37 @@ impl Cropper {
 
     /// The patch of a grasp centred at `c` (world frame), in the dataset's layout and units.
     pub fn crop(&self, c: DVec3) -> Patch {
+        let patch = assemble(&table_where_empty(&self.cell_heights(c)), c.z, self.radius);
+        let mut out = [0f32; PATCH_LEN];
+        for (o, v) in out.iter_mut().zip(&patch) {
+            *o = *v as f32;
+        }
+        out
+    }
+
+    /// The patch of a grasp at `c`'s x and y, centred as the dataset centres its patches: on
+    /// the surface under the centre, here the median of the mean heights of the
+    /// `(2 CENTRE_CELLS + 1)²` cells around it (where they have points), instead of the one
+    /// cloud point the candidate was drawn at. That point carries the sensor's noise whole
+    /// (about 1.3 mm on the rendered camera at 1 m, plus the depth image's whole-millimetre
+    /// steps), so every height of a patch centred on it is offset by that noise; the
+    /// generator centres on the true surface (`suction-eval ranking`: the offset cost the
+    /// network 0.16 of sealed Spearman on the planner's candidates). Returns the patch and
+    /// the centre it is relative to.
+    pub fn crop_on_surface(&self, c: DVec3) -> (Patch, DVec3) {
+        let cells = self.cell_heights(c);
+        let c = DVec3::new(c.x, c.y, surface_height(&cells).unwrap_or(c.z));
+        let patch = assemble(&table_where_empty(&cells), c.z, self.radius);
+        let mut out = [0f32; PATCH_LEN];
+        for (o, v) in out.iter_mut().zip(&patch) {
+            *o = *v as f32;
+        }
+        (out, c)
+    }
+
+    /// The mean height (m) of the points in each grid cell around `c`, row-major; `None`
+    /// where a cell has none.
+    fn cell_heights(&self, c: DVec3) -> [Option<f64>; GRID * GRID] {
         let r = self.radius;
         let cell = r / HALF as f64;
         let mut sum = [0.0f64; GRID * GRID];
@@ -146,20 +177,41 @@ impl Cropper {
                 }
             }
         }
-        let cells: [f64; GRID * GRID] =
-            std::array::from_fn(|k| if count[k] > 0 { sum[k] / count[k] as f64 } else { 0.0 });
-        let patch = assemble(&cells, c.z, r);
-        let mut out = [0f32; PATCH_LEN];
-        for (o, v) in out.iter_mut().zip(&patch) {
-            *o = *v as f32;
-        }
-        out
+        std::array::from_fn(|k| (count[k] > 0).then(|| sum[k] / count[k] as f64))
     }
 
     /// The cup radius patches are cropped for.
     pub fn radius(&self) -> Radius {
         Radius(self.radius)
     }
+}
+
+/// How many cells on each side of the centre cell [`Cropper::crop_on_surface`] estimates
+/// the surface height from: 2, a 5 × 5 block (cell centres within ±8 mm for a 20 mm cup).
+/// Measured with `suction-eval ranking` on 60 scenes (levels 1–6): the model's sealed
+/// Spearman on the planner's candidates 0.572 centred on the drawn point, 0.731 on a 3 × 3
+/// block, 0.741 on 5 × 5 (0.788 on the generator's patches at the same centres).
+pub const CENTRE_CELLS: usize = 2;
+
+/// An empty cell is read as the table (height 0), as a generator's ray that misses the
+/// object sees the table.
+fn table_where_empty(cells: &[Option<f64>; GRID * GRID]) -> [f64; GRID * GRID] {
+    cells.map(|h| h.unwrap_or(0.0))
+}
+
+/// The median of the non-empty cells' heights within [`CENTRE_CELLS`] of the centre cell
+/// (the mean of the middle two for an even count); `None` when all are empty.
+fn surface_height(cells: &[Option<f64>; GRID * GRID]) -> Option<f64> {
+    let (lo, hi) = (HALF - CENTRE_CELLS, HALF + CENTRE_CELLS);
+    let mut h: Vec<f64> = (lo..=hi)
+        .flat_map(|row| (lo..=hi).filter_map(move |col| cells[row * GRID + col]))
+        .collect();
+    if h.is_empty() {
+        return None;
+    }
+    h.sort_by(f64::total_cmp);
+    let n = h.len();
+    Some(if n % 2 == 1 { h[n / 2] } else { (h[n / 2 - 1] + h[n / 2]) / 2.0 })
 }
 
 /// Whether a candidate's patch has a hole inside the ring (it cannot seal; excluded).
@@ -171,6 +223,53 @@ pub fn is_leaky(patch: &Patch, c: DVec3, radius: Radius) -> bool {
 mod tests {
     use super::*;
     use suction_grasp::patch::index;
+
+    #[test]
+    fn a_patch_on_the_surface_ignores_the_noise_of_the_drawn_point() {
+        // A flat top at 50 mm, points every 1 mm, and the drawn point 3 mm above it (its
+        // depth reading's noise), alone at the centre.
+        let mut scene = Vec::new();
+        for i in -40..=40 {
+            for j in -40..=40 {
+                if (i, j) != (0, 0) {
+                    scene.push(DVec3::new(i as f64 * 0.001, j as f64 * 0.001, 0.05));
+                }
+            }
+        }
+        let drawn = DVec3::new(0.0, 0.0, 0.053);
+        scene.push(drawn);
+        let crop = Cropper::new(&scene, Radius::from_mm(20.0));
+        let offset = crop.crop(drawn);
+        assert!((offset[index(2, 0, 0)] + 3.0).abs() < 1e-4, "centred on the point: 3 mm below");
+        let (p, centre) = crop.crop_on_surface(drawn);
+        assert!((centre.z - 0.05).abs() < 1e-9 && centre.truncate() == drawn.truncate());
+        for row in 0..GRID {
+            for col in 0..GRID {
+                let z = p[index(2, row, col)];
+                // The centre cell keeps the spike, averaged with its cell's other points.
+                let bound = if (row, col) == (HALF, HALF) { 3.0 / 16.0 + 1e-4 } else { 1e-4 };
+                assert!(z.abs() <= bound, "cell ({row}, {col}): {z}");
+            }
+        }
+        // With no point near the centre the drawn point's height is kept.
+        let far = DVec3::new(0.5, 0.5, 0.02);
+        assert_eq!(crop.crop_on_surface(far).1, far);
+    }
+
+    #[test]
+    fn the_surface_height_is_the_median_of_the_occupied_centre_cells() {
+        let mut cells = [None; GRID * GRID];
+        assert_eq!(surface_height(&cells), None);
+        // Outside the block: ignored.
+        cells[0] = Some(9.0);
+        assert_eq!(surface_height(&cells), None);
+        let at = |d_row: usize, d_col: usize| (HALF - 2 + d_row) * GRID + HALF - 2 + d_col;
+        cells[at(0, 0)] = Some(1.0);
+        cells[at(4, 4)] = Some(3.0);
+        assert_eq!(surface_height(&cells), Some(2.0), "the middle two of an even count");
+        cells[at(2, 2)] = Some(10.0);
+        assert_eq!(surface_height(&cells), Some(3.0), "an outlier moves the median one place");
+    }
 
     #[test]
     fn a_flat_top_crops_to_a_flat_patch_and_its_edge_is_leaky() {

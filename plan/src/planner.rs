@@ -196,20 +196,23 @@ pub fn plan(
     let mut table_mm = Vec::with_capacity(cfg.candidates);
     let mut leaky = 0;
     let mut valid = Vec::with_capacity(pool.len());
+    let mut drawn_positions = Vec::with_capacity(pool.len());
     let mut drawn = 0;
     for c in &pool {
         if candidates.len() == cfg.candidates {
             break;
         }
         drawn += 1;
-        let patch = cropper.crop(c.position);
+        let (patch, centre) = cropper.crop_on_surface(c.position);
+        let c = Candidate { position: centre, ..*c };
+        drawn_positions.push(centre);
         let hole = is_leaky(&patch, c.position, radius);
         valid.push(!hole);
         if hole {
             leaky += 1;
             continue;
         }
-        candidates.push(*c);
+        candidates.push(c);
         patches.extend_from_slice(&patch);
         table_mm.push((-c.position.z * 1000.0) as f32);
     }
@@ -254,7 +257,7 @@ pub fn plan(
     let step = Instant::now();
     // Leaky candidates take part in the smoothing with the worst quality, F_N (what the label
     // gives a hole): a spot next to a hole is a worse bet than one in the middle of a face.
-    let all_positions: Vec<DVec3> = sampled.iter().map(|c| c.position).collect();
+    let all_positions = drawn_positions;
     let mut all_quality = Vec::with_capacity(sampled.len());
     let mut next = quality.iter();
     for &ok in &valid {

@@ -445,6 +445,33 @@ pub fn fit_for_run(run: &Path, data: &Path, settings: TreeSettings) -> Result<Tr
     Ok(trees)
 }
 
+/// The trees alone as a planner's scorer (for comparisons: `suction-eval ranking`); the
+/// model's `Scorer` mixes them with the network instead.
+impl suction_plan::score::Scorer for Trees {
+    fn name(&self) -> String {
+        "trees alone".into()
+    }
+
+    fn score(
+        &mut self,
+        patches: &[f32],
+        _: suction_grasp::Radius,
+        _: &[f32],
+    ) -> Result<Vec<f32>, suction_plan::PlanError> {
+        Ok(self.predict(patches).0)
+    }
+
+    fn score_with_seal(
+        &mut self,
+        patches: &[f32],
+        _: suction_grasp::Radius,
+        _: &[f32],
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>), suction_plan::PlanError> {
+        let (q, p) = self.predict(patches);
+        Ok((q, Some(p)))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,261 @@
+//! Scene ranking: how well a scorer ranks **the planner's own candidates** in a rendered
+//! scene, against their labels on the true scene.
+//!
+//! The dataset's held-out rows measure a model on patches rendered the way the generator
+//! renders them (one object, an orthographic ray grid, Gaussian noise on every value). The
+//! planner sees something else: the camera's depth image of the whole scene (whole
+//! millimetres, depth-dependent noise, dropouts on steep faces, neighbours and occlusion),
+//! binned into the same 11 × 11 grid by `suction_plan::candidates::Cropper`. This module
+//! takes the first view of a picking benchmark's scene, lets the planner (CNNB-CL's settings)
+//! draw and crop its candidates, scores the same candidates with every scorer given, and
+//! labels each candidate with the metric on the true scene (the oracle's label: every octagon
+//! rotation, neighbours and table included). What it returns is what a planner's ranking
+//! quality is made of; `suction-eval ranking` turns it into a table.
+
+use crate::PickError;
+use crate::episode::{EpisodeConfig, ShapeCache, render_seed, settled};
+use crate::field::{SceneField, TrueObject};
+use crate::planners::PlannerKind;
+use parry3d_f64::glamx::DVec3;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use suction_grasp::config::{PatchConfig, SamplingConfig};
+use suction_grasp::math::Vec2;
+use suction_grasp::patch::{PATCH_LEN, add_noise, render_clean};
+use suction_grasp::raycast::HeightField;
+use suction_grasp::{Radius, evaluate};
+use suction_plan::candidates::Candidate;
+use suction_plan::preprocess::Preprocessed;
+use suction_plan::score::Scorer;
+use suction_plan::{FeedbackState, PlanConfig, PlanError, plan};
+use suction_scene::{Camera, RenderConfig, SceneFile, render};
+
+/// The planner's candidates of one rendered scene, each with its label on the true scene.
+#[derive(Debug, Clone)]
+pub struct SceneCandidates {
+    /// The scene's clutter level.
+    pub level: u8,
+    /// The episode (scene) number.
+    pub episode: u64,
+    /// Objects in the scene.
+    pub objects: usize,
+    /// The cup radius the patches were cropped for.
+    pub radius: Radius,
+    /// Each candidate's centre (world frame, m), in the planner's order.
+    pub positions: Vec<DVec3>,
+    /// The cropped patches, `363` values each, as the scorers saw them.
+    pub patches: Vec<f32>,
+    /// The table's height relative to each candidate's centre (mm).
+    pub table_mm: Vec<f32>,
+    /// The label on the true scene (N; `F_N` where the centre line misses every object).
+    pub truth: Vec<f32>,
+    /// The share of octagon rotations that seal on the true scene.
+    pub sealed_fraction: Vec<f32>,
+    /// The patch of each candidate as the dataset generator renders it (Algorithm 1 on the
+    /// true scene, the default supersampling, the generator's noise with `σ` uniform in the
+    /// default `[1 %, 7 %]`, seeded by scene and candidate): what the scorers were trained on.
+    pub dataset_patches: Vec<f32>,
+}
+
+/// One scorer's view of a scene's candidates.
+#[derive(Debug, Clone)]
+pub struct ScorerView {
+    /// The scorer's name.
+    pub name: String,
+    /// Raw predicted quality of each candidate (N).
+    pub quality: Vec<f32>,
+    /// After the planner's spatial smoothing.
+    pub smoothed: Vec<f32>,
+    /// The planner's top k (indices, best first).
+    pub top: Vec<usize>,
+    /// The grasp the planner would execute (its first strategy).
+    pub selected: usize,
+    /// Raw predicted quality of the same candidates' [`SceneCandidates::dataset_patches`]:
+    /// the same centres, labels and scorer, only the patch rendered as the dataset renders it.
+    pub quality_dataset: Vec<f32>,
+}
+
+/// Forwards to a scorer and keeps the patches it was given.
+struct Recorder<'a> {
+    inner: &'a mut dyn Scorer,
+    patches: Vec<f32>,
+    table_mm: Vec<f32>,
+}
+
+impl Scorer for Recorder<'_> {
+    fn name(&self) -> String {
+        self.inner.name()
+    }
+    fn prepare(&mut self, pre: &Preprocessed, candidates: &[Candidate]) {
+        self.inner.prepare(pre, candidates)
+    }
+    fn score(&mut self, p: &[f32], r: Radius, t: &[f32]) -> Result<Vec<f32>, PlanError> {
+        self.patches.extend_from_slice(p);
+        self.table_mm.extend_from_slice(t);
+        self.inner.score(p, r, t)
+    }
+    fn score_with_seal(
+        &mut self,
+        p: &[f32],
+        r: Radius,
+        t: &[f32],
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>), PlanError> {
+        self.patches.extend_from_slice(p);
+        self.table_mm.extend_from_slice(t);
+        self.inner.score_with_seal(p, r, t)
+    }
+}
+
+/// Ranks the candidates of the first view of `scene` (the one a picking episode's first
+/// attempt plans on) with each of `scorers`. Every scorer plans on the same cloud with the
+/// same seed, so they all see the same candidates; the patches kept are the first scorer's.
+pub fn rank_scene(
+    scene: &SceneFile,
+    episode: u64,
+    scorers: &mut [&mut dyn Scorer],
+    shapes: &mut ShapeCache,
+    cfg: &EpisodeConfig,
+) -> Result<(SceneCandidates, Vec<ScorerView>), PickError> {
+    let (loaded, _physics) = settled(scene, shapes, cfg)?;
+    let camera = Camera::overhead(cfg.camera_height_m);
+    let render_cfg = RenderConfig { seed: render_seed(cfg, scene, episode, 0), ..cfg.render };
+    let rendered = render(&loaded, &camera, &render_cfg)?;
+    let plan_cfg = PlannerKind::CnnbCl
+        .plan_config(&PlanConfig { seed: scene.seed ^ episode, ..cfg.plan.clone() });
+    let mut views = Vec::with_capacity(scorers.len());
+    let mut first: Option<(Vec<DVec3>, Vec<f32>, Vec<f32>)> = None;
+    for s in scorers.iter_mut() {
+        let mut rec = Recorder { inner: &mut **s, patches: Vec::new(), table_mm: Vec::new() };
+        let mut state = FeedbackState::new(plan_cfg.strategies.clone());
+        let planned = plan(&rendered.cloud, Some(&camera.pose), &mut rec, &mut state, &plan_cfg)?;
+        let sc = planned.scored;
+        let positions: Vec<DVec3> = sc.candidates.iter().map(|c| c.position).collect();
+        match &first {
+            None => first = Some((positions, rec.patches, rec.table_mm)),
+            Some((p, _, _)) if *p != positions => {
+                return Err(PickError::Plan(PlanError::Scorer {
+                    scorer: rec.inner.name(),
+                    problem: "planned on other candidates than the first scorer (the candidates must not depend on the scorer)".into(),
+                }));
+            }
+            Some(_) => {}
+        }
+        views.push(ScorerView {
+            name: s.name(),
+            quality: sc.quality,
+            smoothed: sc.smoothed,
+            top: sc.top,
+            selected: sc.selected,
+            quality_dataset: Vec::new(),
+        });
+    }
+    let (positions, patches, table_mm) = first.unwrap_or_default();
+    let objects: Vec<TrueObject> = loaded
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(k, o)| TrueObject::new(k, &o.model, o.pose, o.mass_kg))
+        .collect();
+    let field = SceneField { objects, table: loaded.table };
+    let radius = Radius::from_mm(plan_cfg.radius_mm);
+    let metric = &cfg.exec.metric;
+    let f_n = metric.normal_force() as f32;
+    let labels: Vec<(f32, f32)> = positions
+        .par_iter()
+        .map(|p| {
+            evaluate(&field, Vec2::new(p.x, p.y), radius, metric)
+                .map_or((f_n, 0.0), |e| (e.quality as f32, e.sealed_fraction as f32))
+        })
+        .collect();
+    let (truth, sealed_fraction) = labels.into_iter().unzip();
+    let heights: Vec<f64> =
+        positions.iter().map(|p| field.probe(p.x, p.y).map_or(0.0, |h| h.height)).collect();
+    let dataset_patches =
+        dataset_patches(&field, &positions, &heights, radius, scene.seed ^ episode);
+    let table: Vec<f32> = heights.iter().map(|z| (-z * 1000.0) as f32).collect();
+    for (s, v) in scorers.iter_mut().zip(views.iter_mut()) {
+        for (p, t) in
+            dataset_patches.chunks(plan_cfg.batch * PATCH_LEN).zip(table.chunks(plan_cfg.batch))
+        {
+            v.quality_dataset.extend(s.score_with_seal(p, radius, t)?.0);
+        }
+    }
+    Ok((
+        SceneCandidates {
+            level: scene.level,
+            episode,
+            objects: loaded.objects.len(),
+            radius,
+            positions,
+            patches,
+            table_mm,
+            truth,
+            sealed_fraction,
+            dataset_patches,
+        },
+        views,
+    ))
+}
+
+/// [`SceneCandidates::dataset_patches`]: each centre's patch rendered by the generator's
+/// Algorithm 1 on the true scene, centred on the true surface under it (the table where the
+/// centre line misses), with the generator's noise.
+fn dataset_patches(
+    field: &SceneField<'_>,
+    at: &[DVec3],
+    heights: &[f64],
+    radius: Radius,
+    seed: u64,
+) -> Vec<f32> {
+    let sampling = SamplingConfig::default();
+    let supersample = PatchConfig::default().supersample;
+    at.par_iter()
+        .zip(heights)
+        .enumerate()
+        .flat_map_iter(|(i, (p, &c_z))| {
+            let xy = Vec2::new(p.x, p.y);
+            let clean = render_clean(field, xy, c_z, radius.m(), supersample);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (i as u64).wrapping_mul(0x9E37_79B9));
+            let [lo, hi] = sampling.noise_sigma;
+            let sigma = lo + (hi - lo) * rng.random::<f64>();
+            add_noise(&clean, sigma, radius.mm(), rng.random())
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use suction_plan::score::PlaneFit;
+    use suction_scene::{GenerateConfig, Level, generate};
+
+    #[test]
+    fn every_scorer_ranks_the_same_labelled_candidates() {
+        let scene = generate(&GenerateConfig::new(Level::from_number(1).unwrap(), 3, "builtin"))
+            .expect("a builtin level-1 scene");
+        let mut cfg = EpisodeConfig::default();
+        cfg.plan.candidates = 200;
+        let (mut a, mut b) = (PlaneFit { f_n: 35.0 }, PlaneFit { f_n: 35.0 });
+        let mut scorers: [&mut dyn Scorer; 2] = [&mut a, &mut b];
+        let (c, views) =
+            rank_scene(&scene, 0, &mut scorers, &mut ShapeCache::default(), &cfg).unwrap();
+        let n = c.positions.len();
+        assert!(n > 50, "{n} candidates");
+        assert_eq!(c.patches.len(), n * PATCH_LEN);
+        assert_eq!(c.dataset_patches.len(), n * PATCH_LEN);
+        assert_eq!(views[0].quality_dataset, views[1].quality_dataset);
+        assert_eq!(views[0].quality_dataset.len(), n);
+        assert_eq!((c.truth.len(), c.sealed_fraction.len(), c.table_mm.len()), (n, n, n));
+        assert_eq!(views.len(), 2);
+        assert_eq!(views[0].quality, views[1].quality, "the same scorer on the same patches");
+        assert!(views[0].quality.len() == n && views[0].selected < n);
+        // A level-1 scene is one object on the table: some of its candidates seal, and a
+        // label is F_N where no rotation seals.
+        assert!(c.truth.iter().any(|&q| q < 35.0));
+        for (q, s) in c.truth.iter().zip(&c.sealed_fraction) {
+            assert!((0.0..=35.0).contains(q) && (0.0..=1.0).contains(s));
+            assert!(*s > 0.0 || *q == 35.0, "q {q} with no rotation sealed");
+        }
+    }
+}
