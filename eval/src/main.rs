@@ -435,24 +435,27 @@ fn ranking(a: RankingArgs) -> Result<()> {
         Bench::create(&a.out, cfg)?
     };
     let dev = suction_train::infer::device(a.device)?;
-    let load = || {
-        suction_train::Scorer::load(&a.model, dev).with_context(|| {
+    let load = |load: fn(&Path, tch::Device) -> Result<suction_train::Scorer, _>| {
+        load(&a.model, dev).with_context(|| {
             format!(
                 "{}: cannot load the model (trained by an incompatible version?)",
                 a.model.display()
             )
         })
     };
-    let mut network = load()?.without_trees();
-    let mut mixed = load()?;
+    let mut network = load(suction_train::Scorer::load_network)?;
     let mut trees = suction_train::trees::Trees::load_from_run(&a.model)?;
+    let mut mixed = match trees {
+        Some(_) => Some(load(suction_train::Scorer::load)?),
+        None => None,
+    };
     let cfg = bench.config.episode.clone();
     let f_n = cfg.plan.f_n;
     let mut plane = PlaneFit { f_n };
     let mut patch = PatchMetric { metric: cfg.exec.metric.clone() };
     let mut scorers: Vec<&mut dyn suction_plan::score::Scorer> = vec![&mut network];
-    if let Some(t) = trees.as_mut() {
-        scorers.push(&mut mixed);
+    if let (Some(m), Some(t)) = (mixed.as_mut(), trees.as_mut()) {
+        scorers.push(m);
         scorers.push(t);
     }
     scorers.push(&mut plane);

@@ -49,6 +49,9 @@ pub struct SceneScore {
     pub top10_dataset: f64,
     /// Regret@1 of those scores (N).
     pub regret_dataset: f64,
+    /// The selected grasp's first-attempt outcome: `None` lifted, else the failure's cause
+    /// ([`suction_picking::Failure::cause`]: "no seal (check 2)", "dropped (elastic torque)"…).
+    pub outcome: Option<String>,
 }
 
 /// Scores `view` against the labels of `c`.
@@ -92,6 +95,10 @@ pub fn score_scene(c: &SceneCandidates, v: &ScorerView, f_n: f32) -> SceneScore 
         } else {
             f64::NAN
         },
+        outcome: match &v.trial {
+            Some(t) => t.failure.as_ref().map(suction_picking::Failure::cause),
+            None => Some("not executed".into()),
+        },
     }
 }
 
@@ -124,6 +131,10 @@ pub struct Summary {
     pub top10_dataset: f64,
     /// Mean regret@1 on them (N).
     pub regret_dataset: f64,
+    /// Share of scenes whose selected grasp lifts its object on the first attempt.
+    pub first_success: f64,
+    /// The first attempts' failures by cause, most common first.
+    pub failures: Vec<(String, usize)>,
 }
 
 fn mean(v: impl Iterator<Item = f64>) -> f64 {
@@ -146,6 +157,16 @@ fn summary(scorer: &str, level: Option<u8>, s: &[&SceneScore]) -> Summary {
         sealed_spearman_dataset: mean(s.iter().filter_map(|x| x.sealed_spearman_dataset)),
         top10_dataset: mean(s.iter().map(|x| x.top10_dataset)),
         regret_dataset: mean(s.iter().map(|x| x.regret_dataset)),
+        first_success: mean(s.iter().map(|x| f64::from(u8::from(x.outcome.is_none())))),
+        failures: {
+            let mut by: std::collections::BTreeMap<&str, usize> = Default::default();
+            for o in s.iter().filter_map(|x| x.outcome.as_deref()) {
+                *by.entry(o).or_default() += 1;
+            }
+            let mut v: Vec<(String, usize)> = by.into_iter().map(|(k, n)| (k.into(), n)).collect();
+            v.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+            v
+        },
     }
 }
 
@@ -177,13 +198,13 @@ pub fn summarize(scores: &[SceneScore]) -> Vec<Summary> {
 /// The Markdown table of [`summarize`]'s rows.
 pub fn markdown(rows: &[Summary]) -> String {
     let mut s = String::from(
-        "| scorer | level | scenes | sealed Spearman | top-10 | top-10 smoothed | regret@1 (N) | pick regret (N) | picks > 5 N | confident leaks / scene | dataset-style patches: sealed Spearman | top-10 | regret@1 (N) |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| scorer | level | scenes | sealed Spearman | top-10 | top-10 smoothed | regret@1 (N) | pick regret (N) | picks > 5 N | confident leaks / scene | dataset-style patches: sealed Spearman | top-10 | regret@1 (N) | first attempt lifts | its failures |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n",
     );
     for r in rows {
         let level = r.level.map_or("**all**".to_string(), |l| l.to_string());
         let _ = writeln!(
             s,
-            "| {} | {level} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {:.0} % | {:.1} | {:.3} | {:.3} | {:.2} |",
+            "| {} | {level} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {:.0} % | {:.1} | {:.3} | {:.3} | {:.2} | {:.0} % | {} |",
             r.scorer,
             r.scenes,
             r.sealed_spearman,
@@ -195,7 +216,9 @@ pub fn markdown(rows: &[Summary]) -> String {
             r.confident_leaks,
             r.sealed_spearman_dataset,
             r.top10_dataset,
-            r.regret_dataset
+            r.regret_dataset,
+            100.0 * r.first_success,
+            r.failures.iter().map(|(k, n)| format!("{k}: {n}")).collect::<Vec<_>>().join(", ")
         );
     }
     s
@@ -204,12 +227,12 @@ pub fn markdown(rows: &[Summary]) -> String {
 /// Every [`SceneScore`] as CSV.
 pub fn csv(scores: &[SceneScore]) -> String {
     let mut s = String::from(
-        "level,episode,scorer,candidates,sealing,sealed_spearman,top10,top10_smoothed,regret_at_1,pick_regret,pick_label,confident_leaks,sealed_spearman_dataset,top10_dataset,regret_dataset\n",
+        "level,episode,scorer,candidates,sealing,sealed_spearman,top10,top10_smoothed,regret_at_1,pick_regret,pick_label,confident_leaks,sealed_spearman_dataset,top10_dataset,regret_dataset,outcome\n",
     );
     for r in scores {
         let _ = writeln!(
             s,
-            "{},{},{:?},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{:.4},{:.4}",
+            "{},{},{:?},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{:.4},{:.4},{:?}",
             r.level,
             r.episode,
             r.scorer,
@@ -224,7 +247,8 @@ pub fn csv(scores: &[SceneScore]) -> String {
             r.confident_leaks,
             r.sealed_spearman_dataset.map_or(String::new(), |v| format!("{v:.4}")),
             r.top10_dataset,
-            r.regret_dataset
+            r.regret_dataset,
+            r.outcome.as_deref().unwrap_or("lifted")
         );
     }
     s
@@ -288,6 +312,7 @@ mod tests {
             quality: q,
             top: vec![],
             selected,
+            trial: None,
         }
     }
 
@@ -297,7 +322,19 @@ mod tests {
         let truth: Vec<f32> =
             (1..=20).map(|i| i as f32 * 0.5).chain(std::iter::repeat_n(35.0, 5)).collect();
         let c = scene(truth.clone());
-        let perfect = score_scene(&c, &view(truth.clone(), 0), 35.0);
+        let trial = |failure| suction_picking::Trial {
+            object: Some(0),
+            failure,
+            phi: 0.0,
+            quality_true: 0.5,
+            reading: None,
+            speed_scale: 1.0,
+        };
+        let perfect = score_scene(
+            &c,
+            &ScorerView { trial: Some(trial(None)), ..view(truth.clone(), 0) },
+            35.0,
+        );
         assert_eq!((perfect.sealing, perfect.candidates), (20, 25));
         assert_eq!((perfect.top10, perfect.regret_at_1, perfect.pick_regret), (1.0, 0.0, 0.0));
         assert!((perfect.sealed_spearman.unwrap() - 1.0).abs() < 1e-12);
@@ -307,7 +344,9 @@ mod tests {
         assert_eq!(perfect.sealed_spearman_dataset, perfect.sealed_spearman);
         // Reversed: the unsealed candidates look best, and are confident leaks.
         let rev: Vec<f32> = truth.iter().map(|q| 0.01 * (40.0 - q)).collect();
-        let r = score_scene(&c, &view(rev, 24), 35.0);
+        let drop = suction_picking::Failure::Dropped { limit: "elastic torque".into() };
+        let r =
+            score_scene(&c, &ScorerView { trial: Some(trial(Some(drop))), ..view(rev, 24) }, 35.0);
         assert_eq!(r.top10, 0.0);
         assert!((r.regret_at_1 - 34.5).abs() < 1e-6 && (r.pick_regret - 34.5).abs() < 1e-6);
         assert!((r.sealed_spearman.unwrap() + 1.0).abs() < 1e-12);
@@ -316,7 +355,14 @@ mod tests {
         let rows = summarize(&[perfect, r]);
         assert_eq!(rows.len(), 2, "one level and the total for one scorer");
         assert!((rows[1].bad_picks - 0.5).abs() < 1e-12 && (rows[1].top10 - 0.5).abs() < 1e-12);
-        assert!(markdown(&rows).contains("| m | **all** | 2 |"));
+        assert_eq!(rows[1].first_success, 0.5);
+        assert_eq!(rows[1].failures, vec![("dropped (elastic torque)".to_string(), 1)]);
+        let md = markdown(&rows);
+        assert!(
+            md.contains("| m | **all** | 2 |")
+                && md.contains("| 50 % | dropped (elastic torque): 1 |"),
+            "{md}"
+        );
     }
 
     #[test]

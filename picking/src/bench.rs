@@ -611,16 +611,7 @@ fn failure_table(records: &[EpisodeRecord]) -> String {
             .or_default() += 1;
         let e = counts.entry((r.level, r.planner.name())).or_default();
         for a in &r.attempts {
-            let key = match &a.failure {
-                None => continue,
-                Some(f) => match f {
-                    crate::Failure::Missed => "missed".to_string(),
-                    crate::Failure::Collision { .. } => "collision".into(),
-                    crate::Failure::NoSeal { check } => format!("no seal (check {check})"),
-                    crate::Failure::BadlySupported { .. } => "tipped".into(),
-                    crate::Failure::Dropped { limit } => format!("dropped ({limit})"),
-                },
-            };
+            let Some(key) = a.failure.as_ref().map(crate::Failure::cause) else { continue };
             *e.entry(key).or_default() += 1;
         }
     }

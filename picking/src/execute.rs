@@ -95,6 +95,20 @@ pub enum Failure {
     },
 }
 
+impl Failure {
+    /// The failure's cause as the reports word it: "no seal (check 2)", "tipped", "dropped
+    /// (elastic torque)"…
+    pub fn cause(&self) -> String {
+        match self {
+            Failure::Missed => "missed".into(),
+            Failure::Collision { .. } => "collision".into(),
+            Failure::NoSeal { check } => format!("no seal (check {check})"),
+            Failure::BadlySupported { .. } => "tipped".into(),
+            Failure::Dropped { limit } => format!("dropped ({limit})"),
+        }
+    }
+}
+
 /// The outcome of one executed grasp.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Trial {

@@ -14,8 +14,9 @@
 
 use crate::PickError;
 use crate::episode::{EpisodeConfig, ShapeCache, render_seed, settled};
+use crate::execute::{Trial, execute};
 use crate::field::{SceneField, TrueObject};
-use crate::planners::PlannerKind;
+use crate::planners::{PlannerKind, rotation_at};
 use parry3d_f64::glamx::DVec3;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -74,6 +75,10 @@ pub struct ScorerView {
     /// Raw predicted quality of the same candidates' [`SceneCandidates::dataset_patches`]:
     /// the same centres, labels and scorer, only the patch rendered as the dataset renders it.
     pub quality_dataset: Vec<f32>,
+    /// The selected grasp executed on the true scene as the picking episode's first attempt
+    /// would execute it (the same wrist rotation, CNNB-CL's force–torque feedback): whether
+    /// it lifts the object depends on more than the label (support, the lift's load).
+    pub trial: Option<Trial>,
 }
 
 /// Forwards to a scorer and keeps the patches it was given.
@@ -117,7 +122,7 @@ pub fn rank_scene(
     shapes: &mut ShapeCache,
     cfg: &EpisodeConfig,
 ) -> Result<(SceneCandidates, Vec<ScorerView>), PickError> {
-    let (loaded, _physics) = settled(scene, shapes, cfg)?;
+    let (loaded, physics) = settled(scene, shapes, cfg)?;
     let camera = Camera::overhead(cfg.camera_height_m);
     let render_cfg = RenderConfig { seed: render_seed(cfg, scene, episode, 0), ..cfg.render };
     let rendered = render(&loaded, &camera, &render_cfg)?;
@@ -148,6 +153,7 @@ pub fn rank_scene(
             top: sc.top,
             selected: sc.selected,
             quality_dataset: Vec::new(),
+            trial: None,
         });
     }
     let (positions, patches, table_mm) = first.unwrap_or_default();
@@ -169,6 +175,14 @@ pub fn rank_scene(
         })
         .collect();
     let (truth, sealed_fraction) = labels.into_iter().unzip();
+    let rotation = rotation_at(scene.seed ^ episode, 0, metric.rotations);
+    let support = |k: usize| physics.support_points(k);
+    for v in &mut views {
+        let p = positions[v.selected];
+        let xy = Vec2::new(p.x, p.y);
+        let feedback = PlannerKind::CnnbCl.feedback();
+        v.trial = Some(execute(&field, &support, xy, rotation, feedback, &cfg.exec));
+    }
     let heights: Vec<f64> =
         positions.iter().map(|p| field.probe(p.x, p.y).map_or(0.0, |h| h.height)).collect();
     let dataset_patches =
@@ -250,6 +264,11 @@ mod tests {
         assert_eq!(views.len(), 2);
         assert_eq!(views[0].quality, views[1].quality, "the same scorer on the same patches");
         assert!(views[0].quality.len() == n && views[0].selected < n);
+        assert_eq!(views[0].trial, views[1].trial, "the same pick, executed the same way");
+        assert!(
+            views[0].trial.as_ref().is_some_and(|t| t.object.is_some()),
+            "it lands on the object"
+        );
         // A level-1 scene is one object on the table: some of its candidates seal, and a
         // label is F_N where no rotation seals.
         assert!(c.truth.iter().any(|&q| q < 35.0));

@@ -307,12 +307,12 @@ pub fn evaluate_run(
     heads: bool,
     trees: bool,
 ) -> Result<Evaluation, TrainError> {
-    let scorer = Scorer::load(run, device)?;
+    let scorer =
+        if trees { Scorer::load(run, device)? } else { Scorer::load_network(run, device)? };
     let scorer = match symmetries {
         Some(n) => scorer.with_symmetries(n),
         None => scorer,
     };
-    let scorer = if trees { scorer } else { scorer.without_trees() };
     if scorer.is_classifier() {
         return Err(TrainError::NotARegressor { run: run.into() });
     }

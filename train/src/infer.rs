@@ -157,13 +157,20 @@ impl Scorer {
     /// before that field); and mixed with the run's trees when the folder has
     /// `trees.json` (`suction-train trees`; [`crate::trees`]).
     pub fn load(run: &Path, device: Device) -> Result<Self, TrainError> {
+        let mut scorer = Self::load_network(run, device)?;
+        scorer.trees = crate::trees::Trees::load_from_run(run)?;
+        Ok(scorer)
+    }
+
+    /// [`Scorer::load`] without the run's trees: the network alone, and `trees.json` (tens
+    /// of megabytes) is not read at all.
+    pub fn load_network(run: &Path, device: Device) -> Result<Self, TrainError> {
         let card = ModelCard::read(run)?;
         let mut vs = VarStore::new(device);
         let net = GraspNet::for_config(&vs.root(), &card.config);
         vs.load(run.join("model.safetensors")).map_err(TrainError::Torch)?;
         let symmetries = card.config.recipe.score_symmetries;
-        let trees = crate::trees::Trees::load_from_run(run)?;
-        Ok(Self { _vs: vs, net, norm: card.normalization, device, symmetries, trees, card })
+        Ok(Self { _vs: vs, net, norm: card.normalization, device, symmetries, trees: None, card })
     }
 
     /// Scores with the network alone, leaving out the run's trees if it has them.

@@ -565,6 +565,8 @@ fn trees_fitted_beside_a_model_are_mixed_into_every_score_and_can_be_left_out() 
         assert!((seal[i] - p).abs() < 1e-5);
     }
     assert_eq!(mixed.without_trees().score(&test.patches), cnn);
+    let network = suction_train::Scorer::load_network(run.path(), Device::Cpu).unwrap();
+    assert_eq!((network.trees_weight(), network.score(&test.patches)), (None, cnn.clone()));
 
     // `evaluate` scores the mix and the network alone beside it; `--no-trees` the network.
     let eval = |trees| {

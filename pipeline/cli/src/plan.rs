@@ -456,14 +456,15 @@ fn load_model(
         DeviceArg::Cuda => DeviceChoice::Cuda,
     };
     let dev = suction_train::infer::device(choice)?;
-    let scorer = suction_train::Scorer::load(run, dev).with_context(|| {
+    let load =
+        if no_trees { suction_train::Scorer::load_network } else { suction_train::Scorer::load };
+    let scorer = load(run, dev).with_context(|| {
         format!("{}: cannot load the model (trained by an incompatible version?)", run.display())
     })?;
     let scorer = match symmetries {
         Some(n) => scorer.with_symmetries(n),
         None => scorer,
     };
-    let scorer = if no_trees { scorer.without_trees() } else { scorer };
     let (views, trees) = (scorer.symmetries(), scorer.trees_weight());
     Ok((Box::new(scorer), model_ref(run, &weights, views, trees)?))
 }
