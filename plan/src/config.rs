@@ -100,6 +100,14 @@ pub struct PlanConfig {
     /// within this of the best (N; [`SURE_PICK_TOLERANCE_N`]); `f_n` or more: the whole top k
     /// (every score is in `[0, F_N]`).
     pub sure_tolerance_n: f64,
+    /// Whether each patch's heights are relative to the surface under the candidate (the
+    /// median of the centre cells, [`crate::candidates::Cropper::crop_on_surface`]), as the
+    /// generator's are relative to the true surface; `false`: relative to the one cloud point
+    /// the candidate was drawn at, with that point's noise (the planner before session 27).
+    /// On the planner's candidates in 240 simulated scenes the network's sealed Spearman is
+    /// 0.75 with it and about 0.58 without; simulated picking success was 2.8 points lower
+    /// with it (`docs/picking.md`, "Ranking the planner's candidates").
+    pub centre_on_surface: bool,
 }
 
 impl Default for PlanConfig {
@@ -123,6 +131,7 @@ impl Default for PlanConfig {
             strategies: Strategy::ORDER.to_vec(),
             check_below_n: None,
             sure_tolerance_n: SURE_PICK_TOLERANCE_N,
+            centre_on_surface: true,
         }
     }
 }

@@ -203,7 +203,11 @@ pub fn plan(
             break;
         }
         drawn += 1;
-        let (patch, centre) = cropper.crop_on_surface(c.position);
+        let (patch, centre) = if cfg.centre_on_surface {
+            cropper.crop_on_surface(c.position)
+        } else {
+            (cropper.crop(c.position), c.position)
+        };
         let c = Candidate { position: centre, ..*c };
         drawn_positions.push(centre);
         let hole = is_leaky(&patch, c.position, radius);

@@ -493,3 +493,32 @@ fn the_surest_strategy_executes_the_sure_pick_over_the_top_k() {
         assert!(bad.validate().unwrap_err().to_string().contains("sure-tolerance"), "{v}");
     }
 }
+
+#[test]
+fn patches_are_centred_on_the_surface_not_on_the_noisy_drawn_point() {
+    // The box's top is flat at 30 mm: centred on the surface, the candidates' heights (and so
+    // every patch's offset) vary far less than the camera points they were drawn at.
+    let r = rendered_box();
+    let spread = |centre_on_surface: bool| {
+        let cfg = PlanConfig { centre_on_surface, ..PlanConfig::default() };
+        let mut state = FeedbackState::new(cfg.strategies.clone());
+        let planned =
+            plan(&r.cloud, None, &mut PlaneFit { f_n: cfg.f_n }, &mut state, &cfg).unwrap();
+        let top: Vec<&DVec3> = planned
+            .scored
+            .candidates
+            .iter()
+            .map(|c| &c.position)
+            .filter(|p| p.x.abs() < 0.04 && p.y.abs() < 0.02)
+            .collect();
+        assert!(top.len() > 100, "{} candidates inside the top face", top.len());
+        let mean = top.iter().map(|p| p.z).sum::<f64>() / top.len() as f64;
+        let sd = (top.iter().map(|p| (p.z - mean).powi(2)).sum::<f64>() / top.len() as f64).sqrt();
+        (top.iter().map(|p| (p.x, p.y)).collect::<Vec<_>>(), mean, sd)
+    };
+    let (on_surface, mean_s, sd_s) = spread(true);
+    let (on_point, mean_p, sd_p) = spread(false);
+    assert_eq!(on_surface, on_point, "the same candidates, only their heights differ");
+    assert!((mean_s - 0.030).abs() < 0.002 && (mean_p - 0.030).abs() < 0.002);
+    assert!(sd_s < 0.5 * sd_p, "surface sd {:.2} mm, point sd {:.2} mm", sd_s * 1e3, sd_p * 1e3);
+}

@@ -127,6 +127,11 @@ pub struct Args {
     /// within it of the best count as equally good. 35 (F_N): the whole top k.
     #[arg(long, value_name = "N", help_heading = "Algorithm")]
     sure_tolerance: Option<f64>,
+    /// Centre each patch on the cloud point the candidate was drawn at, as the planner did
+    /// before session 27, instead of on the surface's median height around it (which is how
+    /// the training patches are centred; see plan/README.md).
+    #[arg(long, help_heading = "Algorithm")]
+    centre_on_point: bool,
 
     /// The feedback state file: the strategy and attempt carry over between calls.
     #[arg(long, value_name = "FILE", help_heading = "Feedback")]
@@ -216,6 +221,9 @@ pub fn run(a: Args) -> Result<()> {
     }
     if let Some(v) = a.sure_tolerance {
         cfg.sure_tolerance_n = v;
+    }
+    if a.centre_on_point {
+        cfg.centre_on_surface = false;
     }
     cfg.table_z_m = a.table_z;
     cfg.validate()?;
