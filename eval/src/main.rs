@@ -417,6 +417,21 @@ fn ranking(a: RankingArgs) -> Result<()> {
     use suction_plan::score::{PatchMetric, PlaneFit};
     let levels = suction_eval::picking::parse_levels(&a.levels)
         .map_err(|e| anyhow::anyhow!("--levels {e}"))?;
+    let dev = suction_train::infer::device(a.device)?;
+    let load = |load: fn(&Path, tch::Device) -> Result<suction_train::Scorer, _>| {
+        load(&a.model, dev).with_context(|| {
+            format!(
+                "{}: cannot load the model (trained by an incompatible version?)",
+                a.model.display()
+            )
+        })
+    };
+    let mut network = load(suction_train::Scorer::load_network)?;
+    let mut trees = suction_train::trees::Trees::load_from_run(&a.model)?;
+    let mut mixed = match trees {
+        Some(_) => Some(load(suction_train::Scorer::load)?),
+        None => None,
+    };
     let bench = if a.out.join(suction_picking::bench::CONFIG_FILE).exists() {
         Bench::open(&a.out)?
     } else {
@@ -433,21 +448,6 @@ fn ranking(a: RankingArgs) -> Result<()> {
             .display()
             .to_string();
         Bench::create(&a.out, cfg)?
-    };
-    let dev = suction_train::infer::device(a.device)?;
-    let load = |load: fn(&Path, tch::Device) -> Result<suction_train::Scorer, _>| {
-        load(&a.model, dev).with_context(|| {
-            format!(
-                "{}: cannot load the model (trained by an incompatible version?)",
-                a.model.display()
-            )
-        })
-    };
-    let mut network = load(suction_train::Scorer::load_network)?;
-    let mut trees = suction_train::trees::Trees::load_from_run(&a.model)?;
-    let mut mixed = match trees {
-        Some(_) => Some(load(suction_train::Scorer::load)?),
-        None => None,
     };
     let cfg = bench.config.episode.clone();
     let f_n = cfg.plan.f_n;
