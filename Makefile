@@ -21,7 +21,7 @@
 #   make bench-picking LEVELS=1-3 EPISODES=5 OUT=/tmp/picking
 #   make bench-ranking      how MODEL and the baselines rank the planner's own candidates in the
 #                           benchmark's scenes (levels 1-6, 10 each), against their labels on the
-#                           true scene, into $(OUT or reports/picking)/ranking/index.md
+#                           true scene, into OUT/ranking/index.md (OUT: reports/picking)
 #   make tree-baseline DATA=shards/ycb TEST="shards/ycb-seed13 shards/ycb-seed14"
 #                           issue 9's tree model (LightGBM on hand features, own venv .venv-trees)
 #                           scored like `make evaluate`, for the table beside the CNN
@@ -31,11 +31,11 @@
 #   PRESET   paper | default | tiny (default: default)
 #   DATA     the dataset a target reads: verify, stats, train, evaluate, sweep (default shards/<preset>)
 #   OUT      the folder a target writes: the dataset (dataset), the run (train), the report (sweep),
-#            the demo (plan-demo), the benchmark (bench-picking); defaults shards/<preset>,
+#            the demo (plan-demo), the benchmark (bench-picking, bench-ranking); defaults shards/<preset>,
 #            runs/<preset>, reports/<preset>, plan-demo, reports/picking
 #   MESHES   builtin or a mesh folder (dataset)      ROWS     number of examples (dataset)
 #   THREADS  worker threads (dataset, train)         QUICK=1  footers and hashes only (verify)
-#   MODEL    the run folder evaluate, plan-demo, bench-plan, bench-picking use (default runs/<preset>)
+#   MODEL    the run folder evaluate, plan-demo, bench-plan, bench-picking, bench-ranking use (default runs/<preset>)
 #   PREDICTIONS  a CSV of every scored row (evaluate)   TEST  the sets tree-baseline scores
 #   LEVELS   clutter levels, e.g. 1-6 or 1,3,6 (bench-picking, bench-ranking)   EPISODES  per level and planner (bench-picking; scenes per level, bench-ranking)
 #   YCB      the YCB mesh folder of levels 4-6 (bench-picking, default ../shared/meshes/ycb)
