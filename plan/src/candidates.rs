@@ -120,12 +120,7 @@ impl Cropper {
 
     /// The patch of a grasp centred at `c` (world frame), in the dataset's layout and units.
     pub fn crop(&self, c: DVec3) -> Patch {
-        let patch = assemble(&table_where_empty(&self.cell_heights(c)), c.z, self.radius);
-        let mut out = [0f32; PATCH_LEN];
-        for (o, v) in out.iter_mut().zip(&patch) {
-            *o = *v as f32;
-        }
-        out
+        self.patch_of(&self.cell_heights(c), c.z)
     }
 
     /// The patch of a grasp at `c`'s x and y, centred as the dataset centres its patches: on
@@ -140,12 +135,18 @@ impl Cropper {
     pub fn crop_on_surface(&self, c: DVec3) -> (Patch, DVec3) {
         let cells = self.cell_heights(c);
         let c = DVec3::new(c.x, c.y, surface_height(&cells).unwrap_or(c.z));
-        let patch = assemble(&table_where_empty(&cells), c.z, self.radius);
+        (self.patch_of(&cells, c.z), c)
+    }
+
+    /// The patch of cell heights relative to `c_z`, an empty cell at the table's height (as a
+    /// generator's ray that misses the object sees the table), in f32.
+    fn patch_of(&self, cells: &[Option<f64>; GRID * GRID], c_z: f64) -> Patch {
+        let patch = assemble(&cells.map(|h| h.unwrap_or(0.0)), c_z, self.radius);
         let mut out = [0f32; PATCH_LEN];
         for (o, v) in out.iter_mut().zip(&patch) {
             *o = *v as f32;
         }
-        (out, c)
+        out
     }
 
     /// The mean height (m) of the points in each grid cell around `c`, row-major; `None`
@@ -192,12 +193,6 @@ impl Cropper {
 /// Spearman on the planner's candidates 0.572 centred on the drawn point, 0.731 on a 3 × 3
 /// block, 0.741 on 5 × 5 (0.788 on the generator's patches at the same centres).
 pub const CENTRE_CELLS: usize = 2;
-
-/// An empty cell is read as the table (height 0), as a generator's ray that misses the
-/// object sees the table.
-fn table_where_empty(cells: &[Option<f64>; GRID * GRID]) -> [f64; GRID * GRID] {
-    cells.map(|h| h.unwrap_or(0.0))
-}
 
 /// The median of the non-empty cells' heights within [`CENTRE_CELLS`] of the centre cell
 /// (the mean of the middle two for an even count); `None` when all are empty.
