@@ -494,10 +494,11 @@ fn ranking(a: RankingArgs) -> Result<()> {
     let summary = summarize(&scores);
     let table = markdown(&summary);
     let text = format!(
-        "# Ranking the planner's candidates\n\nModel `{}`; scenes of `{}` (the first view of each, as a picking episode's first attempt sees it: {} per level); candidates drawn and cropped by CNNB-CL's planner, each labelled by the metric on the true scene (neighbours and table included). Mean over scenes; `top-10` tie-aware; `regret@1` the label of the best-scored candidate minus the scene's best; `pick` the grasp the planner selects (smoothed scores, first strategy); confident leak: predicted < 1 N, labelled > 5 N. The *dataset-style* columns score the same candidates, with the same labels, on patches rendered as the dataset generator renders them (Algorithm 1 on the true scene, the generator's noise): the difference to the first columns is what the camera costs the scorer. *First attempt lifts*: the selected grasp executed as the episode's first attempt would be (same wrist rotation, support and lift rules, `docs/picking.md`); it depends on more than the label (support, the lift's load at the object's centre of mass), so a better ranking of the label need not raise it.\n\n{table}",
+        "# Ranking the planner's candidates\n\nModel `{}`; scenes of `{}` (the first view of each, as a picking episode's first attempt sees it: {} per level); candidates drawn and cropped by CNNB-CL's planner, each labelled by the metric on the true scene (neighbours and table included). Mean over scenes; `top-10` tie-aware; `regret@1` the label of the best-scored candidate minus the scene's best; `pick` the grasp the planner selects (smoothed scores, first strategy); confident leak: predicted < 1 N, labelled > 5 N. The *dataset-style* columns score the same candidates, with the same labels, on patches rendered as the dataset generator renders them (Algorithm 1 on the true scene, the generator's noise): the difference to the first columns is what the camera costs the scorer. *First attempt lifts*: the selected grasp executed as the episode's first attempt would be (same wrist rotation, support and lift rules, `docs/picking.md`); it depends on more than the label (support, the lift's load at the object's centre of mass), so a better ranking of the label need not raise it.\n\n{}\n\n{table}",
         a.model.display(),
         bench.dir.display(),
         a.scenes,
+        run_note(&a.model.display().to_string(), mixed.as_ref().unwrap_or(&network)),
     );
     let write = |name: &str, body: &[u8]| {
         let path = dir.join(name);
@@ -518,17 +519,21 @@ fn ranking(a: RankingArgs) -> Result<()> {
 /// What the report says about the model behind the CNN planners, under-training included.
 fn model_note(cfg: &suction_picking::BenchConfig, model: Option<&suction_train::Scorer>) -> String {
     match (&cfg.model, model) {
-        (Some(run), Some(m)) => {
-            let fresh = suction_train::evaluation::other_dataset_evaluations(
-                Path::new(run),
-                &m.card.dataset_manifest_sha256,
-                m.symmetries(),
-                m.trees_weight(),
-            );
-            model_text(run, &m.card, m.trees_weight(), fresh.first())
-        }
+        (Some(run), Some(m)) => run_note(run, m),
         _ => "The CNN planners did not run (no --model): train one with `make train` and pass MODEL=runs/default.".into(),
     }
+}
+
+/// [`model_text`] for the loaded model of `run`, with its evaluation on another dataset when
+/// the run folder has one.
+fn run_note(run: &str, m: &suction_train::Scorer) -> String {
+    let fresh = suction_train::evaluation::other_dataset_evaluations(
+        Path::new(run),
+        &m.card.dataset_manifest_sha256,
+        m.symmetries(),
+        m.trees_weight(),
+    );
+    model_text(run, &m.card, m.trees_weight(), fresh.first())
 }
 
 /// Issue 9's ranking target: top-10-of-2,000 precision on a dataset the model never saw.
