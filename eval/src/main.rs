@@ -159,9 +159,10 @@ struct PickingArgs {
     /// Planners, comma-separated, or all: random, highest, pickit, plane-fit, patch-metric,
     /// cnn-no-feedback, cnnb-cl, cnnb-cl-surest (CNNB-CL picking the surest seal of its top
     /// 10 first), cnnb-cl-checked (that, among the top 10 the analytic metric on the observed
-    /// patch scores below 3 N), oracle. With `all` and no --model the CNN planners are left
-    /// out. More planners, levels or episodes may be added to a finished --out: only the new
-    /// cells and episodes run.
+    /// patch scores below 3 N), cnnb-cl-load (CNNB-CL whose top 10 are the grasps the cup can
+    /// lift the object by, from its estimated mass), oracle. With `all` and no --model the CNN
+    /// planners are left out. More planners, levels or episodes may be added to a finished
+    /// --out: only the new cells and episodes run.
     #[arg(long, default_value = "all")]
     planners: String,
     /// Episodes per level and planner.
@@ -331,7 +332,7 @@ fn picking(a: PickingArgs) -> Result<()> {
                 );
             }
             eprintln!(
-                "no --model: leaving the CNN planners (cnn-no-feedback, cnnb-cl, cnnb-cl-surest, cnnb-cl-checked) out"
+                "no --model: leaving the CNN planners (cnn-no-feedback, cnnb-cl, cnnb-cl-surest, cnnb-cl-checked, cnnb-cl-load) out"
             );
             planners.retain(|p| !p.needs_model());
         }

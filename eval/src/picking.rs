@@ -152,5 +152,6 @@ mod tests {
         assert!(parse_planners("dexnet").unwrap_err().to_string().contains("cnnb-cl"));
         assert_eq!(parse_planners("all").unwrap().len(), PlannerKind::ALL.len());
         assert_eq!(parse_planners("cnnb-cl-checked").unwrap(), vec![PlannerKind::CnnbClChecked]);
+        assert_eq!(parse_planners("cnnb-cl-load").unwrap(), vec![PlannerKind::CnnbClLoad]);
     }
 }

@@ -371,6 +371,9 @@ impl Bench {
         let _ = writeln!(s, "\n## Does checking the top 10 with the analytic metric help?\n");
         s.push_str(&checked_verdict(&cells));
         s.push_str(&paired_line(&records, PlannerKind::CnnbClChecked, PlannerKind::CnnbClSurest));
+        let _ = writeln!(s, "\n## Does checking the lift's load help?\n");
+        s.push_str(&load_verdict(&cells));
+        s.push_str(&paired_line(&records, PlannerKind::CnnbClLoad, PlannerKind::CnnbCl));
         let _ = writeln!(s, "\n## The scenes\n");
         for &l in &c.levels {
             if self.dir.join(format!("level-{l}.png")).exists() {
@@ -527,6 +530,14 @@ pub fn surest_verdict(cells: &[Cell]) -> String {
 pub fn checked_verdict(cells: &[Cell]) -> String {
     let (a, b) = (PlannerKind::CnnbClChecked, PlannerKind::CnnbClSurest);
     comparison(&success_gains(cells, a, b), a, b, "checked − unchecked (both surest first)")
+}
+
+/// Whether ranking the grasps the cup cannot lift the object by last (cnnb-cl-load, the load
+/// check from each object's estimated mass and centre of mass) changes CNNB-CL's success
+/// rate, level by level.
+pub fn load_verdict(cells: &[Cell]) -> String {
+    let (a, b) = (PlannerKind::CnnbClLoad, PlannerKind::CnnbCl);
+    comparison(&success_gains(cells, a, b), a, b, "CNNB-CL with the load check − CNNB-CL")
 }
 
 /// `a`'s [`success_gains`] over `b` as the report's lines, each headed `what`; a "Not

@@ -14,6 +14,7 @@ use suction_grasp::{MetricConfig, Radius, evaluate};
 use suction_plan::PlanError;
 use suction_plan::candidates::Candidate;
 use suction_plan::config::CHECK_BELOW_N;
+use suction_plan::load::LoadCheck;
 use suction_plan::preprocess::Preprocessed;
 use suction_plan::score::{PatchMetric, PlaneFit, RandomScorer, Scorer};
 use suction_plan::{PlanConfig, Strategy};
@@ -43,13 +44,17 @@ pub enum PlannerKind {
     /// [`PlannerKind::CnnbClSurest`] choosing only among the top-10 grasps the analytic metric
     /// on their observed patch scores below [`CHECK_BELOW_N`] ([`PlanConfig::check_below_n`]).
     CnnbClChecked,
+    /// CNNB-CL with the load check ([`PlanConfig::load_check`]): the top-10 grasps are those
+    /// whose lift the cup's lip holds by an estimate of each object's mass and centre of mass
+    /// from its points, where any do.
+    CnnbClLoad,
     /// The true metric on the true scene at each candidate: the ceiling.
     Oracle,
 }
 
 impl PlannerKind {
     /// Every planner, in report order.
-    pub const ALL: [PlannerKind; 10] = [
+    pub const ALL: [PlannerKind; 11] = [
         PlannerKind::Random,
         PlannerKind::Highest,
         PlannerKind::Pickit,
@@ -59,6 +64,7 @@ impl PlannerKind {
         PlannerKind::CnnbCl,
         PlannerKind::CnnbClSurest,
         PlannerKind::CnnbClChecked,
+        PlannerKind::CnnbClLoad,
         PlannerKind::Oracle,
     ];
 
@@ -74,6 +80,7 @@ impl PlannerKind {
             PlannerKind::CnnbCl => "cnnb-cl",
             PlannerKind::CnnbClSurest => "cnnb-cl-surest",
             PlannerKind::CnnbClChecked => "cnnb-cl-checked",
+            PlannerKind::CnnbClLoad => "cnnb-cl-load",
             PlannerKind::Oracle => "oracle",
         }
     }
@@ -91,6 +98,7 @@ impl PlannerKind {
                 | PlannerKind::CnnbCl
                 | PlannerKind::CnnbClSurest
                 | PlannerKind::CnnbClChecked
+                | PlannerKind::CnnbClLoad
         )
     }
 
@@ -102,7 +110,13 @@ impl PlannerKind {
 
     /// Whether the lift speed follows the F/T reading (Eq. 4) and failures switch strategy.
     pub fn feedback(self) -> bool {
-        matches!(self, PlannerKind::CnnbCl | PlannerKind::CnnbClSurest | PlannerKind::CnnbClChecked)
+        matches!(
+            self,
+            PlannerKind::CnnbCl
+                | PlannerKind::CnnbClSurest
+                | PlannerKind::CnnbClChecked
+                | PlannerKind::CnnbClLoad
+        )
     }
 
     /// Its planner settings, from the common ones: strategies, and no smoothing for the
@@ -110,7 +124,7 @@ impl PlannerKind {
     pub fn plan_config(self, base: &PlanConfig) -> PlanConfig {
         let mut cfg = base.clone();
         cfg.strategies = match self {
-            PlannerKind::CnnbCl => Strategy::ORDER.to_vec(),
+            PlannerKind::CnnbCl | PlannerKind::CnnbClLoad => Strategy::ORDER.to_vec(),
             PlannerKind::CnnbClSurest | PlannerKind::CnnbClChecked => {
                 [Strategy::Surest].into_iter().chain(Strategy::ORDER).collect()
             }
@@ -119,6 +133,9 @@ impl PlannerKind {
         };
         if self == PlannerKind::CnnbClChecked {
             cfg.check_below_n = Some(CHECK_BELOW_N);
+        }
+        if self == PlannerKind::CnnbClLoad && cfg.load_check.is_none() {
+            cfg.load_check = Some(LoadCheck::default());
         }
         if matches!(self, PlannerKind::Highest | PlannerKind::Pickit | PlannerKind::Oracle) {
             cfg.smoothing_radius_mm = Some(0.0);
@@ -149,7 +166,8 @@ pub fn scorer<'a>(
         PlannerKind::CnnNoFeedback
         | PlannerKind::CnnbCl
         | PlannerKind::CnnbClSurest
-        | PlannerKind::CnnbClChecked => match model {
+        | PlannerKind::CnnbClChecked
+        | PlannerKind::CnnbClLoad => match model {
             Some(m) => Box::new(Borrowed(m)),
             None => {
                 return Err(PlanError::Scorer {
@@ -294,4 +312,24 @@ impl Scorer for Oracle<'_> {
 pub fn rotation_at(seed: u64, attempt: u64, rotations: u32) -> u32 {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0C7A_6011 ^ attempt.wrapping_mul(0x9E37_79B9));
     rng.random_range(0..rotations.max(1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_load_planner_is_cnnb_cl_with_the_load_check() {
+        let base = PlanConfig::default();
+        let plain = PlannerKind::CnnbCl.plan_config(&base);
+        let load = PlannerKind::CnnbClLoad.plan_config(&base);
+        assert_eq!(plain.load_check, None);
+        assert_eq!(load.load_check, Some(LoadCheck::default()));
+        assert_eq!(PlanConfig { load_check: None, ..load }, plain);
+        assert!(PlannerKind::CnnbClLoad.feedback() && PlannerKind::CnnbClLoad.needs_model());
+        // A check set in the benchmark's own planner settings is kept.
+        let dense = LoadCheck { density_kg_m3: 800.0, ..LoadCheck::default() };
+        let base = PlanConfig { load_check: Some(dense), ..base };
+        assert_eq!(PlannerKind::CnnbClLoad.plan_config(&base).load_check, Some(dense));
+    }
 }

@@ -1,6 +1,7 @@
 //! The planner's settings, with the paper's values as defaults.
 
 use crate::error::PlanError;
+use crate::load::LoadCheck;
 use serde::{Deserialize, Serialize};
 
 /// How the grasp is chosen among the top k (step 2.10).
@@ -108,6 +109,13 @@ pub struct PlanConfig {
     /// 0.75 with it and about 0.58 without; simulated picking success was 2.8 points lower
     /// with it (`docs/picking.md`, "Ranking the planner's candidates").
     pub centre_on_surface: bool,
+    /// Not the paper's: when set, each object's mass and centre of mass are estimated from its
+    /// points ([`crate::load`]), and the top k is drawn first from the candidates predicted to
+    /// seal (smoothed score below F_N / 2) whose lift stays within the cup's elastic limit
+    /// (as without the check when none does). The
+    /// label has no mass in it, so a scorer ranks grasps the cup seals on but cannot lift by.
+    /// `[load_check]` in a config file; `suction plan --load-check`.
+    pub load_check: Option<LoadCheck>,
 }
 
 impl Default for PlanConfig {
@@ -132,6 +140,7 @@ impl Default for PlanConfig {
             check_below_n: None,
             sure_tolerance_n: SURE_PICK_TOLERANCE_N,
             centre_on_surface: true,
+            load_check: None,
         }
     }
 }
@@ -192,6 +201,9 @@ impl PlanConfig {
                 self.table_min_fraction.to_string(),
                 "must be in [0, 1]",
             );
+        }
+        if let Some((name, v, problem)) = self.load_check.as_ref().and_then(LoadCheck::invalid) {
+            return bad(name, v.to_string(), problem);
         }
         if self.strategies.is_empty() {
             return bad("strategies", "[]".into(), "needs at least one strategy");

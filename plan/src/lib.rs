@@ -4,7 +4,8 @@
 //! Data flow: sensor input → [`preprocess`] (2.1: world frame, table removal, voxels,
 //! clusters) → [`candidates`] (2.2 sampling, 2.4 the dataset's patch cropped from the cloud)
 //! → [`score`] (2.5–2.6: a trained model or a baseline) → [`select`] (2.8 smoothing, 2.9 top
-//! k, 2.10 strategies and the feedback state) → [`planner::Plan`]. [`speed`] is Eq. 4.
+//! k, 2.10 strategies and the feedback state) → [`planner::Plan`]. [`speed`] is Eq. 4;
+//! [`load`] the lift's load estimated from the cloud (an optional check on the top k).
 //!
 //! Sensor formats live in [`camera`] (intrinsics, extrinsics, depth images, masks) and
 //! [`cloud`] (PLY, PCD); outputs in [`draw`] (top-view PNG) and [`export`] (SuctionNet
@@ -28,6 +29,7 @@ pub mod config;
 pub mod draw;
 pub mod error;
 pub mod export;
+pub mod load;
 pub mod planner;
 pub mod preprocess;
 pub mod score;

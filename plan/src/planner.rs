@@ -6,9 +6,12 @@ use crate::candidates::{Candidate, Cropper, is_leaky, sample_candidates};
 use crate::cloud::PointCloud;
 use crate::config::{PlanConfig, Strategy};
 use crate::error::PlanError;
+use crate::load::{Load, LoadCheck, estimate};
 use crate::preprocess::{Preprocessed, preprocess};
 use crate::score::Scorer;
-use crate::select::{FeedbackState, SureScores, first_passing, select, smooth, sure_order, top_k};
+use crate::select::{
+    FeedbackState, SureScores, first_passing, select, smooth, sure_order, top_k, top_k_first,
+};
 use parry3d_f64::glamx::DVec3;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -47,6 +50,10 @@ pub struct Grasp {
     pub patch_metric: Option<f32>,
     /// The object (cluster) it is on, 0 = largest.
     pub cluster: usize,
+    /// The estimated bending torque of lifting its object here (N·m), when the plan checks
+    /// the load ([`PlanConfig::load_check`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lift_torque_nm: Option<f64>,
 }
 
 /// How many candidates went where.
@@ -151,6 +158,22 @@ fn patch_check(top: &[usize], patches: &[f32], table_mm: &[f32], radius: Radius)
             };
             patch_metric_quality(&o, &metric) as f32
         })
+        .collect()
+}
+
+/// The load check ([`PlanConfig::load_check`]): each candidate's estimated bending torque
+/// (N·m) of lifting its object (cluster) there; `None` when its cluster has no points above
+/// the table.
+fn lift_torques(
+    check: &LoadCheck,
+    pre: &Preprocessed,
+    candidates: &[Candidate],
+) -> Vec<Option<f64>> {
+    let loads: Vec<Option<Load>> =
+        pre.clusters.iter().map(|c| estimate(&c.points, check.density_kg_m3)).collect();
+    candidates
+        .iter()
+        .map(|c| loads.get(c.cluster).copied().flatten().map(|l| check.torque(&l, c.position)))
         .collect()
 }
 
@@ -278,7 +301,29 @@ pub fn plan(
     t.smooth = ms(step);
 
     let step = Instant::now();
-    let top = top_k(&smoothed, &quality, cfg.top_k);
+    let torque = cfg.load_check.map(|check| lift_torques(&check, &pre, &candidates));
+    let top = match (&cfg.load_check, &torque) {
+        (Some(check), Some(torque)) => {
+            // A candidate the cup could lift but that is predicted not to seal (a score past
+            // F_N / 2, the seal head's even odds) is no better a bet than one it cannot lift.
+            let seals = (cfg.f_n / 2.0) as f32;
+            let first: Vec<bool> = torque
+                .iter()
+                .zip(&smoothed)
+                .map(|(t, &s)| s < seals && t.is_some_and(|t| check.fits(t, cfg.radius_mm)))
+                .collect();
+            if first.iter().any(|&f| f) {
+                top_k_first(&smoothed, &quality, &first, cfg.top_k)
+            } else {
+                warnings.push(format!(
+                    "no candidate predicted to seal passed the load check (estimated bending torque ≤ {:.3} N·m); ranked without it",
+                    check.margin * check.limit(cfg.radius_mm)
+                ));
+                top_k(&smoothed, &quality, cfg.top_k)
+            }
+        }
+        _ => top_k(&smoothed, &quality, cfg.top_k),
+    };
     let strategy = state.strategy();
     let clusters_of: Vec<usize> = candidates.iter().map(|c| c.cluster).collect();
     let check = cfg.check_below_n.map(|_| patch_check(&top, &patches, &table_mm, radius));
@@ -348,6 +393,7 @@ pub fn plan(
                 .as_ref()
                 .and_then(|s| top.iter().position(|&j| j == i).map(|r| s[r])),
             cluster: candidates[i].cluster,
+            lift_torque_nm: torque.as_ref().and_then(|t| t[i]),
         }
     };
     let plan = Plan {

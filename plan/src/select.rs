@@ -43,9 +43,19 @@ pub fn smooth(positions: &[DVec3], scores: &[f32], radius: f64) -> Vec<f32> {
 /// Step 2.9: indices of the `k` best (lowest) smoothed scores; ties by the raw score, then by
 /// index, so the order is deterministic.
 pub fn top_k(smoothed: &[f32], raw: &[f32], k: usize) -> Vec<usize> {
+    top_k_first(smoothed, raw, &vec![true; smoothed.len()], k)
+}
+
+/// [`top_k`] with the candidates where `first` holds ranked before all the others (the load
+/// check: a grasp the cup cannot lift by comes after every one it can).
+pub fn top_k_first(smoothed: &[f32], raw: &[f32], first: &[bool], k: usize) -> Vec<usize> {
     let mut idx: Vec<usize> = (0..smoothed.len()).collect();
     idx.sort_by(|&a, &b| {
-        smoothed[a].total_cmp(&smoothed[b]).then(raw[a].total_cmp(&raw[b])).then(a.cmp(&b))
+        first[b]
+            .cmp(&first[a])
+            .then(smoothed[a].total_cmp(&smoothed[b]))
+            .then(raw[a].total_cmp(&raw[b]))
+            .then(a.cmp(&b))
     });
     idx.truncate(k);
     idx

@@ -522,3 +522,63 @@ fn patches_are_centred_on_the_surface_not_on_the_noisy_drawn_point() {
     assert!((mean_s - 0.030).abs() < 0.002 && (mean_p - 0.030).abs() < 0.002);
     assert!(sd_s < 0.5 * sd_p, "surface sd {:.2} mm, point sd {:.2} mm", sd_s * 1e3, sd_p * 1e3);
 }
+
+#[test]
+fn the_load_check_keeps_the_top_k_where_the_cup_can_lift_the_object() {
+    use suction_plan::load::{LoadCheck, estimate};
+    let r = rendered_box();
+    let plain_cfg = PlanConfig::default();
+    let run = |cfg: &PlanConfig| {
+        let mut state = FeedbackState::new(cfg.strategies.clone());
+        plan(&r.cloud, None, &mut PlaneFit { f_n: cfg.f_n }, &mut state, cfg).unwrap()
+    };
+    let plain = run(&plain_cfg);
+    assert!(plain.plan.top.iter().all(|g| g.lift_torque_nm.is_none()));
+    // The 120 × 80 × 30 mm box seen from above is a 288 cm³ solid: 115 g at 400 kg/m³ (the
+    // columns along its edges round the area up a little).
+    let load = estimate(&plain.pre.clusters[0].points, 400.0).unwrap();
+    assert!((0.10..0.14).contains(&load.mass_kg), "{load:?}");
+    assert!(load.centre_of_mass.truncate().length() < 0.003, "{load:?}");
+
+    let with = |check: LoadCheck| PlanConfig { load_check: Some(check), ..plain_cfg.clone() };
+    // So light a box holds anywhere on its top: the same top k, each with its torque.
+    let light = LoadCheck::default();
+    let p = run(&with(light)).plan;
+    let at = |p: &suction_plan::Plan| p.top.iter().map(|g| g.position_world).collect::<Vec<_>>();
+    assert_eq!(at(&p), at(&plain.plan));
+    assert!(p.top.iter().all(|g| g.lift_torque_nm.is_some_and(|t| t <= light.limit(20.0))));
+
+    // Ten times as dense (1.15 kg), it holds only near its centre: every top grasp is there
+    // (and predicted to seal), and a grasp of the plain top k that would bend the lip too far
+    // is not among them.
+    let heavy = LoadCheck { density_kg_m3: 4000.0, ..LoadCheck::default() };
+    let p = run(&with(heavy)).plan;
+    let heavy_cfg_f_n = plain_cfg.f_n;
+    let limit = heavy.limit(20.0);
+    let heavy_load = estimate(&plain.pre.clusters[0].points, heavy.density_kg_m3).unwrap();
+    for g in &p.top {
+        let t = g.lift_torque_nm.expect("checked");
+        assert!(t <= limit, "rank {}: {t} N·m over {limit}", g.rank);
+        let [x, y, _] = g.position_world;
+        assert!(x.hypot(y) < 0.02, "rank {} at ({x}, {y})", g.rank);
+        assert!(f64::from(g.quality_smoothed) < heavy_cfg_f_n / 2.0, "rank {}", g.rank);
+    }
+    let too_far = plain
+        .plan
+        .top
+        .iter()
+        .filter(|g| heavy.torque(&heavy_load, DVec3::from_array(g.position_world)) > limit)
+        .count();
+    if too_far > 0 {
+        assert_ne!(at(&p), at(&plain.plan));
+    }
+    assert!(!p.warnings.iter().any(|w| w.contains("load check")), "{:?}", p.warnings);
+
+    // Nothing holds a box of lead-like density: ranked as without the check, and said so.
+    let p = run(&with(LoadCheck { density_kg_m3: 1e6, ..LoadCheck::default() })).plan;
+    assert_eq!(at(&p), at(&plain.plan));
+    assert!(p.warnings.iter().any(|w| w.contains("load check")), "{:?}", p.warnings);
+    // A density that is not positive is refused, by its name.
+    let bad = with(LoadCheck { density_kg_m3: -1.0, ..LoadCheck::default() });
+    assert!(bad.validate().unwrap_err().to_string().contains("density-kg-m3"));
+}

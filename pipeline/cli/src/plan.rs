@@ -132,6 +132,12 @@ pub struct Args {
     /// the training patches are centred; see plan/README.md).
     #[arg(long, help_heading = "Algorithm")]
     centre_on_point: bool,
+    /// Estimate each object's mass and centre of mass from its points (a solid under the
+    /// visible surface, 400 kg/m³) and rank the grasps whose lift would bend the cup past its
+    /// elastic limit after all the others: the label has no mass in it. `[load_check]` in
+    /// --config sets the density, acceleration and margin. Not the paper's; off by default.
+    #[arg(long, help_heading = "Algorithm")]
+    load_check: bool,
 
     /// The feedback state file: the strategy and attempt carry over between calls.
     #[arg(long, value_name = "FILE", help_heading = "Feedback")]
@@ -224,6 +230,9 @@ pub fn run(a: Args) -> Result<()> {
     }
     if a.centre_on_point {
         cfg.centre_on_surface = false;
+    }
+    if a.load_check && cfg.load_check.is_none() {
+        cfg.load_check = Some(Default::default());
     }
     cfg.table_z_m = a.table_z;
     cfg.validate()?;
