@@ -29,8 +29,8 @@ use suction_grasp::wrench::WrenchProblem;
 use suction_grasp::{MetricConfig, Radius};
 use suction_plan::speed::{SpeedConfig, Wrench, speed_scale};
 
-/// Gravity (m/s²).
-pub const G: f64 = 9.81;
+/// Gravity (m/s²): the planner's load check uses the same constant.
+pub use suction_plan::load::G;
 
 /// The robot and gripper constants of the execution model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

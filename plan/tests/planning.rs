@@ -23,6 +23,12 @@ fn box_scene() -> LoadedScene {
     }
 }
 
+/// One plan of `r`'s cloud with the plane-fit scorer and a fresh feedback state.
+fn plan_with_plane_fit(r: &Rendered, cfg: &PlanConfig) -> suction_plan::Planned {
+    let mut state = FeedbackState::new(cfg.strategies.clone());
+    plan(&r.cloud, None, &mut PlaneFit { f_n: cfg.f_n }, &mut state, cfg).unwrap()
+}
+
 fn rendered_box() -> Rendered {
     render(&box_scene(), &Camera::overhead(1.0), &RenderConfig { seed: 3, ..Default::default() })
         .unwrap()
@@ -371,10 +377,7 @@ fn the_plan_reports_the_seal_probability_when_the_scorer_has_one() {
 fn the_patch_check_chooses_only_among_the_top_k_it_passes() {
     let r = rendered_box();
     let plain_cfg = PlanConfig::default();
-    let run = |cfg: &PlanConfig| {
-        let mut state = FeedbackState::new(cfg.strategies.clone());
-        plan(&r.cloud, None, &mut PlaneFit { f_n: cfg.f_n }, &mut state, cfg).unwrap()
-    };
+    let run = |cfg: &PlanConfig| plan_with_plane_fit(&r, cfg);
     let plain = run(&plain_cfg);
     assert!(plain.plan.top.iter().all(|g| g.patch_metric.is_none()));
 
@@ -528,10 +531,7 @@ fn the_load_check_keeps_the_top_k_where_the_cup_can_lift_the_object() {
     use suction_plan::load::{LoadCheck, estimate};
     let r = rendered_box();
     let plain_cfg = PlanConfig::default();
-    let run = |cfg: &PlanConfig| {
-        let mut state = FeedbackState::new(cfg.strategies.clone());
-        plan(&r.cloud, None, &mut PlaneFit { f_n: cfg.f_n }, &mut state, cfg).unwrap()
-    };
+    let run = |cfg: &PlanConfig| plan_with_plane_fit(&r, cfg);
     let plain = run(&plain_cfg);
     assert!(plain.plan.top.iter().all(|g| g.lift_torque_nm.is_none()));
     // The 120 × 80 × 30 mm box seen from above is a 288 cm³ solid: 115 g at 400 kg/m³ (the
@@ -553,7 +553,6 @@ fn the_load_check_keeps_the_top_k_where_the_cup_can_lift_the_object() {
     // is not among them.
     let heavy = LoadCheck { density_kg_m3: 4000.0, ..LoadCheck::default() };
     let p = run(&with(heavy)).plan;
-    let heavy_cfg_f_n = plain_cfg.f_n;
     let limit = heavy.limit(20.0);
     let heavy_load = estimate(&plain.pre.clusters[0].points, heavy.density_kg_m3).unwrap();
     for g in &p.top {
@@ -561,7 +560,7 @@ fn the_load_check_keeps_the_top_k_where_the_cup_can_lift_the_object() {
         assert!(t <= limit, "rank {}: {t} N·m over {limit}", g.rank);
         let [x, y, _] = g.position_world;
         assert!(x.hypot(y) < 0.02, "rank {} at ({x}, {y})", g.rank);
-        assert!(f64::from(g.quality_smoothed) < heavy_cfg_f_n / 2.0, "rank {}", g.rank);
+        assert!(f64::from(g.quality_smoothed) < plain_cfg.f_n / 2.0, "rank {}", g.rank);
     }
     let too_far = plain
         .plan
