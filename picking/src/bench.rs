@@ -28,9 +28,11 @@ pub const CONFIG_FILE: &str = "bench.toml";
 /// finished episode differently (1: session 23, `cnnb-cl-surest` and `cnnb-cl-checked` take
 /// the sure pick's 0.2 N tolerance instead of the surest of the whole top 10; 2: session 27,
 /// every planner centres its patches on the surface's median height around the candidate,
-/// `suction_plan::candidates::Cropper::crop_on_surface`). A folder of another version is
+/// `suction_plan::candidates::Cropper::crop_on_surface`; 3: session 29, `cnnb-cl-load`'s check
+/// adds the cup's vacuum, friction and torsion limits on the patch's surface to the bending
+/// limit, `suction_plan::load::LoadCheck::lift`). A folder of another version is
 /// refused, so its episodes never mix with this build's.
-pub const PLANNER_RULES: u32 = 2;
+pub const PLANNER_RULES: u32 = 3;
 
 /// What a benchmark runs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -19,7 +19,6 @@
 
 use crate::field::{Hit, SceneField};
 use serde::{Deserialize, Serialize};
-use std::f64::consts::PI;
 use suction_grasp::grasp::rotations;
 use suction_grasp::math::{Vec2, Vector};
 use suction_grasp::qp::{QpSolution, solve};
@@ -27,6 +26,7 @@ use suction_grasp::raycast::HeightField;
 use suction_grasp::seal::{Interior, Ring, test_seal};
 use suction_grasp::wrench::WrenchProblem;
 use suction_grasp::{MetricConfig, Radius};
+use suction_plan::load::{Limit, SealLimits};
 use suction_plan::speed::{SpeedConfig, Wrench, speed_scale};
 
 /// Gravity (m/s²): the planner's load check uses the same constant.
@@ -255,35 +255,16 @@ pub fn load(m: f64, com: Vector, contact: Vector, accel: f64) -> Wrench {
 
 /// The limit [`holds`] names when the bending torque exceeds the cup's elastic limit (the
 /// report counts these drops per strategy).
-pub const ELASTIC_TORQUE: &str = "elastic torque";
+pub const ELASTIC_TORQUE: &str = Limit::ElasticTorque.name();
 
-/// Rule 5: whether the sealed `ring` (with QP quality `q`) holds `load`. The vacuum force is
-/// derated to `F_V (1 − q/F_N)` (a worse seal geometry transmits less of it); in the ring's
-/// plane, the pull along its normal must not exceed that, the tangential force must stay
-/// within friction `μ N` of the remaining normal force `N`, the bending torque within the
-/// elastic limit `π r_mm k`, the twist within `μ r N`. Returns the first limit exceeded.
+/// Rule 5: whether the sealed `ring` (with QP quality `q`) holds `load`: the cup's limits
+/// ([`SealLimits`], the definition the planner's load check shares) on the ring's mean normal.
+/// Returns the name of the first limit exceeded.
 pub fn holds(load: &Wrench, ring: &Ring, q: f64, cfg: &ExecConfig) -> Result<(), &'static str> {
-    let m = &cfg.metric;
-    let r = Radius::from_mm(cfg.radius_mm);
     let n = ring.normals.iter().map(|v| Vector::from_array(*v)).sum::<Vector>().normalize();
-    let f = Vector::from_array(load.force);
-    let t = Vector::from_array(load.torque);
-    let capacity = m.vacuum_force_n * (1.0 - q / m.normal_force()).clamp(0.0, 1.0);
-    let pull = -f.dot(n);
-    if pull > capacity {
-        return Err("vacuum");
-    }
-    let normal = capacity - pull;
-    if (f - n * f.dot(n)).length() > m.friction * normal {
-        return Err("friction");
-    }
-    if (t - n * t.dot(n)).length() > PI * r.mm() * m.elastic_k {
-        return Err(ELASTIC_TORQUE);
-    }
-    if t.dot(n).abs() > m.friction * r.m() * normal {
-        return Err("torsion");
-    }
-    Ok(())
+    SealLimits::of(&cfg.metric, Radius::from_mm(cfg.radius_mm))
+        .check(load, n, q)
+        .map_err(Limit::name)
 }
 
 /// Executes the grasp at `xy` with the gripper at rotation index `rotation` (of the metric's

@@ -9,12 +9,19 @@
 //! that lies, and the simulated benchmark drops more of those lifts (`docs/picking.md`,
 //! "Ranking the planner's candidates").
 //!
+//! The bending limit is not the only one: a heavy object lifted by a tilted face slides out of
+//! the cup (friction) or pulls off it (vacuum) with the lever at zero. [`SealLimits`] is the
+//! one statement of what a sealed cup holds (the picking simulator's rule 5 applies it to the
+//! true load, this check to the estimated one).
+//!
 //! [`estimate`] gives each object (cluster) a mass and centre of mass from its visible
 //! points as a 2.5D solid: every [`COLUMN_M`]-wide column under the highest point seen in it
-//! is full, at an assumed density. [`LoadCheck::torque`] predicts the bending torque of a
-//! lift at a contact, with Eq. 4's speed scaling from the predicted static reading as the
-//! force–torque loop would apply it; the planner ranks first the candidates whose torque is
-//! within the limit and that are predicted to seal ([`crate::config::PlanConfig::load_check`]).
+//! is full, at an assumed density. [`LoadCheck::lift`] predicts the lift's load at a contact,
+//! with Eq. 4's speed scaling from the predicted static reading as the force–torque loop
+//! would apply it, and the first of the cup's limits it would break on the surface the patch
+//! shows (its plane fit's normal) at the predicted quality; the planner ranks first the
+//! candidates whose lift holds and that are predicted to seal
+//! ([`crate::config::PlanConfig::load_check`]).
 //!
 //! The estimate is crude where the cloud is: a lying cylinder's 2.5D solid is 14 % too large,
 //! hollow or light objects are heavier than assumed, and touching objects that cluster as one
@@ -26,6 +33,7 @@ use parry3d_f64::glamx::DVec3;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::f64::consts::PI;
+use suction_grasp::{MetricConfig, Radius};
 
 /// Gravity (m/s²).
 pub const G: f64 = 9.81;
@@ -64,6 +72,100 @@ pub fn estimate(points: &[DVec3], density_kg_m3: f64) -> Option<Load> {
         .then(|| Load { mass_kg: volume * density_kg_m3, centre_of_mass: moment / volume })
 }
 
+/// The limit of a sealed cup a load breaks ([`SealLimits::check`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Limit {
+    /// The pull along the cup's axis exceeds the vacuum force the seal transmits.
+    Vacuum,
+    /// The force across the lip exceeds friction on what the vacuum still presses down.
+    Friction,
+    /// The bending torque exceeds the lip's elastic limit `π r_mm k`.
+    ElasticTorque,
+    /// The twist about the cup's axis exceeds friction over the lip's radius.
+    Torsion,
+}
+
+impl Limit {
+    /// The name the picking reports use.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Limit::Vacuum => "vacuum",
+            Limit::Friction => "friction",
+            Limit::ElasticTorque => "elastic torque",
+            Limit::Torsion => "torsion",
+        }
+    }
+}
+
+impl std::fmt::Display for Limit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What a sealed cup holds (`docs/picking.md`, rule 5): the vacuum force `F_V`, derated to
+/// `F_V (1 − q/F_N)` by the seal's quality `q` (a worse seal geometry transmits less of it),
+/// must carry the pull along the seal's normal; the force across it must stay within friction
+/// `μ N` of the normal force `N` left; the bending torque within the elastic limit
+/// `π r_mm k`; the twist within `μ r N`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SealLimits {
+    /// Vacuum force `F_V` of a perfect seal (N).
+    pub vacuum_force_n: f64,
+    /// The metric's `F_N` (N), the scale of the quality.
+    pub normal_force_n: f64,
+    /// Friction coefficient `μ` of the lip.
+    pub friction: f64,
+    /// The lip's bending stiffness `k` (the metric's `elastic_k`).
+    pub elastic_k: f64,
+    /// Cup radius.
+    pub radius: Radius,
+}
+
+impl SealLimits {
+    /// The metric's limits for a cup of `radius`.
+    pub fn of(metric: &MetricConfig, radius: Radius) -> Self {
+        Self {
+            vacuum_force_n: metric.vacuum_force_n,
+            normal_force_n: metric.normal_force(),
+            friction: metric.friction,
+            elastic_k: metric.elastic_k,
+            radius,
+        }
+    }
+
+    /// The first limit the load `wrench` on the cup (force and torque about the contact) breaks
+    /// on a seal of quality `q` (N) whose surface has the unit normal `normal`.
+    pub fn check(&self, wrench: &Wrench, normal: DVec3, q: f64) -> Result<(), Limit> {
+        let (f, t, n) = (DVec3::from_array(wrench.force), DVec3::from_array(wrench.torque), normal);
+        let capacity = self.vacuum_force_n * (1.0 - q / self.normal_force_n).clamp(0.0, 1.0);
+        let pull = -f.dot(n);
+        if pull > capacity {
+            return Err(Limit::Vacuum);
+        }
+        let pressed = capacity - pull;
+        if (f - n * f.dot(n)).length() > self.friction * pressed {
+            return Err(Limit::Friction);
+        }
+        if (t - n * t.dot(n)).length() > PI * self.radius.mm() * self.elastic_k {
+            return Err(Limit::ElasticTorque);
+        }
+        if t.dot(n).abs() > self.friction * self.radius.m() * pressed {
+            return Err(Limit::Torsion);
+        }
+        Ok(())
+    }
+}
+
+/// What the load check predicts for one lift ([`LoadCheck::lift`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lift {
+    /// The bending torque (N·m) at the contact.
+    pub torque_nm: f64,
+    /// The first limit the estimated load breaks, `None` when the cup holds it.
+    pub breaks: Option<Limit>,
+}
+
 /// What the load check assumes about the objects and the robot.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -75,7 +177,12 @@ pub struct LoadCheck {
     pub lift_accel_m_s2: f64,
     /// The cup's bending stiffness `k` (the metric's `elastic_k`): the limit is `π r_mm k`.
     pub elastic_k: f64,
-    /// A candidate passes when its predicted torque is at most this share of the limit.
+    /// The vacuum force `F_V` of a perfect seal (N; the metric's `vacuum_force_n`).
+    pub vacuum_force_n: f64,
+    /// The lip's friction coefficient `μ` (the metric's `friction`).
+    pub friction: f64,
+    /// A candidate passes when the cup holds its estimated load divided by this: at 0.5 the
+    /// load may use half of each limit.
     pub margin: f64,
     /// Eq. 4, as the force–torque loop slows the lift.
     pub speed: SpeedConfig,
@@ -86,7 +193,9 @@ impl Default for LoadCheck {
         Self {
             density_kg_m3: 400.0,
             lift_accel_m_s2: 10.0,
-            elastic_k: suction_grasp::MetricConfig::default().elastic_k,
+            elastic_k: MetricConfig::default().elastic_k,
+            vacuum_force_n: MetricConfig::default().vacuum_force_n,
+            friction: MetricConfig::default().friction,
             margin: 1.0,
             speed: SpeedConfig::default(),
         }
@@ -99,18 +208,50 @@ impl LoadCheck {
         PI * radius_mm * self.elastic_k
     }
 
-    /// The bending torque (N·m) of lifting `load` by a contact at `contact`: the weight and
-    /// the inertial load at the centre of mass, the acceleration scaled by Eq. 4 from the
-    /// static reading (straight-down approach, so the lever is horizontal).
-    pub fn torque(&self, load: &Load, contact: DVec3) -> f64 {
+    /// The load on the cup (N, N·m about the contact) of lifting `load` by a contact at
+    /// `contact`: the weight and the inertial load at the centre of mass, the acceleration
+    /// scaled by Eq. 4 from the static reading (straight-down approach, vertical lift).
+    pub fn wrench(&self, load: &Load, contact: DVec3) -> Wrench {
         let lever = load.centre_of_mass - contact;
         let at = |accel: f64| {
             let force = DVec3::new(0.0, 0.0, -load.mass_kg * (G + accel));
             Wrench { force: force.to_array(), torque: lever.cross(force).to_array() }
         };
         let scale = speed_scale(&at(0.0), &self.speed);
-        let t = at(self.lift_accel_m_s2 * scale).torque;
+        at(self.lift_accel_m_s2 * scale)
+    }
+
+    /// The bending torque (N·m) of lifting `load` by a contact at `contact` ([`Self::wrench`];
+    /// the lever is horizontal).
+    pub fn torque(&self, load: &Load, contact: DVec3) -> f64 {
+        let t = self.wrench(load, contact).torque;
         t[0].hypot(t[1])
+    }
+
+    /// The lift of `load` by a cup of radius `radius_mm` at `contact` on a surface of unit
+    /// normal `normal`, sealed with predicted quality `q` on the scale `f_n` (N): its torque,
+    /// and the first of the cup's limits ([`SealLimits`]) the load over the margin breaks.
+    pub fn lift(
+        &self,
+        load: &Load,
+        contact: DVec3,
+        normal: DVec3,
+        q: f64,
+        radius_mm: f64,
+        f_n: f64,
+    ) -> Lift {
+        let w = self.wrench(load, contact);
+        let over = |v: [f64; 3]| (DVec3::from_array(v) / self.margin).to_array();
+        let limits = SealLimits {
+            vacuum_force_n: self.vacuum_force_n,
+            normal_force_n: f_n,
+            friction: self.friction,
+            elastic_k: self.elastic_k,
+            radius: Radius::from_mm(radius_mm),
+        };
+        let scaled = Wrench { force: over(w.force), torque: over(w.torque) };
+        let t = w.torque;
+        Lift { torque_nm: t[0].hypot(t[1]), breaks: limits.check(&scaled, normal, q).err() }
     }
 
     /// Whether a lift whose bending torque is `torque` (N·m) stays within the margin of the
@@ -124,6 +265,8 @@ impl LoadCheck {
         let positive = [
             ("density-kg-m3", self.density_kg_m3),
             ("elastic-k", self.elastic_k),
+            ("vacuum-force-n", self.vacuum_force_n),
+            ("friction", self.friction),
             ("margin", self.margin),
         ];
         positive
@@ -194,6 +337,55 @@ mod tests {
         assert!((check.limit(20.0) - PI * 20.0 * 0.003).abs() < 1e-12);
     }
 
+    fn tilted(deg: f64) -> DVec3 {
+        let a = deg.to_radians();
+        DVec3::new(a.sin(), 0.0, a.cos())
+    }
+
+    #[test]
+    fn the_seal_limits_name_the_first_one_a_load_breaks() {
+        let limits = SealLimits::of(&MetricConfig::default(), Radius::from_mm(20.0));
+        let down = |n: f64| Wrench { force: [0.0, 0.0, -n], torque: [0.0; 3] };
+        // Level: the perfect seal carries up to F_V = 25 N, a leakier one (q = 17.5 N, half of
+        // F_N) half of that.
+        assert_eq!(limits.check(&down(24.0), DVec3::Z, 0.0), Ok(()));
+        assert_eq!(limits.check(&down(26.0), DVec3::Z, 0.0), Err(Limit::Vacuum));
+        assert_eq!(limits.check(&down(13.0), DVec3::Z, 17.5), Err(Limit::Vacuum));
+        // Tilted by 30°: 10 N pulls 8.7 N along the normal and slides 5 N across it, within
+        // μ (25 − 8.7) = 8.2 N; 20 N slides 10 N across against μ (25 − 17.3) = 3.8 N.
+        assert_eq!(limits.check(&down(10.0), tilted(30.0), 0.0), Ok(()));
+        assert_eq!(limits.check(&down(20.0), tilted(30.0), 0.0), Err(Limit::Friction));
+        // Bending past π r_mm k = 0.188 N·m, and twisting past μ r N.
+        let bent = Wrench { force: [0.0, 0.0, -5.0], torque: [0.2, 0.0, 0.0] };
+        assert_eq!(limits.check(&bent, DVec3::Z, 0.0), Err(Limit::ElasticTorque));
+        let twisted = Wrench { force: [0.0, 0.0, -5.0], torque: [0.0, 0.0, 0.3] };
+        assert_eq!(limits.check(&twisted, DVec3::Z, 0.0), Err(Limit::Torsion));
+        assert_eq!(Limit::ElasticTorque.to_string(), "elastic torque");
+    }
+
+    #[test]
+    fn a_heavy_object_slides_off_a_tilted_face_with_no_lever() {
+        let check = LoadCheck::default();
+        // 1 kg straight under the contact: no bending, about 19 N of load at the slowed lift.
+        let load = Load { mass_kg: 1.0, centre_of_mass: DVec3::new(0.0, 0.0, 0.03) };
+        let at = DVec3::new(0.0, 0.0, 0.06);
+        let level = check.lift(&load, at, DVec3::Z, 1.0, 20.0, 35.0);
+        assert!(level.torque_nm < 1e-12 && level.breaks.is_none(), "{level:?}");
+        let steep = check.lift(&load, at, tilted(25.0), 1.0, 20.0, 35.0);
+        assert_eq!(steep.breaks, Some(Limit::Friction), "{steep:?}");
+        // A light one holds there; with half the capacity it does not.
+        let light = Load { mass_kg: 0.3, ..load };
+        assert_eq!(check.lift(&light, at, tilted(25.0), 1.0, 20.0, 35.0).breaks, None);
+        let strict = LoadCheck { margin: 0.25, ..check };
+        assert!(strict.lift(&light, at, tilted(25.0), 1.0, 20.0, 35.0).breaks.is_some());
+        // The predicted quality derates the vacuum: a poor seal does not carry the 1 kg.
+        assert_eq!(check.lift(&load, at, DVec3::Z, 20.0, 20.0, 35.0).breaks, Some(Limit::Vacuum));
+        // Off the centre of mass, the bending limit as before.
+        let off = check.lift(&light, DVec3::new(0.06, 0.0, 0.06), DVec3::Z, 1.0, 20.0, 35.0);
+        assert_eq!(off.breaks, Some(Limit::ElasticTorque));
+        assert!((off.torque_nm - check.torque(&light, DVec3::new(0.06, 0.0, 0.06))).abs() < 1e-12);
+    }
+
     #[test]
     fn only_positive_settings_are_valid() {
         assert_eq!(LoadCheck::default().invalid(), None);
@@ -205,5 +397,7 @@ mod tests {
         assert_eq!(zero_accel.invalid(), None);
         let bad = LoadCheck { lift_accel_m_s2: -1.0, ..LoadCheck::default() };
         assert_eq!(bad.invalid().map(|b| b.0), Some("lift-accel-m-s2"));
+        let bad = LoadCheck { friction: 0.0, ..LoadCheck::default() };
+        assert_eq!(bad.invalid().map(|b| b.0), Some("friction"));
     }
 }

@@ -6,7 +6,7 @@ use crate::candidates::{Candidate, Cropper, is_leaky, sample_candidates};
 use crate::cloud::PointCloud;
 use crate::config::{PlanConfig, Strategy};
 use crate::error::PlanError;
-use crate::load::{Load, LoadCheck, estimate};
+use crate::load::{Lift, Load, LoadCheck, estimate};
 use crate::preprocess::{Preprocessed, preprocess};
 use crate::score::Scorer;
 use crate::select::{
@@ -16,7 +16,7 @@ use parry3d_f64::glamx::DVec3;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 use suction_grasp::Radius;
-use suction_grasp::baseline::{Observation, patch_metric_quality};
+use suction_grasp::baseline::{Observation, fitted_normal, patch_metric_quality};
 use suction_grasp::patch::PATCH_LEN;
 
 /// One ranked grasp.
@@ -54,6 +54,10 @@ pub struct Grasp {
     /// the load ([`PlanConfig::load_check`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lift_torque_nm: Option<f64>,
+    /// The first of the cup's limits the estimated lift here breaks ("vacuum", "friction",
+    /// "elastic torque", "torsion"), when the plan checks the load and it does not hold.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lift_breaks: Option<String>,
 }
 
 /// How many candidates went where.
@@ -161,19 +165,38 @@ fn patch_check(top: &[usize], patches: &[f32], table_mm: &[f32], radius: Radius)
         .collect()
 }
 
-/// The load check ([`PlanConfig::load_check`]): each candidate's estimated bending torque
-/// (N·m) of lifting its object (cluster) there; `None` when its cluster has no points above
-/// the table.
-fn lift_torques(
+/// The unit normal of each candidate's surface, from its patch's plane fit (level where the
+/// fit is degenerate, which is rare on a patch without a hole).
+fn patch_normals(patches: &[f32], table_mm: &[f32], radius: Radius) -> Vec<DVec3> {
+    patches
+        .chunks(PATCH_LEN)
+        .zip(table_mm)
+        .map(|(patch, &table_mm)| {
+            fitted_normal(&Observation { patch, radius, table_mm }).unwrap_or(DVec3::Z)
+        })
+        .collect()
+}
+
+/// The load check ([`PlanConfig::load_check`]): each candidate's predicted lift of its
+/// object (cluster) on its surface (`normals`) at its predicted quality; `None` when its
+/// cluster has no points above the table.
+fn lifts(
     check: &LoadCheck,
     pre: &Preprocessed,
     candidates: &[Candidate],
-) -> Vec<Option<f64>> {
+    normals: &[DVec3],
+    quality: &[f32],
+    cfg: &PlanConfig,
+) -> Vec<Option<Lift>> {
     let loads: Vec<Option<Load>> =
         pre.clusters.iter().map(|c| estimate(&c.points, check.density_kg_m3)).collect();
     candidates
         .iter()
-        .map(|c| loads.get(c.cluster).copied().flatten().map(|l| check.torque(&l, c.position)))
+        .zip(normals.iter().zip(quality))
+        .map(|(c, (&n, &q))| {
+            let load = loads.get(c.cluster).copied().flatten()?;
+            Some(check.lift(&load, c.position, n, f64::from(q), cfg.radius_mm, cfg.f_n))
+        })
         .collect()
 }
 
@@ -301,23 +324,26 @@ pub fn plan(
     t.smooth = ms(step);
 
     let step = Instant::now();
-    let torque = cfg.load_check.map(|check| lift_torques(&check, &pre, &candidates));
-    let top = match (&cfg.load_check, &torque) {
-        (Some(check), Some(torque)) => {
+    let lift = cfg.load_check.map(|check| {
+        let normals = patch_normals(&patches, &table_mm, radius);
+        lifts(&check, &pre, &candidates, &normals, &quality, cfg)
+    });
+    let top = match (&cfg.load_check, &lift) {
+        (Some(check), Some(lift)) => {
             // A candidate the cup could lift but that is predicted not to seal (a score past
             // F_N / 2, the seal head's even odds) is no better a bet than one it cannot lift.
             let seals = (cfg.f_n / 2.0) as f32;
-            let first: Vec<bool> = torque
+            let first: Vec<bool> = lift
                 .iter()
                 .zip(&smoothed)
-                .map(|(t, &s)| s < seals && t.is_some_and(|t| check.fits(t, cfg.radius_mm)))
+                .map(|(l, &s)| s < seals && l.is_some_and(|l| l.breaks.is_none()))
                 .collect();
             if first.iter().any(|&f| f) {
                 top_k_first(&smoothed, &quality, &first, cfg.top_k)
             } else {
                 warnings.push(format!(
-                    "no candidate predicted to seal passed the load check (estimated bending torque ≤ {:.3} N·m); ranked without it",
-                    check.margin * check.limit(cfg.radius_mm)
+                    "no candidate predicted to seal passed the load check (the cup holding the estimated load within {:.0} % of its vacuum, friction and bending limits); ranked without it",
+                    100.0 * check.margin
                 ));
                 top_k(&smoothed, &quality, cfg.top_k)
             }
@@ -393,7 +419,12 @@ pub fn plan(
                 .as_ref()
                 .and_then(|s| top.iter().position(|&j| j == i).map(|r| s[r])),
             cluster: candidates[i].cluster,
-            lift_torque_nm: torque.as_ref().and_then(|t| t[i]),
+            lift_torque_nm: lift.as_ref().and_then(|l| l[i]).map(|l| l.torque_nm),
+            lift_breaks: lift
+                .as_ref()
+                .and_then(|l| l[i])
+                .and_then(|l| l.breaks)
+                .map(|b| b.name().into()),
         }
     };
     let plan = Plan {

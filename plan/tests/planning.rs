@@ -558,6 +558,7 @@ fn the_load_check_keeps_the_top_k_where_the_cup_can_lift_the_object() {
     for g in &p.top {
         let t = g.lift_torque_nm.expect("checked");
         assert!(t <= limit, "rank {}: {t} N·m over {limit}", g.rank);
+        assert_eq!(g.lift_breaks, None, "rank {}", g.rank);
         let [x, y, _] = g.position_world;
         assert!(x.hypot(y) < 0.02, "rank {} at ({x}, {y})", g.rank);
         assert!(f64::from(g.quality_smoothed) < plain_cfg.f_n / 2.0, "rank {}", g.rank);

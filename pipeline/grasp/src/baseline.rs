@@ -56,8 +56,17 @@ fn inside(row: usize, col: usize) -> bool {
     di * di + dj * dj < (HALF * HALF) as i64
 }
 
-/// The plane-fit baseline (N, lower is better).
+/// The plane-fit baseline (N, lower is better): `F_N ||n − e_z||` for the fitted plane's unit
+/// normal `n`, which is `2 F_N sin(α/2)` at tilt `α` (grasp-metric.md §8, the tilted-plane
+/// reference case).
 pub fn plane_fit_quality(obs: &Observation, f_n: f64) -> f64 {
+    fitted_normal(obs).map_or(f_n, |n| f_n * (n - Vector::Z).length())
+}
+
+/// The unit normal (z up) of the least-squares plane through the observed cells inside the
+/// cup: the surface the cup meets as the camera sees it. `None` when a cell inside the ring
+/// is a miss (a hole under the cup) or the fit is degenerate.
+pub fn fitted_normal(obs: &Observation) -> Option<Vector> {
     assert_eq!(obs.patch.len(), PATCH_LEN, "a patch has {PATCH_LEN} values");
     // Least squares z = a x + b y + c on the observed points inside the cup.
     let mut m = nalgebra::Matrix3::<f64>::zeros();
@@ -68,7 +77,7 @@ pub fn plane_fit_quality(obs: &Observation, f_n: f64) -> f64 {
                 continue;
             }
             if obs.is_miss(row, col) {
-                return f_n;
+                return None;
             }
             let p = |c| obs.patch[index(c, row, col)] as f64;
             let u = nalgebra::Vector3::new(p(0), p(1), 1.0);
@@ -76,15 +85,8 @@ pub fn plane_fit_quality(obs: &Observation, f_n: f64) -> f64 {
             v += u * p(2);
         }
     }
-    let Some(coef) = m.lu().solve(&v) else { return f_n };
-    plane_quality(coef[0], coef[1], f_n)
-}
-
-/// `2 F_N sin(α/2)` for the plane `z = a x + b y + c`: `F_N ||n − e_z||` with `n` its unit
-/// normal (grasp-metric.md §8, the tilted-plane reference case).
-pub fn plane_quality(a: f64, b: f64, f_n: f64) -> f64 {
-    let n = Vector::new(-a, -b, 1.0).normalize();
-    f_n * (n - Vector::Z).length()
+    let coef = m.lu().solve(&v)?;
+    Some(Vector::new(-coef[0], -coef[1], 1.0).normalize())
 }
 
 /// The observed patch as a height field in metres, the grasp centre at the origin: bilinear
@@ -173,6 +175,21 @@ mod tests {
             let q = plane_fit_quality(&obs, 35.0);
             assert!((q - exact).abs() < 1e-3, "{deg}°: {q} vs {exact}");
         }
+    }
+
+    #[test]
+    fn the_fitted_normal_is_the_tilted_plane_s() {
+        let t = f64::to_radians(20.0).tan();
+        let patch = plane_patch(t, 0.0, 20.0);
+        let obs = Observation { patch: &patch, radius: Radius::from_mm(20.0), table_mm: -80.0 };
+        let n = fitted_normal(&obs).unwrap();
+        let want = Vector::new(-f64::to_radians(20.0).sin(), 0.0, f64::to_radians(20.0).cos());
+        assert!((n - want).length() < 1e-6, "{n:?}");
+        // A table cell inside the ring: no surface to fit.
+        let mut holed = patch.clone();
+        holed[index(2, HALF, HALF + 1)] = -80.0;
+        let obs = Observation { patch: &holed, ..obs };
+        assert!(fitted_normal(&obs).is_none());
     }
 
     #[test]
