@@ -133,9 +133,10 @@ pub struct Args {
     #[arg(long, help_heading = "Algorithm")]
     centre_on_point: bool,
     /// Estimate each object's mass and centre of mass from its points (a solid under the
-    /// visible surface, 400 kg/m³) and rank the grasps whose lift would bend the cup past its
-    /// elastic limit after all the others: the label has no mass in it. `[load_check]` in
-    /// --config sets the density, acceleration and margin. Not the paper's; off by default.
+    /// visible surface, 400 kg/m³) and rank the grasps the cup would drop in the lift after
+    /// all the others (pulled off, slid off a tilted face, or the lip bent past its elastic
+    /// limit): the label has no mass in it. `[load_check]` in --config sets the density,
+    /// acceleration, limits and margin. Not the paper's; off by default.
     #[arg(long, help_heading = "Algorithm")]
     load_check: bool,
 
