@@ -254,12 +254,6 @@ impl LoadCheck {
         Lift { torque_nm: t[0].hypot(t[1]), breaks: limits.check(&scaled, normal, q).err() }
     }
 
-    /// Whether a lift whose bending torque is `torque` (N·m) stays within the margin of the
-    /// limit at cup radius `radius_mm`.
-    pub fn fits(&self, torque: f64, radius_mm: f64) -> bool {
-        torque <= self.margin * self.limit(radius_mm)
-    }
-
     /// The first setting out of range, named as in a config file, with what it must be.
     pub(crate) fn invalid(&self) -> Option<(&'static str, f64, &'static str)> {
         let positive = [
@@ -325,15 +319,19 @@ mod tests {
         // Static lever torque m g d, then the slowed lift adds to it: between the two bounds.
         let d = 0.02;
         assert!(t(d) > 0.3 * G * d && t(d) < 0.3 * (G + 10.0) * d);
-        // 0.3 kg holds near the centre and not 6 cm off it (limit 0.19 N·m at r = 20 mm).
-        assert!(check.fits(t(0.02), 20.0));
-        assert!(!check.fits(t(0.06), 20.0));
+        // On a level face, 0.3 kg holds near the centre and not 6 cm off it (the bending limit,
+        // 0.19 N·m at r = 20 mm).
+        let holds = |check: &LoadCheck, load: &Load, d: f64| {
+            let lift = check.lift(load, DVec3::new(d, 0.0, 0.06), DVec3::Z, 1.0, 20.0, 35.0);
+            lift.breaks.is_none()
+        };
+        assert!(holds(&check, &load, 0.02));
+        assert!(!holds(&check, &load, 0.06));
         // Twice the mass, half the reach or less.
         let heavy = Load { mass_kg: 0.6, ..load };
-        assert!(!check.fits(check.torque(&heavy, DVec3::new(0.03, 0.0, 0.06)), 20.0));
-        assert!(
-            !LoadCheck { margin: 0.5, ..check }.fits(t(0.03), 20.0) && check.fits(t(0.03), 20.0)
-        );
+        assert!(!holds(&check, &heavy, 0.03));
+        assert!(!holds(&LoadCheck { margin: 0.5, ..check }, &load, 0.03));
+        assert!(holds(&check, &load, 0.03));
         assert!((check.limit(20.0) - PI * 20.0 * 0.003).abs() < 1e-12);
     }
 
