@@ -134,6 +134,11 @@ impl SealLimits {
         }
     }
 
+    /// The lip's elastic bending limit `π r_mm k` (N·m).
+    pub fn elastic_limit_nm(&self) -> f64 {
+        PI * self.radius.mm() * self.elastic_k
+    }
+
     /// The first limit the load `wrench` on the cup (force and torque about the contact) breaks
     /// on a seal of quality `q` (N) whose surface has the unit normal `normal`.
     pub fn check(&self, wrench: &Wrench, normal: DVec3, q: f64) -> Result<(), Limit> {
@@ -147,7 +152,7 @@ impl SealLimits {
         if (f - n * f.dot(n)).length() > self.friction * pressed {
             return Err(Limit::Friction);
         }
-        if (t - n * t.dot(n)).length() > PI * self.radius.mm() * self.elastic_k {
+        if (t - n * t.dot(n)).length() > self.elastic_limit_nm() {
             return Err(Limit::ElasticTorque);
         }
         if t.dot(n).abs() > self.friction * self.radius.m() * pressed {
@@ -164,6 +169,11 @@ pub struct Lift {
     pub torque_nm: f64,
     /// The first limit the estimated load breaks, `None` when the cup holds it.
     pub breaks: Option<Limit>,
+}
+
+/// The horizontal part of a vertical lift's torque: the bending of a cup held upright.
+fn bending(w: &Wrench) -> f64 {
+    w.torque[0].hypot(w.torque[1])
 }
 
 /// What the load check assumes about the objects and the robot.
@@ -203,9 +213,21 @@ impl Default for LoadCheck {
 }
 
 impl LoadCheck {
+    /// The cup's limits as this check assumes them, for a cup of radius `radius_mm` and the
+    /// quality scale `f_n` (N).
+    fn limits(&self, radius_mm: f64, f_n: f64) -> SealLimits {
+        SealLimits {
+            vacuum_force_n: self.vacuum_force_n,
+            normal_force_n: f_n,
+            friction: self.friction,
+            elastic_k: self.elastic_k,
+            radius: Radius::from_mm(radius_mm),
+        }
+    }
+
     /// The cup's elastic bending limit (N·m) at cup radius `radius_mm`.
     pub fn limit(&self, radius_mm: f64) -> f64 {
-        PI * radius_mm * self.elastic_k
+        self.limits(radius_mm, MetricConfig::default().normal_force()).elastic_limit_nm()
     }
 
     /// The load on the cup (N, N·m about the contact) of lifting `load` by a contact at
@@ -224,8 +246,7 @@ impl LoadCheck {
     /// The bending torque (N·m) of lifting `load` by a contact at `contact` ([`Self::wrench`];
     /// the lever is horizontal).
     pub fn torque(&self, load: &Load, contact: DVec3) -> f64 {
-        let t = self.wrench(load, contact).torque;
-        t[0].hypot(t[1])
+        bending(&self.wrench(load, contact))
     }
 
     /// The lift of `load` by a cup of radius `radius_mm` at `contact` on a surface of unit
@@ -242,16 +263,9 @@ impl LoadCheck {
     ) -> Lift {
         let w = self.wrench(load, contact);
         let over = |v: [f64; 3]| (DVec3::from_array(v) / self.margin).to_array();
-        let limits = SealLimits {
-            vacuum_force_n: self.vacuum_force_n,
-            normal_force_n: f_n,
-            friction: self.friction,
-            elastic_k: self.elastic_k,
-            radius: Radius::from_mm(radius_mm),
-        };
         let scaled = Wrench { force: over(w.force), torque: over(w.torque) };
-        let t = w.torque;
-        Lift { torque_nm: t[0].hypot(t[1]), breaks: limits.check(&scaled, normal, q).err() }
+        let breaks = self.limits(radius_mm, f_n).check(&scaled, normal, q).err();
+        Lift { torque_nm: bending(&w), breaks }
     }
 
     /// The first setting out of range, named as in a config file, with what it must be.
