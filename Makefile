@@ -6,7 +6,7 @@
 #   make stats  DATA=shards/default
 #   make meshes             download the paper-like YCB list into meshes/ycb, export the built-ins to meshes/procedural
 #   make train              train the default preset on shards/default into runs/default,
-#                           (TREES=1: then fit the trees mixed into its scores, suction-train trees)
+#                           with the gradient-boosted trees mixed into its scores (TREES=0: the network alone)
 #   make train PRESET=tiny DATA=shards/tiny OUT=runs/tiny
 #   make evaluate MODEL=runs/ycb DATA=shards/ycb-seed7   a model and the baselines on every row of another dataset
 #   make sweep              architecture sweep + noise study on shards/default, report in reports/default (under 2 h)
@@ -40,7 +40,7 @@
 #   LEVELS   clutter levels, e.g. 1-6 or 1,3,6 (bench-picking, bench-ranking)   EPISODES  per level and planner (bench-picking; scenes per level, bench-ranking)
 #   YCB      the YCB mesh folder of levels 4-6 (bench-picking, default ../shared/meshes/ycb)
 #   RESUME=1, DEVICE=cpu|cuda (train)                BENCH_DATASET_EXAMPLES (bench-dataset)
-#   TREES=1  after training, fit the trees the model then mixes into its scores (train)
+#   TREES=0  train the network alone, without the default preset's trees (train; RESUME=1 needs it too)
 #   LIBTORCH=/path/to/libtorch uses your own libtorch instead of the venv's torch.
 
 SHELL    := /bin/bash
@@ -171,12 +171,13 @@ tree-baseline: venv-trees
 	.venv-trees/bin/python eval/tools/tree_baseline.py --train $(DATA) --test $(TEST) \
 	  $(if $(ROWS),--rows $(ROWS)) $(if $(THREADS),--threads $(THREADS)) $(if $(OUT),--out $(OUT)) $(if $(CNN),--cnn $(CNN))
 
-# TREES=1: then the trees beside the network. Off by default: they meet issue 9's targets on the
-# labels but cost 2 points of success in simulated picking (train/README.md, "Session 26").
+# The `default` preset fits gradient-boosted trees beside the network and mixes them into its
+# scores: with them the model meets issue 9's targets on fresh datasets (train/README.md,
+# "Session 30"). TREES=0: the network alone.
 train: release
 	$(TORCH_ENV) target/release/suction-train train --preset $(PRESET) --data $(DATA) --out $(RUN_OUT) \
-	  $(if $(RESUME),--resume) $(if $(DEVICE),--device $(DEVICE)) $(if $(THREADS),--threads $(THREADS))
-	$(if $(filter 1,$(TREES)),$(TORCH_ENV) target/release/suction-train trees --model $(RUN_OUT) --data $(DATA))
+	  $(if $(RESUME),--resume) $(if $(DEVICE),--device $(DEVICE)) $(if $(THREADS),--threads $(THREADS)) \
+	  $(if $(filter 0,$(TREES)),--no-trees)
 
 evaluate: release
 	$(TORCH_ENV) target/release/suction-train evaluate --model $(or $(MODEL),runs/$(PRESET)) --data $(DATA) --rows all --examples 0 \

@@ -162,6 +162,8 @@ impl SweepConfig {
                         // 16 % more time per example, which the sweep's 2-hour budget has not
                         // got.
                         recipe: Recipe { combined_weight: 1.0, ..Recipe::ranking() },
+                        // The sweep compares networks: no trees beside its members.
+                        trees: None,
                         ..make_train.clone()
                     },
                     grid: GridConfig { widths: vec![1, 2, 4], kernels: vec![3, 5, 7], units: 2 },

@@ -35,8 +35,12 @@ pub struct ModelCard {
     /// Whether training reached a plateau, and why it is judged so.
     #[serde(default)]
     pub convergence: Convergence,
-    /// Metrics of the model on the held-out (test) split.
+    /// Metrics of the network on the held-out (test) split.
     pub metrics: Metrics,
+    /// With trees fitted beside the network ([`crate::trees`]): the mix, which is what the
+    /// saved model scores ([`crate::Scorer::load`]), on the same test rows as `metrics`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trees: Option<crate::trees::TreesCard>,
     /// Metrics of the model on the validation split (carved from the training rows).
     #[serde(default)]
     pub validation: Option<Metrics>,

@@ -160,6 +160,13 @@ pub struct TrainConfig {
     /// How the network sees the patch and what it predicts (the training recipe).
     #[serde(default)]
     pub recipe: Recipe,
+    /// Gradient-boosted trees fitted beside the network once it is trained and mixed into
+    /// every score of the saved model ([`crate::trees`], `trees.json`; the mix's metrics on
+    /// the test split go into the model card). Absent: the network alone. The `default`
+    /// preset fits them: with them its model meets issue 9's targets on fresh datasets, the
+    /// network alone misses regret@1 on about half of them (train/README.md, "Session 30").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trees: Option<crate::trees::TreeSettings>,
 }
 
 /// What the network is shown.
@@ -416,6 +423,7 @@ impl TrainConfig {
             workers: 0,
             class_thresholds: Vec::new(),
             recipe: Recipe::ranking(),
+            trees: None,
         };
         match name {
             "paper" => Some(base),
@@ -434,6 +442,9 @@ impl TrainConfig {
                 lr_milestones: vec![],
                 eval_examples: 30_000,
                 recipe: Recipe { rank_pool: 32, combined_weight: 1.0, ..Recipe::ranking() },
+                // The trees' mix (weight 0.8) was chosen for this network; they add about 2
+                // minutes to training, 31 MB to the run and 50 ms per 2,000 scores.
+                trees: Some(crate::trees::TreeSettings::default()),
                 ..base
             }),
             // Session 13's `default`: c = 2 at the budget at which every issue-9 target is met
@@ -445,6 +456,8 @@ impl TrainConfig {
                     model: ModelConfig { width: 2, ..default.model },
                     epochs: 10,
                     examples_per_epoch: 400_000,
+                    // Not measured with the trees: c = 2 met the targets alone (session 13).
+                    trees: None,
                     ..default
                 })
             }
@@ -556,6 +569,15 @@ impl TrainConfig {
                 "must be in [0, 1) and grad_clip >= 0",
             ));
         }
+        if let Some(trees) = &self.trees {
+            if !self.class_thresholds.is_empty() {
+                return Err(InvalidConfig::new(
+                    "trees",
+                    "mix into a regression model's scores only (class_thresholds is set)",
+                ));
+            }
+            trees.validate()?;
+        }
         Ok(())
     }
 
@@ -639,6 +661,7 @@ mod tests {
             epochs: d.epochs,
             examples_per_epoch: d.examples_per_epoch,
             model: d.model,
+            trees: d.trees.clone(),
             ..f
         };
         assert_eq!(toml::to_string(&f_as_d).unwrap(), toml::to_string(&d).unwrap());
@@ -673,6 +696,21 @@ mod tests {
             let err = cfg.validate().unwrap_err().to_string();
             assert!(err.contains(&format!("recipe.{field}")), "{err}");
         }
+    }
+
+    #[test]
+    fn only_the_default_preset_fits_trees_and_older_configs_read_as_the_network_alone() {
+        for name in PRESETS {
+            let cfg = TrainConfig::preset(name).unwrap();
+            let text = toml::to_string(&cfg).unwrap();
+            assert_eq!(cfg.trees.is_some(), name == "default", "{name}");
+            assert_eq!(text.contains("[trees]"), name == "default", "{text}");
+            assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap(), cfg, "{name}");
+        }
+        let mut cfg = TrainConfig::preset("default").unwrap();
+        cfg.trees.as_mut().unwrap().weight = 1.5;
+        let err = cfg.validate().unwrap_err().to_string();
+        assert!(err.contains("trees.weight"), "{err}");
     }
 
     #[test]

@@ -58,6 +58,10 @@ enum Command {
         /// Stop after this epoch (checkpointed); `--resume` continues later.
         #[arg(long)]
         stop_after: Option<u32>,
+        /// Leave out the gradient-boosted trees the config fits beside the network (the
+        /// `default` preset's `[trees]`): the saved model is then the network alone.
+        #[arg(long)]
+        no_trees: bool,
     },
     /// Score every row of a shard with a trained model; writes CSV
     /// `example_id,quality,predicted`.
@@ -124,9 +128,10 @@ enum Command {
     /// q_cnn) + (1 − w) ln(1 + q_trees)) − 1`, keeps most of both (train/README.md, "Session
     /// 26"). Writes <model>/trees.json: from then on `evaluate`, `suction plan` and the
     /// picking benchmark score with the mix (`evaluate --no-trees` for the network alone;
-    /// delete the file to undo). Then scores the held-out test split with and without them.
-    /// In simulated picking the mix did 2 points worse than the network alone (session 26),
-    /// so `make train` runs this only with TREES=1.
+    /// delete the file to undo). Then scores the mix on the run's held-out test split and
+    /// records it in the model card beside the network alone. `suction-train train` does all
+    /// this itself when the config has `[trees]` (the `default` preset does); this command
+    /// fits them beside any other trained run, or again with other settings.
     ///
     /// Example: suction-train trees --model runs/ycb --data shards/ycb
     Trees {
@@ -145,9 +150,6 @@ enum Command {
         /// The network's weight in the mix (0: the trees alone, 1: the network alone).
         #[arg(long, default_value_t = suction_train::trees::TreeSettings::default().weight)]
         weight: f32,
-        /// Test rows scored afterwards (0: none).
-        #[arg(long, default_value_t = 100_000)]
-        examples: u64,
     },
     /// Training throughput and the time to score 2,000 candidates, for c = 1, 2, 4, 8.
     Bench {
@@ -172,6 +174,24 @@ fn main() -> ExitCode {
 
 /// The table of an evaluation: the model (with its trees, when it has them, and the network
 /// alone beside it), before calibration, and the baselines.
+/// A model card's test-split table: the saved model (with its trees, if any), the network
+/// alone and before its calibration, the baselines.
+fn card_table(card: &suction_train::ModelCard) -> String {
+    let net = format!("network ({})", card.model);
+    let mut others: Vec<(String, &suction_train::metrics::Metrics)> = Vec::new();
+    let (name, main) = match &card.trees {
+        Some(t) => {
+            others.push((format!("{net} alone"), &card.metrics));
+            (format!("model: {net} + trees (network weight {})", t.weight), &t.metrics)
+        }
+        None => (format!("model: {net}"), &card.metrics),
+    };
+    if let Some(u) = &card.uncalibrated {
+        others.push((format!("{net}, before calibration"), u));
+    }
+    suction_train::evaluation::table_with(&name, main, &others, None, &card.baselines)
+}
+
 fn print_evaluation(
     ev: &suction_train::evaluation::Evaluation,
     data: &std::path::Path,
@@ -219,6 +239,7 @@ fn run(cli: Cli) -> Result<()> {
             workers,
             epochs,
             stop_after,
+            no_trees,
         } => {
             let saved = out.as_ref().map(|o| o.join(suction_train::run::CONFIG_FILE));
             let (mut cfg, _) = suction_schema::preset::resolve::<TrainConfig>(
@@ -237,6 +258,9 @@ fn run(cli: Cli) -> Result<()> {
             }
             if let Some(e) = epochs {
                 cfg.epochs = e;
+            }
+            if no_trees {
+                cfg.trees = None;
             }
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&cfg.name));
             eprintln!(
@@ -284,20 +308,13 @@ fn run(cli: Cli) -> Result<()> {
                         card.epochs,
                         card.convergence.reason
                     );
-                    let name = format!("model ({})", cfg.model);
                     writeln!(
                         std::io::stdout().lock(),
                         "held-out test split of {} ({} rows, {} groups of 2,000):\n\n{}",
                         data.display(),
                         card.metrics.rows,
                         card.metrics.groups,
-                        suction_train::evaluation::table(
-                            &name,
-                            &card.metrics,
-                            card.uncalibrated.as_ref(),
-                            None,
-                            &card.baselines
-                        )
+                        card_table(&card)
                     )?;
                     if !card.objects.is_empty() {
                         writeln!(
@@ -312,7 +329,7 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Trees { model, data, rows, iterations, weight, examples } => {
+        Command::Trees { model, data, rows, iterations, weight } => {
             let settings = suction_train::trees::TreeSettings {
                 rows,
                 iterations,
@@ -321,30 +338,27 @@ fn run(cli: Cli) -> Result<()> {
             };
             let t0 = std::time::Instant::now();
             eprintln!("fitting trees on {} for {} ({settings:?})", data.display(), model.display());
-            suction_train::trees::fit_for_run(&model, &data, settings)?;
-            eprintln!(
-                "wrote {} in {:.0} s",
-                model.join(suction_train::trees::TREES_FILE).display(),
-                t0.elapsed().as_secs_f64()
-            );
-            if examples == 0 {
-                return Ok(());
-            }
-            let ev = suction_train::evaluation::evaluate_run(
+            let card = suction_train::trees::fit_and_record(
                 &model,
                 &data,
-                suction_train::data::Rows::Test,
-                examples,
+                settings,
                 tch::Device::cuda_if_available(),
-                None,
-                false,
                 true,
             )?;
-            let out = evaluation_file(&model, &data);
-            suction_schema::write_atomic(&out, &serde_json::to_vec_pretty(&ev)?)
-                .with_context(|| format!("writing {}", out.display()))?;
-            print_evaluation(&ev, &data)?;
-            eprintln!("wrote {}", out.display());
+            eprintln!(
+                "wrote {} and the mix's metrics into {} in {:.0} s",
+                model.join(suction_train::trees::TREES_FILE).display(),
+                model.join("model.json").display(),
+                t0.elapsed().as_secs_f64()
+            );
+            writeln!(
+                std::io::stdout().lock(),
+                "held-out test split of {} ({} rows, {} groups of 2,000):\n\n{}",
+                data.display(),
+                card.metrics.rows,
+                card.metrics.groups,
+                card_table(&card)
+            )?;
             Ok(())
         }
         Command::Evaluate {

@@ -658,6 +658,7 @@ pub fn train(
         best_epoch,
         convergence,
         metrics,
+        trees: None,
         validation,
         calibration,
         uncalibrated: raw,
@@ -671,7 +672,15 @@ pub fn train(
         },
     };
     write_file(&out.join("model.json"), &serde_json::to_vec_pretty(&card).expect("serializable"))?;
-    Ok(Some(card))
+    match &cfg.trees {
+        // After the network's card, so that a stop while the trees are fitted leaves a
+        // complete network; `--resume` finishes the run, trees included.
+        Some(settings) => {
+            crate::trees::fit_and_record(out, data, settings.clone(), device, opts.progress)
+                .map(Some)
+        }
+        None => Ok(Some(card)),
+    }
 }
 
 fn progress_bar(on: bool, len: u64, epoch: u32, epochs: u32) -> indicatif::ProgressBar {

@@ -7,9 +7,11 @@
 //! the two on the log scale, `q = exp(w ln(1 + q_cnn) + (1 − w) ln(1 + q_trees)) − 1`, keeps
 //! most of both. `suction-train trees` fits them beside a trained model (`trees.json` in its
 //! run folder) and [`crate::Scorer::load`] then scores with the mix. On the labels the mix
-//! meets issue 9's targets where the network alone does not; in simulated picking it did 2
-//! points worse (train/README.md, "Session 26"), so `make train` fits trees only with
-//! `TREES=1`.
+//! meets issue 9's targets where the network alone misses regret@1 on about half the fresh
+//! datasets; on the planner's own candidates it ranks as well or better, and in simulated
+//! picking the two are within noise (train/README.md, "Session 30"). So the `default`
+//! training preset fits them (`[trees]` in its config, [`fit_and_record`] after the network);
+//! `make train TREES=0` leaves them out.
 //!
 //! The trees copy the CNN's decomposition of the label `(1 − s) F_N + s q_s`: a classifier
 //! with the logistic loss on the sealed share `s`, and a regressor on `ln(1 + q_s)` over the
@@ -443,6 +445,60 @@ pub fn fit_for_run(run: &Path, data: &Path, settings: TreeSettings) -> Result<Tr
     let trees = Trees::fit(&ex, f_n, settings, data.display().to_string(), shards.manifest_sha256)?;
     trees.save(&run.join(TREES_FILE))?;
     Ok(trees)
+}
+
+/// A model's trees in its card ([`crate::ModelCard::trees`]): their network weight and the
+/// mix's metrics on the run's test rows, beside the network's own (`ModelCard::metrics`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TreesCard {
+    /// The network's weight `w` in the mix.
+    pub weight: f32,
+    /// The mix on the test rows of the card's `metrics` (calibrated network, then the mix).
+    pub metrics: crate::metrics::Metrics,
+}
+
+/// Fits a trained run's trees ([`fit_for_run`]), scores the mix on the run's own test rows
+/// (the rows of its card's metrics) and records it in the card (`model.json`), which it
+/// returns. `make train` runs this after the network when the config has `[trees]`;
+/// `suction-train trees` on any trained run.
+pub fn fit_and_record(
+    run: &Path,
+    data: &Path,
+    settings: TreeSettings,
+    device: tch::Device,
+    progress: bool,
+) -> Result<crate::ModelCard, TrainError> {
+    let spinner = spinner(progress, format!("fitting trees ({} rows)", settings.rows));
+    let trees = fit_for_run(run, data, settings)?;
+    spinner.set_message("scoring the model with its trees on the test split");
+    let mut card = crate::ModelCard::read(run)?;
+    let ev = crate::evaluation::evaluate_run(
+        run,
+        data,
+        crate::data::Rows::Test,
+        card.config.eval_examples,
+        device,
+        None,
+        false,
+        true,
+    )?;
+    spinner.finish_and_clear();
+    card.trees = Some(TreesCard { weight: trees.settings().weight, metrics: ev.metrics });
+    let path = run.join("model.json");
+    let bytes = serde_json::to_vec_pretty(&card)
+        .map_err(|source| TrainError::Json { path: path.clone(), source })?;
+    suction_schema::write_atomic(&path, &bytes).map_err(|e| TrainError::io(&path, e))?;
+    Ok(card)
+}
+
+fn spinner(on: bool, message: String) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if !on || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new_spinner().with_message(message);
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    bar
 }
 
 /// The trees alone as a planner's scorer (for comparisons: `suction-eval ranking`); the

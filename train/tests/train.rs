@@ -590,3 +590,49 @@ fn trees_fitted_beside_a_model_are_mixed_into_every_score_and_can_be_left_out() 
     assert_eq!(alone_metrics.mse, without.metrics.mse);
     assert_ne!(with.metrics.mse, without.metrics.mse);
 }
+
+#[test]
+fn a_config_with_trees_fits_them_after_the_network_and_records_the_mix_in_the_card() {
+    let run = tempfile::tempdir().unwrap();
+    let settings =
+        suction_train::trees::TreeSettings { rows: 1_000, iterations: 20, ..Default::default() };
+    let cfg = TrainConfig { epochs: 2, trees: Some(settings), ..tiny() };
+    // Stopped before the end: no final model, so no trees either.
+    let opts = |resume| TrainOptions { resume, stop_after_epoch: Some(1), progress: false };
+    assert!(train(&cfg, dataset(), run.path(), opts(false), |_| {}).unwrap().is_none());
+    let trees_file = run.path().join(suction_train::trees::TREES_FILE);
+    assert!(!trees_file.exists());
+    // Resumed to the end: the network's card, then the trees and the mix's metrics in it.
+    let card = train(&cfg, dataset(), run.path(), opts(true), |_| {}).unwrap().unwrap();
+    assert!(trees_file.exists());
+    let mix = card.trees.as_ref().expect("the mix in the card");
+    assert_eq!(mix.weight, 0.8);
+    assert_eq!(
+        suction_train::ModelCard::read(run.path()).unwrap().trees.unwrap().metrics,
+        mix.metrics
+    );
+    // The card's two rows are what scoring the run's test rows gives, with and without them.
+    let ev = suction_train::evaluation::evaluate_run(
+        run.path(),
+        dataset(),
+        suction_train::data::Rows::Test,
+        cfg.eval_examples,
+        Device::Cpu,
+        None,
+        false,
+        true,
+    )
+    .unwrap();
+    assert_eq!(ev.trees_weight, Some(0.8));
+    assert_eq!(ev.metrics.mse, mix.metrics.mse);
+    assert_eq!(ev.without_trees.unwrap().mse, card.metrics.mse);
+    assert_ne!(mix.metrics.mse, card.metrics.mse);
+    // The config the run folder records says so, and reads back as itself.
+    let saved = std::fs::read_to_string(run.path().join("config.toml")).unwrap();
+    assert!(saved.contains("[trees]"), "{saved}");
+    assert_eq!(toml::from_str::<TrainConfig>(&saved).unwrap(), cfg);
+    // Trees only mix into a regressor's scores.
+    let classifier = TrainConfig { class_thresholds: vec![3.0], ..cfg };
+    let err = classifier.validate().unwrap_err().to_string();
+    assert!(err.contains("trees"), "{err}");
+}
