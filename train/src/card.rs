@@ -55,8 +55,9 @@ pub struct ModelCard {
     /// The baselines on the same held-out rows.
     #[serde(default)]
     pub baselines: Vec<BaselineResult>,
-    /// The model's mistakes on the test rows by object ([`crate::evaluation::by_object`]),
-    /// most catastrophic picks first; empty for a classifier and in cards written before it.
+    /// The network's mistakes (without its trees) on the test rows by object
+    /// ([`crate::evaluation::by_object`]), most catastrophic picks first; empty for a
+    /// classifier and in cards written before it.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub objects: Vec<crate::evaluation::ObjectRow>,
     /// Input layout.

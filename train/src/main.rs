@@ -23,8 +23,9 @@ enum Command {
     ///
     /// Example: suction-train train --preset default --data shards/default --out runs/default
     Train {
-        /// paper (200 epochs), default (c = 1 over 4.8 M examples: about 30 min on 2 CPU
-        /// cores), full (the same recipe at c = 2 over 4 M examples: about 94 min) or tiny.
+        /// paper (200 epochs), default (c = 1 over 4.8 M examples, then the trees mixed into
+        /// its scores: about 31 min on 2 CPU cores), full (the same recipe at c = 2 over 4 M
+        /// examples, no trees: about 94 min) or tiny.
         /// With neither --preset nor --config, the run folder's config.toml is used if there
         /// is one (to --resume it), else `default`.
         #[arg(long, conflicts_with = "config")]
@@ -319,8 +320,9 @@ fn run(cli: Cli) -> Result<()> {
                     if !card.objects.is_empty() {
                         writeln!(
                             std::io::stdout().lock(),
-                            "\nThe objects behind the model's mistakes on the test split (the \
+                            "\nThe objects behind the {}'s mistakes on the test split (the \
                              worst five; all in model.json's `objects`):\n\n{}",
+                            if card.trees.is_some() { "network alone" } else { "model" },
                             suction_train::evaluation::objects_table(&card.objects, 5)
                         )?;
                     }
