@@ -563,8 +563,15 @@ fn model_text(
     if let Some(w) = trees_weight {
         s += &format!(
             " (the network alone); the planners score with it mixed with the gradient-boosted \
-             trees fitted beside it (`trees.json`, network weight {w}; `suction-train trees`)"
+             trees fitted beside it (`trees.json`, network weight {w})"
         );
+        // Cards written since the trees joined the `default` preset hold the mix's numbers.
+        if let Some(t) = c.trees.as_ref().filter(|t| t.weight == w) {
+            s += &format!(
+                ", which read {:.3} and {:.3} on the same rows",
+                t.metrics.spearman_sealed, t.metrics.top10_precision
+            );
+        }
     }
     if let Some(e) = fresh {
         s += &format!(
