@@ -30,11 +30,9 @@ pub const CONFIG_FILE: &str = "bench.toml";
 /// every planner centres its patches on the surface's median height around the candidate,
 /// `suction_plan::candidates::Cropper::crop_on_surface`; 3: session 29, `cnnb-cl-load`'s check
 /// adds the cup's vacuum, friction and torsion limits on the patch's surface to the bending
-/// limit, `suction_plan::load::LoadCheck::lift`; 4: session 30, when no candidate passes
-/// `cnnb-cl-load`'s check, the sealing candidates its lift loads least come first instead of
-/// the plain ranking, `suction_plan::load::SealLimits::usage`). A folder of another version
-/// is refused, so its episodes never mix with this build's.
-pub const PLANNER_RULES: u32 = 4;
+/// limit, `suction_plan::load::LoadCheck::lift`). A folder of another version is
+/// refused, so its episodes never mix with this build's.
+pub const PLANNER_RULES: u32 = 3;
 
 /// What a benchmark runs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

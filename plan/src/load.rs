@@ -162,37 +162,6 @@ impl SealLimits {
     }
 }
 
-impl SealLimits {
-    /// How much of the cup's capacity the load `wrench` uses: the factor `s` by which it would
-    /// have to shrink for the cup to hold it (the least `s` for which [`SealLimits::check`]
-    /// passes `wrench / s`), so at most 1 exactly when the cup holds it. It stays finite when a
-    /// load pulls harder than the vacuum (where the friction left is negative), which is what
-    /// orders grasps none of which holds; infinite only when no vacuum is left.
-    pub fn usage(&self, wrench: &Wrench, normal: DVec3, q: f64) -> f64 {
-        let (f, t, n) = (DVec3::from_array(wrench.force), DVec3::from_array(wrench.torque), normal);
-        let capacity = self.vacuum_force_n * (1.0 - q / self.normal_force_n).clamp(0.0, 1.0);
-        let (mu, r) = (self.friction, self.radius.m());
-        let pull = -f.dot(n);
-        let shear = (f - n * f.dot(n)).length();
-        let (bend, twist) = ((t - n * t.dot(n)).length(), t.dot(n).abs());
-        // Scaled by 1/s every demand shrinks, and the friction left, μ (capacity − pull / s),
-        // grows: shear / s ≤ μ (capacity − pull / s) ⇔ s ≥ (shear + μ pull) / (μ capacity).
-        let over = |demand: f64, limit: f64| {
-            if demand <= 0.0 {
-                0.0
-            } else if limit <= 0.0 {
-                f64::INFINITY
-            } else {
-                demand / limit
-            }
-        };
-        over(pull, capacity)
-            .max(over(shear + mu * pull, mu * capacity))
-            .max(over(bend, self.elastic_limit_nm()))
-            .max(over(twist + mu * r * pull, mu * r * capacity))
-    }
-}
-
 /// What the load check predicts for one lift ([`LoadCheck::lift`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Lift {
@@ -200,9 +169,6 @@ pub struct Lift {
     pub torque_nm: f64,
     /// The first limit the estimated load breaks, `None` when the cup holds it.
     pub breaks: Option<Limit>,
-    /// The share of the cup's capacity the load over the margin uses ([`SealLimits::usage`]):
-    /// at most 1 when it holds. What the planner orders by when no candidate holds.
-    pub usage: f64,
 }
 
 /// The horizontal part of a vertical lift's torque: the bending of a cup held upright.
@@ -298,9 +264,8 @@ impl LoadCheck {
         let w = self.wrench(load, contact);
         let over = |v: [f64; 3]| (DVec3::from_array(v) / self.margin).to_array();
         let scaled = Wrench { force: over(w.force), torque: over(w.torque) };
-        let limits = self.limits(radius_mm, f_n);
-        let breaks = limits.check(&scaled, normal, q).err();
-        Lift { torque_nm: bending(&w), breaks, usage: limits.usage(&scaled, normal, q) }
+        let breaks = self.limits(radius_mm, f_n).check(&scaled, normal, q).err();
+        Lift { torque_nm: bending(&w), breaks }
     }
 
     /// The first setting out of range, named as in a config file, with what it must be.
@@ -408,39 +373,6 @@ mod tests {
         let twisted = Wrench { force: [0.0, 0.0, -5.0], torque: [0.0, 0.0, 0.3] };
         assert_eq!(limits.check(&twisted, DVec3::Z, 0.0), Err(Limit::Torsion));
         assert_eq!(Limit::ElasticTorque.to_string(), "elastic torque");
-    }
-
-    #[test]
-    fn usage_is_the_tightest_limit_s_share() {
-        let limits = SealLimits::of(&MetricConfig::default(), Radius::from_mm(20.0));
-        let down = |n: f64| Wrench { force: [0.0, 0.0, -n], torque: [0.0; 3] };
-        // Level, 10 N of the perfect seal's 25: 0.4; of a half-derated seal's 12.5: 0.8.
-        assert!((limits.usage(&down(10.0), DVec3::Z, 0.0) - 0.4).abs() < 1e-12);
-        assert!((limits.usage(&down(10.0), DVec3::Z, 17.5) - 0.8).abs() < 1e-12);
-        // Bending 0.094 N·m of the 0.188 limit beats the 5 N pull's 0.2.
-        let bent =
-            Wrench { force: [0.0, 0.0, -5.0], torque: [limits.elastic_limit_nm() / 2.0, 0.0, 0.0] };
-        assert!((limits.usage(&bent, DVec3::Z, 0.0) - 0.5).abs() < 1e-12);
-        // A seal of quality F_N has no vacuum left: any pull is infinitely over.
-        assert_eq!(limits.usage(&down(1.0), DVec3::Z, 35.0), f64::INFINITY);
-        assert_eq!(limits.usage(&down(0.0), DVec3::Z, 35.0), 0.0);
-    }
-
-    proptest::proptest! {
-        /// The cup holds a load exactly when it uses at most all of its capacity.
-        #[test]
-        fn usage_at_most_one_is_what_the_check_passes(
-            f in proptest::array::uniform3(-30.0f64..30.0),
-            t in proptest::array::uniform3(-0.4f64..0.4),
-            tilt in 0.0f64..60.0,
-            q in 0.0f64..40.0,
-        ) {
-            let limits = SealLimits::of(&MetricConfig::default(), Radius::from_mm(20.0));
-            let w = Wrench { force: f, torque: t };
-            let n = tilted(tilt);
-            let usage = limits.usage(&w, n, q);
-            proptest::prop_assert_eq!(usage <= 1.0, limits.check(&w, n, q).is_ok(), "usage {}", usage);
-        }
     }
 
     #[test]

@@ -177,10 +177,6 @@ fn patch_normals(patches: &[f32], table_mm: &[f32], radius: Radius) -> Vec<DVec3
         .collect()
 }
 
-/// When no candidate is predicted to hold its object's lift, the candidates whose load uses at
-/// most this much more of the cup's capacity than the least-loaded one's are ranked first.
-const FALLBACK_SLACK: f64 = 1.1;
-
 /// The load check ([`PlanConfig::load_check`]): each candidate's predicted lift of its
 /// object (cluster) on its surface (`normals`) at its predicted quality; `None` when its
 /// cluster has no points above the table.
@@ -345,31 +341,11 @@ pub fn plan(
             if first.iter().any(|&f| f) {
                 top_k_first(&smoothed, &quality, &first, cfg.top_k)
             } else {
-                // Nothing is predicted to hold: the best bet is a grasp the lift loads least
-                // (the estimate's mass may be high), so the sealing candidates within
-                // FALLBACK_SLACK of the least-loaded one come first, best-scored among them.
-                let usage = |i: usize| lift[i].map_or(f64::INFINITY, |l| l.usage);
-                let sealing = (0..smoothed.len()).filter(|&i| smoothed[i] < seals);
-                let least = sealing.map(usage).fold(f64::INFINITY, f64::min);
-                let then = if least.is_finite() {
-                    format!(
-                        "the least-loaded sealing grasps come first (the load at {least:.1}× the capacity)"
-                    )
-                } else {
-                    "ranked without it".to_string()
-                };
                 warnings.push(format!(
-                    "no candidate predicted to seal passed the load check (the cup holding the estimated load within {:.0} % of its vacuum, friction and bending limits); {then}",
-                    100.0 * check.margin,
+                    "no candidate predicted to seal passed the load check (the cup holding the estimated load within {:.0} % of its vacuum, friction and bending limits); ranked without it",
+                    100.0 * check.margin
                 ));
-                let first: Vec<bool> = (0..smoothed.len())
-                    .map(|i| {
-                        least.is_finite()
-                            && smoothed[i] < seals
-                            && usage(i) <= least * FALLBACK_SLACK
-                    })
-                    .collect();
-                top_k_first(&smoothed, &quality, &first, cfg.top_k)
+                top_k(&smoothed, &quality, cfg.top_k)
             }
         }
         _ => top_k(&smoothed, &quality, cfg.top_k),

@@ -574,13 +574,10 @@ fn the_load_check_keeps_the_top_k_where_the_cup_can_lift_the_object() {
     }
     assert!(!p.warnings.iter().any(|w| w.contains("load check")), "{:?}", p.warnings);
 
-    // Nothing holds a box of lead-like density: the grasps its lift loads least (near the
-    // centre, no lever) come first, and the plan says so.
+    // Nothing holds a box of lead-like density: ranked as without the check, and said so.
     let p = run(&with(LoadCheck { density_kg_m3: 1e6, ..LoadCheck::default() })).plan;
-    assert!(p.top.iter().all(|g| g.lift_breaks.is_some()));
-    let [x, y, _] = p.top[0].position_world;
-    assert!(x.hypot(y) < 0.02, "rank 1 at ({x}, {y}); {:?}", p.warnings);
-    assert!(p.warnings.iter().any(|w| w.contains("least-loaded")), "{:?}", p.warnings);
+    assert_eq!(at(&p), at(&plain.plan));
+    assert!(p.warnings.iter().any(|w| w.contains("load check")), "{:?}", p.warnings);
     // A density that is not positive is refused, by its name.
     let bad = with(LoadCheck { density_kg_m3: -1.0, ..LoadCheck::default() });
     assert!(bad.validate().unwrap_err().to_string().contains("density-kg-m3"));
