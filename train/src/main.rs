@@ -175,9 +175,9 @@ fn main() -> ExitCode {
 
 /// The table of an evaluation: the model (with its trees, when it has them, and the network
 /// alone beside it), before calibration, and the baselines.
-/// A model card's test-split table: the saved model (with its trees, if any), the network
-/// alone and before its calibration, the baselines.
-fn card_table(card: &suction_train::ModelCard) -> String {
+/// Prints a model card's test-split table: the saved model (with its trees, if any), the
+/// network alone and before its calibration, the baselines.
+fn print_card(card: &suction_train::ModelCard, data: &std::path::Path) -> Result<()> {
     let net = format!("network ({})", card.model);
     let mut others: Vec<(String, &suction_train::metrics::Metrics)> = Vec::new();
     let (name, main) = match &card.trees {
@@ -190,7 +190,15 @@ fn card_table(card: &suction_train::ModelCard) -> String {
     if let Some(u) = &card.uncalibrated {
         others.push((format!("{net}, before calibration"), u));
     }
-    suction_train::evaluation::table_with(&name, main, &others, None, &card.baselines)
+    writeln!(
+        std::io::stdout().lock(),
+        "held-out test split of {} ({} rows, {} groups of 2,000):\n\n{}",
+        data.display(),
+        card.metrics.rows,
+        card.metrics.groups,
+        suction_train::evaluation::table_with(&name, main, &others, None, &card.baselines)
+    )?;
+    Ok(())
 }
 
 fn print_evaluation(
@@ -309,14 +317,7 @@ fn run(cli: Cli) -> Result<()> {
                         card.epochs,
                         card.convergence.reason
                     );
-                    writeln!(
-                        std::io::stdout().lock(),
-                        "held-out test split of {} ({} rows, {} groups of 2,000):\n\n{}",
-                        data.display(),
-                        card.metrics.rows,
-                        card.metrics.groups,
-                        card_table(&card)
-                    )?;
+                    print_card(&card, &data)?;
                     if !card.objects.is_empty() {
                         writeln!(
                             std::io::stdout().lock(),
@@ -353,14 +354,7 @@ fn run(cli: Cli) -> Result<()> {
                 model.join("model.json").display(),
                 t0.elapsed().as_secs_f64()
             );
-            writeln!(
-                std::io::stdout().lock(),
-                "held-out test split of {} ({} rows, {} groups of 2,000):\n\n{}",
-                data.display(),
-                card.metrics.rows,
-                card.metrics.groups,
-                card_table(&card)
-            )?;
+            print_card(&card, &data)?;
             Ok(())
         }
         Command::Evaluate {
