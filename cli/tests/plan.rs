@@ -117,7 +117,7 @@ fn bad_input_is_named() {
 fn numpy_reads_the_suctionnet_export() {
     let py = std::env::var_os("SUCTION_PYTHON")
         .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv/bin/python"));
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python"));
     if !py.exists() {
         assert!(std::env::var_os("CI").is_none(), "CI must provide numpy in .venv (make venv)");
         eprintln!("skipping: no Python at {} (run `make venv`)", py.display());
@@ -148,7 +148,7 @@ fn numpy_reads_the_suctionnet_export() {
 
 #[test]
 fn a_level_6_pile_generates_renders_and_plans_as_the_issue_asks() {
-    let ycb = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/meshes/ycb");
+    let ycb = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/meshes/ycb");
     let d = tempfile::tempdir().unwrap();
     let d = d.path();
     // Level 6 needs the YCB objects; level 3 is the same pile of basic shapes, always there.
