@@ -38,7 +38,8 @@
 #   MODEL    the run folder evaluate, plan-demo, bench-plan, bench-picking, bench-ranking use (default runs/<preset>)
 #   PREDICTIONS  a CSV of every scored row (evaluate)   TEST  the sets tree-baseline scores
 #   LEVELS   clutter levels, e.g. 1-6 or 1,3,6 (bench-picking, bench-ranking)   EPISODES  per level and planner (bench-picking; scenes per level, bench-ranking)
-#   YCB      the YCB mesh folder of levels 4-6 (bench-picking, default ../shared/meshes/ycb)
+#   YCB      the YCB mesh folder of levels 4-6 (bench-picking, bench-ranking; default meshes/ycb
+#            when `make meshes` made it, else ../shared/meshes/ycb)
 #   RESUME=1, DEVICE=cpu|cuda (train)                BENCH_DATASET_EXAMPLES (bench-dataset)
 #   TREES=0  train the network alone, without the default preset's trees (train; RESUME=1 needs it too)
 #   LIBTORCH=/path/to/libtorch uses your own libtorch instead of the venv's torch.
@@ -93,6 +94,8 @@ build-torch: venv
 	$(TORCH_ENV) $(CARGO) build --release -p suction-cli --features torch
 
 MODEL_RUN := $(or $(MODEL),runs/$(PRESET))
+# The YCB meshes of picking levels 4–6: `make meshes`' download, else the shared copy.
+YCB ?= $(if $(wildcard meshes/ycb),meshes/ycb,../shared/meshes/ycb)
 PLAN_DIR  := $(or $(OUT),plan-demo)
 
 plan-demo: build-torch
@@ -119,14 +122,14 @@ build-eval: release
 PICK_OUT := $(or $(OUT),reports/picking)
 bench-picking: build-eval
 	$(TORCH_ENV) target/release/suction-eval picking --levels $(or $(LEVELS),1-6) \
-	  --episodes $(or $(EPISODES),20) --out $(PICK_OUT) --typical-meshes $(or $(YCB),../shared/meshes/ycb) \
+	  --episodes $(or $(EPISODES),20) --out $(PICK_OUT) --typical-meshes $(YCB) \
 	  $$(if [ -f $(MODEL_RUN)/model.json ]; then echo --model $(MODEL_RUN); \
 	     else echo "no trained model at $(MODEL_RUN) (MODEL=...): CNN planners left out" >&2; fi)
 
 bench-ranking: build-eval
 	@[ -f $(MODEL_RUN)/model.json ] || { echo "no trained model at $(MODEL_RUN): pass MODEL=RUN" >&2; exit 1; }
 	$(TORCH_ENV) target/release/suction-eval ranking --levels $(or $(LEVELS),1-6) \
-	  --scenes $(or $(EPISODES),10) --out $(PICK_OUT) --typical-meshes $(or $(YCB),../shared/meshes/ycb) \
+	  --scenes $(or $(EPISODES),10) --out $(PICK_OUT) --typical-meshes $(YCB) \
 	  --model $(MODEL_RUN)
 
 dataset: build
@@ -190,6 +193,7 @@ sweep: build-eval
 # The torch-free crates are the workspace's default members: plain `cargo` commands build
 # only them, and need no libtorch.
 lint-pipeline:
+	$(PYTHON) .ci/imports.py
 	$(CARGO) fmt --all --check
 	$(CARGO) clippy --all-targets -- -D warnings
 

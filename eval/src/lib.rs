@@ -15,19 +15,22 @@
 //! - [`sweep`]: creating/opening a sweep folder, training and evaluating one member (an
 //!   independent, resumable job: locally one after another, or one Slurm array task each).
 //! - [`noise`]: the noise study's grasps, re-rendered at each σ, scored by the models.
-//! - [`stats`]: polynomial fits and monotonicity, Kendall's τ-b, top-k overlap.
+//! - [`fits`]: the noise study's polynomial fits and monotonicity, top-k overlap.
+//! - [`study`]: the picking and ranking studies on the picking benchmark's scenes
+//!   ([`picking`]: its chart and Slurm array; [`ranking`]: its per-scene scores and tables).
 //! - [`report`]: gathering every result into tables, plots and `index.md`; [`plot`] draws.
 
 #![deny(missing_docs)]
 
 pub mod config;
+pub mod fits;
 pub mod noise;
 pub mod noise_study;
 pub mod picking;
 pub mod plot;
 pub mod ranking;
 pub mod report;
-pub mod stats;
+pub mod study;
 pub mod sweep;
 
 pub use config::{Member, SweepConfig};
@@ -168,6 +171,41 @@ pub enum EvalError {
     /// Training or inference failed.
     #[error(transparent)]
     Train(#[from] suction_train::TrainError),
+    /// Settings that cannot work together, with what to do instead.
+    #[error("{0}")]
+    Usage(String),
+    /// A trained model that cannot be loaded.
+    #[error("{}: cannot load the model (trained by an incompatible version?)", run.display())]
+    Model {
+        /// The run folder.
+        run: PathBuf,
+        /// Why.
+        #[source]
+        source: suction_train::TrainError,
+    },
+    /// `--cell` or `--report-only` on a folder without a benchmark.
+    #[error("{}: --cell and --report-only need an existing benchmark folder", dir.display())]
+    NoBench {
+        /// The folder.
+        dir: PathBuf,
+        /// Why it could not be opened.
+        #[source]
+        source: suction_picking::BenchError,
+    },
+    /// The benchmark folder cannot be used.
+    #[error(transparent)]
+    Bench(#[from] suction_picking::BenchError),
+    /// A scene of the ranking study could not be planned or labelled.
+    #[error("level {level}, scene {scene}")]
+    Scene {
+        /// Its level.
+        level: u8,
+        /// Its number.
+        scene: u64,
+        /// Why.
+        #[source]
+        source: suction_picking::PickError,
+    },
     /// A plot could not be drawn.
     #[error("plot {}: {message}", path.display())]
     Plot {

@@ -3,19 +3,20 @@
 //! rankings move with the noise, and `noise/predictions.csv`.
 
 use crate::config::Member;
+use crate::fits::{PolyFit, mean_bias, top_k_overlap};
 use crate::noise::NoiseSet;
 use crate::plot::{NoisePanel, noise_figure};
-use crate::stats::{PolyFit, kendall_tau_b, mean_bias, top_k_overlap};
 use crate::sweep::Sweep;
 use crate::{EvalError, write_file};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use serde::Serialize;
 use std::fmt::Write as _;
+use suction_stats::kendall_tau_b;
+use suction_stats::spearman;
 use suction_train::Scorer;
-use suction_train::config::level;
+use suction_train::config::quality_class;
 use suction_train::data::ShardSet;
-use suction_train::metrics::spearman;
 
 /// The noise study's results at one σ.
 #[derive(Debug, Clone, Serialize)]
@@ -110,7 +111,8 @@ pub fn noise_study(sweep: &Sweep) -> Result<NoiseStudy, EvalError> {
     let n = truth.len();
     let thresholds = &cfg.classifier.thresholds;
     let levels = thresholds.len() + 1;
-    let to_levels = |v: &[f32]| -> Vec<usize> { v.iter().map(|&q| level(q, thresholds)).collect() };
+    let to_levels =
+        |v: &[f32]| -> Vec<usize> { v.iter().map(|&q| quality_class(q, thresholds)).collect() };
     let true_levels = to_levels(&truth);
 
     let reg_pred: Vec<Vec<f32>> = set.patches.iter().map(|p| reg_scorer.score(p)).collect();

@@ -3,7 +3,7 @@
 //! Sans) is compiled in, so plots look the same on any machine, with or without system fonts.
 
 use crate::EvalError;
-use crate::stats::PolyFit;
+use crate::fits::PolyFit;
 use plotters::prelude::*;
 use std::path::Path;
 

@@ -7,7 +7,8 @@
 
 use std::fmt::Write as _;
 use suction_picking::{SceneCandidates, ScorerView};
-use suction_train::metrics::{best_ranked, regret_at_1, spearman, top_k_hits};
+use suction_stats::spearman;
+use suction_train::metrics::{best_ranked, regret_at_1, top_k_hits};
 
 /// A prediction under this (N) is a confident "it seals well".
 pub const CONFIDENT_N: f32 = 1.0;
@@ -224,62 +225,73 @@ pub fn markdown(rows: &[Summary]) -> String {
     s
 }
 
-/// Every [`SceneScore`] as CSV.
-pub fn csv(scores: &[SceneScore]) -> String {
-    let mut s = String::from(
-        "level,episode,scorer,candidates,sealing,sealed_spearman,top10,top10_smoothed,regret_at_1,pick_regret,pick_label,confident_leaks,sealed_spearman_dataset,top10_dataset,regret_dataset,outcome\n",
-    );
+/// Every [`SceneScore`] as CSV (the `csv` crate: a scorer's name with a comma or a quote is
+/// quoted as CSV readers expect).
+pub fn csv(scores: &[SceneScore]) -> Vec<u8> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let header = "level,episode,scorer,candidates,sealing,sealed_spearman,top10,top10_smoothed,regret_at_1,pick_regret,pick_label,confident_leaks,sealed_spearman_dataset,top10_dataset,regret_dataset,outcome";
+    w.write_record(header.split(',')).expect("in memory");
+    let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.4}"));
     for r in scores {
-        let _ = writeln!(
-            s,
-            "{},{},{:?},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{:.4},{:.4},{:?}",
-            r.level,
-            r.episode,
-            r.scorer,
-            r.candidates,
-            r.sealing,
-            r.sealed_spearman.map_or(String::new(), |v| format!("{v:.4}")),
-            r.top10,
-            r.top10_smoothed,
-            r.regret_at_1,
-            r.pick_regret,
-            r.pick_label,
-            r.confident_leaks,
-            r.sealed_spearman_dataset.map_or(String::new(), |v| format!("{v:.4}")),
-            r.top10_dataset,
-            r.regret_dataset,
-            r.outcome.as_deref().unwrap_or("lifted")
-        );
+        w.write_record([
+            r.level.to_string(),
+            r.episode.to_string(),
+            r.scorer.clone(),
+            r.candidates.to_string(),
+            r.sealing.to_string(),
+            opt(r.sealed_spearman),
+            format!("{:.4}", r.top10),
+            format!("{:.4}", r.top10_smoothed),
+            format!("{:.4}", r.regret_at_1),
+            format!("{:.4}", r.pick_regret),
+            format!("{:.4}", r.pick_label),
+            r.confident_leaks.to_string(),
+            opt(r.sealed_spearman_dataset),
+            format!("{:.4}", r.top10_dataset),
+            format!("{:.4}", r.regret_dataset),
+            r.outcome.as_deref().unwrap_or("lifted").to_string(),
+        ])
+        .expect("in memory");
     }
-    s
+    w.into_inner().expect("in memory")
 }
 
 /// Every candidate of `c` with its label and each view's raw and smoothed score, as CSV rows
 /// (with a header when `header`).
-pub fn candidates_csv(c: &SceneCandidates, views: &[ScorerView], header: bool) -> String {
-    let mut s = String::new();
+pub fn candidates_csv(c: &SceneCandidates, views: &[ScorerView], header: bool) -> Vec<u8> {
+    let mut w = csv::Writer::from_writer(Vec::new());
     if header {
-        s.push_str("level,episode,candidate,x,y,z,label,sealed_fraction");
+        let mut h: Vec<String> = "level,episode,candidate,x,y,z,label,sealed_fraction"
+            .split(',')
+            .map(String::from)
+            .collect();
         for v in views {
-            let (smoothed, dataset) =
-                (format!("{} smoothed", v.name), format!("{} dataset-style", v.name));
-            let _ = write!(s, ",{:?},{smoothed:?},{dataset:?}", v.name);
+            h.extend([
+                v.name.clone(),
+                format!("{} smoothed", v.name),
+                format!("{} dataset-style", v.name),
+            ]);
         }
-        s.push('\n');
+        w.write_record(&h).expect("in memory");
     }
     for (i, p) in c.positions.iter().enumerate() {
-        let _ = write!(
-            s,
-            "{},{},{i},{:.5},{:.5},{:.5},{:.4},{:.3}",
-            c.level, c.episode, p.x, p.y, p.z, c.truth[i], c.sealed_fraction[i]
-        );
+        let mut row = vec![
+            c.level.to_string(),
+            c.episode.to_string(),
+            i.to_string(),
+            format!("{:.5}", p.x),
+            format!("{:.5}", p.y),
+            format!("{:.5}", p.z),
+            format!("{:.4}", c.truth[i]),
+            format!("{:.3}", c.sealed_fraction[i]),
+        ];
         for v in views {
             let d = v.quality_dataset.get(i).map_or(String::new(), |q| format!("{q:.4}"));
-            let _ = write!(s, ",{:.4},{:.4},{d}", v.quality[i], v.smoothed[i]);
+            row.extend([format!("{:.4}", v.quality[i]), format!("{:.4}", v.smoothed[i]), d]);
         }
-        s.push('\n');
+        w.write_record(&row).expect("in memory");
     }
-    s
+    w.into_inner().expect("in memory")
 }
 
 #[cfg(test)]
@@ -372,9 +384,12 @@ mod tests {
         assert_eq!(s.sealed_spearman, None);
         assert_eq!(s.pick_regret, 34.0);
         let text = candidates_csv(&c, &[view(vec![3.0, 2.0, 1.0], 2)], true);
-        let lines: Vec<&str> = text.lines().collect();
-        assert_eq!(lines.len(), 4);
-        assert!(lines.iter().all(|l| l.split(',').count() == 11), "{text}");
-        assert_eq!(csv(&[s]).lines().nth(1).unwrap().split(',').nth(5), Some(""));
+        let rows: Vec<csv::StringRecord> =
+            csv::Reader::from_reader(&text[..]).records().map(Result::unwrap).collect();
+        assert_eq!(rows.len(), 3);
+        assert!(rows.iter().all(|r| r.len() == 11));
+        let scenes = csv(&[s]);
+        let row = csv::Reader::from_reader(&scenes[..]).records().next().unwrap().unwrap();
+        assert_eq!(&row[5], "");
     }
 }

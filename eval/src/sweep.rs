@@ -237,6 +237,45 @@ impl Sweep {
         }
     }
 
+    /// One line per member: its index, id and how far it has got (`suction-eval status`).
+    pub fn status(&self) -> Vec<String> {
+        self.members()
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                let state = match self.state(m) {
+                    MemberState::NotStarted => "not started".to_string(),
+                    MemberState::Training(e) => format!("epoch {e}/{}", m.train.epochs),
+                    MemberState::Trained => "trained, not evaluated".into(),
+                    MemberState::Done => "done".into(),
+                };
+                format!("{i:>3}  {:<24} {state}", m.id)
+            })
+            .collect()
+    }
+
+    /// Trains and evaluates every member in turn (skipping finished ones), then, with
+    /// `report`, writes the report and returns its path.
+    pub fn run_all(
+        &self,
+        report: bool,
+        log: &mut dyn FnMut(&str),
+    ) -> Result<Option<PathBuf>, EvalError> {
+        let members = self.members();
+        log(&format!(
+            "sweep {} over {}: {} members into {}",
+            self.config.name,
+            self.data.path.display(),
+            members.len(),
+            self.dir.display()
+        ));
+        for (i, m) in members.iter().enumerate() {
+            log(&format!("[{}/{}] {}", i + 1, members.len(), m.id));
+            self.run_member(i, None, true, &mut *log)?;
+        }
+        if report { crate::report::write_report(self).map(Some) } else { Ok(None) }
+    }
+
     /// Trains (or resumes) and evaluates member `index`; skips one already done. With
     /// `stop_after_epoch` it stops checkpointed after that epoch and returns `None`.
     pub fn run_member(
@@ -309,8 +348,8 @@ impl Sweep {
         }
         let (pred, seal) = scorer.score_with_seal(&held.patches);
         let f_n = shards.metric.normal_force() as f32;
-        let mut metrics = suction_train::run::held_out_metrics(&pred, &held, &m.train, f_n);
-        let opts = suction_train::run::eval_options(&m.train, f_n);
+        let mut metrics = suction_train::evaluation::held_out_metrics(&pred, &held, &m.train, f_n);
+        let opts = m.train.eval_options(f_n);
         // The checked sure pick vets candidates with the patch metric on their observed patch
         // (about 0.05 ms of one core a row, against the member's training minutes). The
         // training mean is the mean baseline's alone, so none is passed.
@@ -354,7 +393,7 @@ impl Sweep {
         let held = read_test(&shards.files, self.config.eval.examples)?;
         let train = read_rows(&shards.files, Rows::Train { validation_fraction: 0.0 }, 20_000)?;
         let f_n = shards.metric.normal_force() as f32;
-        let opts = suction_train::run::eval_options(&self.config.train, f_n);
+        let opts = self.config.train.eval_options(f_n);
         let b = run_baselines(&held, &shards.metric, train.mean_quality(), &opts);
         let bytes = serde_json::to_vec_pretty(&b).expect("serializable");
         write_file(&path, &bytes)?;

@@ -34,27 +34,6 @@ pub struct Cell {
     pub plan_ms_p95: f64,
 }
 
-/// The 95 % Wilson score interval of `k` successes in `n` trials, as fractions.
-pub fn wilson(k: usize, n: usize) -> [f64; 2] {
-    if n == 0 {
-        return [0.0, 1.0];
-    }
-    let (z, n_f) = (1.959_964, n as f64);
-    let p = k as f64 / n_f;
-    let denom = 1.0 + z * z / n_f;
-    let centre = (p + z * z / (2.0 * n_f)) / denom;
-    let half = z * (p * (1.0 - p) / n_f + z * z / (4.0 * n_f * n_f)).sqrt() / denom;
-    [(centre - half).max(0.0), (centre + half).min(1.0)]
-}
-
-fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
-    sorted[i]
-}
-
 /// Summarises records into cells, ordered by level then planner.
 pub fn summarize(records: &[EpisodeRecord]) -> Vec<Cell> {
     let mut groups: BTreeMap<(u8, PlannerKind), Vec<&EpisodeRecord>> = BTreeMap::new();
@@ -70,7 +49,7 @@ pub fn summarize(records: &[EpisodeRecord]) -> Vec<Cell> {
             let mut ms: Vec<f64> =
                 rs.iter().flat_map(|r| r.attempts.iter().map(|a| a.plan_ms)).collect();
             ms.sort_by(f64::total_cmp);
-            let ci = wilson(successes, attempts);
+            let ci = suction_stats::wilson(successes, attempts);
             Cell {
                 level,
                 planner,
@@ -93,37 +72,36 @@ pub fn summarize(records: &[EpisodeRecord]) -> Vec<Cell> {
                 } else {
                     attempts as f64 / successes as f64
                 },
-                plan_ms_median: quantile(&ms, 0.5),
-                plan_ms_p95: quantile(&ms, 0.95),
+                plan_ms_median: suction_stats::quantile(&ms, 0.5).unwrap_or(f64::NAN),
+                plan_ms_p95: suction_stats::quantile(&ms, 0.95).unwrap_or(f64::NAN),
             }
         })
         .collect()
 }
 
-/// The cells as CSV.
-pub fn csv(cells: &[Cell]) -> String {
-    let mut s = String::from(
-        "level,planner,episodes,attempts,successes,success_pct,ci_low_pct,ci_high_pct,clearance_pct,attempts_per_object,plan_ms_median,plan_ms_p95\n",
-    );
+/// The cells as CSV (written by the `csv` crate).
+pub fn csv(cells: &[Cell]) -> Vec<u8> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let header = "level,planner,episodes,attempts,successes,success_pct,ci_low_pct,ci_high_pct,clearance_pct,attempts_per_object,plan_ms_median,plan_ms_p95";
+    w.write_record(header.split(',')).expect("in memory");
     for c in cells {
-        let _ = writeln!(
-            s,
-            "{},{},{},{},{},{:.1},{:.1},{:.1},{:.1},{:.2},{:.1},{:.1}",
-            c.level,
-            c.planner.name(),
-            c.episodes,
-            c.attempts,
-            c.successes,
-            c.success_pct,
-            c.ci_pct[0],
-            c.ci_pct[1],
-            c.clearance_pct,
-            c.attempts_per_object,
-            c.plan_ms_median,
-            c.plan_ms_p95
-        );
+        w.write_record([
+            c.level.to_string(),
+            c.planner.name().to_string(),
+            c.episodes.to_string(),
+            c.attempts.to_string(),
+            c.successes.to_string(),
+            format!("{:.1}", c.success_pct),
+            format!("{:.1}", c.ci_pct[0]),
+            format!("{:.1}", c.ci_pct[1]),
+            format!("{:.1}", c.clearance_pct),
+            format!("{:.2}", c.attempts_per_object),
+            format!("{:.1}", c.plan_ms_median),
+            format!("{:.1}", c.plan_ms_p95),
+        ])
+        .expect("in memory");
     }
-    s
+    w.into_inner().expect("in memory")
 }
 
 /// Table 4's shape in Markdown: planners down, levels across, one table per measure.
@@ -177,20 +155,4 @@ pub fn markdown(cells: &[Cell]) -> String {
         s.push('\n');
     }
     s
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn wilson_interval_brackets_the_rate_and_narrows_with_n() {
-        let [lo, hi] = wilson(8, 10);
-        assert!(lo < 0.8 && 0.8 < hi, "{lo} {hi}");
-        let [lo2, hi2] = wilson(80, 100);
-        assert!(hi2 - lo2 < hi - lo);
-        assert_eq!(wilson(0, 0), [0.0, 1.0]);
-        let [lo3, hi3] = wilson(10, 10);
-        assert!(hi3 > 0.9999 && lo3 > 0.6, "{lo3} {hi3}");
-    }
 }

@@ -201,7 +201,7 @@ impl DepthImage {
     /// Reads a 16-bit grayscale PNG (value × `depth_scale` = metres; 0.001 for millimetres)
     /// or a float32 `.npy` in metres, by extension.
     pub fn read(path: &Path, depth_scale: f64) -> Result<Self, PlanError> {
-        let ext = extension(path);
+        let ext = crate::extension(path);
         match ext.as_str() {
             "png" => read_depth_png(path, depth_scale),
             "npy" => read_depth_npy(path),
@@ -241,10 +241,6 @@ impl DepthImage {
 /// A depth in metres as the 16-bit PNG stores it: whole millimetres, 0 for no reading.
 fn whole_mm(m: f32) -> u16 {
     if m.is_finite() && m > 0.0 { (m as f64 * 1000.0).round().min(65535.0) as u16 } else { 0 }
-}
-
-pub(crate) fn extension(path: &Path) -> String {
-    path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default()
 }
 
 /// A decoded PNG: size, bit depth, colour type and samples widened to u16.

@@ -2,7 +2,6 @@
 //! uses) and PCD (ASCII and binary, via `pcd-rs`). Points are `f32` metres, as sensors give
 //! them; anything not finite is dropped on the way in.
 
-use crate::camera::extension;
 use crate::error::PlanError;
 use std::path::Path;
 
@@ -35,7 +34,7 @@ impl PointCloud {
                 problem: "must be positive (0.001 for a cloud in mm)",
             });
         }
-        let mut points = match extension(path).as_str() {
+        let mut points = match crate::extension(path).as_str() {
             "ply" => read_ply(path)?,
             "pcd" => read_pcd(path)?,
             _ => return Err(PlanError::format(path, "a point cloud must be .ply or .pcd")),

@@ -5,23 +5,9 @@ use std::path::PathBuf;
 /// Why a plan could not be made.
 #[derive(Debug, thiserror::Error)]
 pub enum PlanError {
-    /// A file could not be read or written.
-    #[error("{}", path.display())]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The operating system's reason.
-        #[source]
-        source: std::io::Error,
-    },
-    /// A file was read but its contents are not what the planner accepts.
-    #[error("{}: {problem}", path.display())]
-    Format {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong, in words a user can act on.
-        problem: String,
-    },
+    /// A file could not be read or written, or is not what the planner accepts.
+    #[error(transparent)]
+    File(#[from] suction_schema::FileError),
     /// The input holds no usable point (empty, or every point NaN/infinite/zero depth).
     #[error(
         "{source_name}: no valid points (empty cloud, or every point is NaN, infinite or at zero depth)"
@@ -89,10 +75,10 @@ pub enum PlanError {
 
 impl PlanError {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Self::Io { path: path.into(), source }
+        Self::File(suction_schema::FileError::io(path, source))
     }
 
     pub(crate) fn format(path: impl Into<PathBuf>, problem: impl Into<String>) -> Self {
-        Self::Format { path: path.into(), problem: problem.into() }
+        Self::File(suction_schema::FileError::format(path, problem))
     }
 }

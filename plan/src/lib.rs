@@ -47,3 +47,8 @@ pub use select::{FeedbackState, Outcome};
 pub(crate) fn write_file(path: &std::path::Path, bytes: &[u8]) -> Result<(), PlanError> {
     suction_schema::write_atomic(path, bytes).map_err(|e| PlanError::io(path, e))
 }
+
+/// A file's extension, lower-cased (`""` without one): the sensor formats are chosen by it.
+pub(crate) fn extension(path: &std::path::Path) -> String {
+    path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default()
+}

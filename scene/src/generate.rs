@@ -176,10 +176,10 @@ pub fn generate(cfg: &GenerateConfig) -> Result<SceneFile, SceneError> {
             let model = MeshModel::new(class[k].clone())?;
             let hull =
                 ConvexPolyhedron::from_convex_hull(&model.hull_vertices).ok_or_else(|| {
-                    SceneError::Format {
-                        path: class[k].name.clone().into(),
-                        problem: "degenerate convex hull".into(),
-                    }
+                    SceneError::File(suction_schema::FileError::format(
+                        class[k].name.clone(),
+                        "degenerate convex hull",
+                    ))
                 })?;
             models[k] = Some((model, hull));
         }

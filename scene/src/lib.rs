@@ -33,23 +33,10 @@ pub const DEFAULT_DENSITY: f64 = 400.0;
 /// Why a scene could not be made, read or rendered.
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
-    /// A file could not be read or written.
-    #[error("{}", path.display())]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The reason.
-        #[source]
-        source: std::io::Error,
-    },
-    /// A scene file that does not parse or does not make sense.
-    #[error("{}: {problem}", path.display())]
-    Format {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        problem: String,
-    },
+    /// A file could not be read or written, or a scene file does not parse or does not
+    /// make sense.
+    #[error(transparent)]
+    File(#[from] suction_schema::FileError),
     /// The meshes could not be loaded.
     #[error(transparent)]
     Mesh(#[from] suction_mesh::MeshError),
@@ -113,17 +100,19 @@ pub struct SceneFile {
 impl SceneFile {
     /// Reads and checks a scene file.
     pub fn read(path: &Path) -> Result<Self, SceneError> {
-        let bytes =
-            std::fs::read(path).map_err(|source| SceneError::Io { path: path.into(), source })?;
-        let s: Self = serde_json::from_slice(&bytes).map_err(|e| SceneError::Format {
-            path: path.into(),
-            problem: format!("not a scene file: {e}"),
+        let bytes = std::fs::read(path)
+            .map_err(|source| SceneError::File(suction_schema::FileError::io(path, source)))?;
+        let s: Self = serde_json::from_slice(&bytes).map_err(|e| {
+            SceneError::File(suction_schema::FileError::format(
+                path,
+                format!("not a scene file: {e}"),
+            ))
         })?;
         if s.format != SCENE_FORMAT {
-            return Err(SceneError::Format {
-                path: path.into(),
-                problem: format!("format {:?}, expected {SCENE_FORMAT:?}", s.format),
-            });
+            return Err(SceneError::File(suction_schema::FileError::format(
+                path,
+                format!("format {:?}, expected {SCENE_FORMAT:?}", s.format),
+            )));
         }
         Ok(s)
     }
@@ -133,10 +122,10 @@ impl SceneFile {
         let text = serde_json::to_string_pretty(self).expect("serializable") + "\n";
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir)
-                .map_err(|source| SceneError::Io { path: dir.into(), source })?;
+                .map_err(|source| SceneError::File(suction_schema::FileError::io(dir, source)))?;
         }
         suction_schema::write_atomic(path, text.as_bytes())
-            .map_err(|source| SceneError::Io { path: path.into(), source })
+            .map_err(|source| SceneError::File(suction_schema::FileError::io(path, source)))
     }
 
     /// Loads the meshes the objects name. `mesh_dir` overrides the recorded mesh set (a
@@ -149,12 +138,11 @@ impl SceneFile {
         let lib = MeshLibrary::load(&set, LoadOptions::default(), &[])?;
         let mut objects = Vec::with_capacity(self.objects.len());
         for o in &self.objects {
-            let mesh = lib.get(&o.mesh).ok_or_else(|| SceneError::Format {
-                path: PathBuf::from(&self.meshes),
-                problem: format!(
-                    "the scene names mesh {:?}, which this mesh set does not have",
-                    o.mesh
-                ),
+            let mesh = lib.get(&o.mesh).ok_or_else(|| {
+                SceneError::File(suction_schema::FileError::format(
+                    PathBuf::from(&self.meshes),
+                    format!("the scene names mesh {:?}, which this mesh set does not have", o.mesh),
+                ))
             })?;
             objects.push(PlacedObject {
                 model: MeshModel::new(mesh.clone())?,

@@ -140,11 +140,12 @@ pub fn render(
 /// Writes `depth.png` (16-bit, mm), `intrinsics.json`, `extrinsics.json` (camera to world, 4 ×
 /// 4 rows first) and `cloud.ply` (camera frame, metres) into `dir`.
 pub fn write_render(r: &Rendered, dir: &Path) -> Result<(), SceneError> {
-    std::fs::create_dir_all(dir).map_err(|source| SceneError::Io { path: dir.into(), source })?;
+    std::fs::create_dir_all(dir)
+        .map_err(|source| SceneError::File(suction_schema::FileError::io(dir, source)))?;
     let json = |name: &str, text: String| {
         let path = dir.join(name);
         suction_schema::write_atomic(&path, (text + "\n").as_bytes())
-            .map_err(|source| SceneError::Io { path, source })
+            .map_err(|source| SceneError::File(suction_schema::FileError::io(path, source)))
     };
     r.depth.write_png_mm(&dir.join("depth.png"))?;
     json(

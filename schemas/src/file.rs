@@ -1,4 +1,50 @@
-//! Writing files other stages read.
+//! Writing files other stages read, and the one error for a file that cannot be read,
+//! written or understood.
+
+use std::path::PathBuf;
+
+/// A file that could not be read or written, or whose contents are not what its reader
+/// accepts. Shared by every crate that reads files (planner, scenes, picking benchmark), so a
+/// user sees the same message shape everywhere: the file, then what is wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum FileError {
+    /// The operating system refused: missing, unreadable, no room.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's reason.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file was read, but its contents are not what the reader accepts.
+    #[error("{}: {problem}", path.display())]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, in words a user can act on.
+        problem: String,
+    },
+}
+
+impl FileError {
+    /// An I/O failure on `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Self::Io { path: path.into(), source }
+    }
+
+    /// Contents of `path` its reader does not accept, and why.
+    pub fn format(path: impl Into<PathBuf>, problem: impl Into<String>) -> Self {
+        Self::Format { path: path.into(), problem: problem.into() }
+    }
+
+    /// The file.
+    pub fn path(&self) -> &std::path::Path {
+        match self {
+            Self::Io { path, .. } | Self::Format { path, .. } => path,
+        }
+    }
+}
 
 /// Writes a file atomically: the bytes go to a temporary file beside `path` (named after the
 /// process, so concurrent writers never share one), which is then renamed over `path`. A crash

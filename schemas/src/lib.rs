@@ -23,7 +23,7 @@ pub mod layout;
 pub mod preset;
 pub mod read;
 mod report;
-pub use file::{sha256_file, sha256_hex, write_atomic};
+pub use file::{FileError, sha256_file, sha256_hex, write_atomic};
 pub use invalid::InvalidConfig;
 pub use report::describe_error;
 

@@ -8,33 +8,15 @@
 //!
 //! The scorers themselves live in `suction_grasp::baseline` (the planner uses them too).
 
+pub use crate::card::BaselineResult;
 use crate::data::Examples;
-use crate::metrics::{EvalOptions, Metrics, evaluate};
+use crate::metrics::{EvalOptions, evaluate};
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 use std::time::Instant;
 use suction_grasp::MetricConfig;
 use suction_grasp::baseline::{Observation, patch_metric_quality, plane_fit_quality};
 use suction_grasp::math::Radius;
 use suction_schema::PATCH_LEN;
-
-/// A baseline's metrics and cost.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BaselineResult {
-    /// `mean`, `plane-fit` or `patch-metric`.
-    pub name: String,
-    /// Its metrics on the held-out rows.
-    pub metrics: Metrics,
-    /// Milliseconds to score 2,000 candidates, from the time over all rows on the threads
-    /// given (`threads`).
-    pub ms_per_2000: f64,
-    /// Threads it ran on.
-    pub threads: usize,
-    /// Its score (N) for each row, in the rows' order (not serialised: the CSV of
-    /// `suction-train evaluate --predictions` carries them).
-    #[serde(skip)]
-    pub predictions: Vec<f32>,
-}
 
 /// The names of the baselines, in table order.
 pub const BASELINES: [&str; 3] = ["mean", "plane-fit", "patch-metric"];

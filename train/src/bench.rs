@@ -55,3 +55,22 @@ pub fn width(c: i64, repeats: usize, steps: usize, device: tch::Device) -> Width
         score_2000_ms: times[times.len() / 2],
     }
 }
+
+/// The benchmark's table (Markdown) for c = 1, 2, 4, 8 on `device`: parameters, training
+/// examples/s and the median time to score 2,000 candidates.
+pub fn table(repeats: usize, steps: usize, device: tch::Device) -> String {
+    let mut s = format!(
+        "suction-train benchmark on {device:?}, {} libtorch threads (k = 3, u = 2; random inputs)\n\n\
+         | c | parameters | train examples/s (batch 256) | score 2,000 candidates, median (ms) |\n\
+         |---:|---:|---:|---:|\n",
+        tch::get_num_threads()
+    );
+    for c in [1, 2, 4, 8] {
+        let r = width(c, repeats, steps, device);
+        s += &format!(
+            "| {c} | {} | {:.0} | {:.1} |\n",
+            r.parameters, r.train_examples_per_s, r.score_2000_ms
+        );
+    }
+    s
+}

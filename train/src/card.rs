@@ -3,7 +3,6 @@
 //! in it, and the per-epoch metrics log (`metrics.jsonl`, `metrics.csv`).
 
 use crate::TrainError;
-use crate::baselines::BaselineResult;
 use crate::calibration::Calibration;
 use crate::config::{ModelConfig, TrainConfig};
 use crate::data::Normalization;
@@ -12,6 +11,65 @@ use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
 
+/// A baseline's metrics and cost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BaselineResult {
+    /// `mean`, `plane-fit` or `patch-metric`.
+    pub name: String,
+    /// Its metrics on the held-out rows.
+    pub metrics: Metrics,
+    /// Milliseconds to score 2,000 candidates, from the time over all rows on the threads
+    /// given (`threads`).
+    pub ms_per_2000: f64,
+    /// Threads it ran on.
+    pub threads: usize,
+    /// Its score (N) for each row, in the rows' order (not serialised: the CSV of
+    /// `suction-train evaluate --predictions` carries them).
+    #[serde(skip)]
+    pub predictions: Vec<f32>,
+}
+
+/// A prediction below this (N) is a confident "excellent grasp" in [`ObjectRow`].
+pub const CONFIDENT_BELOW: f32 = 1.0;
+/// A true quality, or a regret, above this (N) is a leak in [`ObjectRow`]: a partial seal
+/// where the model promised a good one.
+pub const LEAK_ABOVE: f32 = crate::metrics::CATASTROPHIC_ABOVE as f32;
+
+/// One object's part in a model's planning mistakes. At 50 groups regret@1 is decided by a
+/// few catastrophic picks, and they concentrate on a few objects (on the YCB model, 12 of 13
+/// fell on the Rubik's cube, `docs/experiments.md`): this says which, on every evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObjectRow {
+    /// The object (the shards' `mesh` column).
+    pub mesh: String,
+    /// Scored rows on it.
+    pub rows: u64,
+    /// Share of them that seal under some of the cup's rotations but not all.
+    pub partial_seal_share: f64,
+    /// Rows predicted below [`CONFIDENT_BELOW`] N.
+    pub confident: u64,
+    /// Of those, rows truly above [`LEAK_ABOVE`] N.
+    pub confident_leaking: u64,
+    /// Mean true `sealed_fraction` of the confident rows (what the seal head is trained on).
+    pub confident_sealed_fraction: f64,
+    /// Mean seal probability `p̂` of the confident rows, for a model with a seal head.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confident_seal_probability: Option<f64>,
+    /// Groups (those of the metrics) whose best-ranked row is on this object.
+    pub picks: u64,
+    /// Of those, picks whose regret is above [`LEAK_ABOVE`] N.
+    pub catastrophic_picks: u64,
+}
+
+/// A model's trees in its card ([`crate::ModelCard::trees`]): their network weight and the
+/// mix's metrics on the run's test rows, beside the network's own (`ModelCard::metrics`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TreesCard {
+    /// The network's weight `w` in the mix.
+    pub weight: f32,
+    /// The mix on the test rows of the card's `metrics` (calibrated network, then the mix).
+    pub metrics: crate::metrics::Metrics,
+}
 /// The model card written beside the final model.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ModelCard {
@@ -40,7 +98,7 @@ pub struct ModelCard {
     /// With trees fitted beside the network ([`crate::trees`]): the mix, which is what the
     /// saved model scores ([`crate::Scorer::load`]), on the same test rows as `metrics`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub trees: Option<crate::trees::TreesCard>,
+    pub trees: Option<TreesCard>,
     /// Metrics of the model on the validation split (carved from the training rows).
     #[serde(default)]
     pub validation: Option<Metrics>,
@@ -59,7 +117,7 @@ pub struct ModelCard {
     /// ([`crate::evaluation::by_object`]), most catastrophic picks first; empty for a
     /// classifier and in cards written before it.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub objects: Vec<crate::evaluation::ObjectRow>,
+    pub objects: Vec<ObjectRow>,
     /// Input layout.
     pub input: String,
     /// Output meaning.
@@ -149,6 +207,32 @@ pub struct EpochLog {
     pub metrics: Metrics,
 }
 
+impl EpochLog {
+    /// The epoch's line in `suction-train train`'s log.
+    pub fn line(&self) -> String {
+        let m = &self.metrics;
+        format!(
+            "epoch {:>3}: lr {:.2e}, train loss {:.4}, val loss {:.4}, {:.0} ex/s ({} workers) | test spearman {:.3} / sealed {:.3} / fully sealed {:.3}, top10 {:.2}, regret@1 {:.2} N{}, rel {:.3}, rmse {:.2} N",
+            self.epoch,
+            self.lr,
+            self.train_loss,
+            self.validation_loss,
+            self.examples_per_s,
+            self.workers,
+            m.spearman,
+            m.spearman_sealed,
+            m.spearman_fully_sealed,
+            m.top10_precision,
+            m.regret_at_1,
+            m.sure_pick
+                .as_ref()
+                .map_or(String::new(), |p| format!(" (sure pick {:.2} N)", p.regret_at_1)),
+            m.rel_error,
+            m.rmse,
+        )
+    }
+}
+
 /// Reads a run folder's `metrics.jsonl`: one [`EpochLog`] per finished epoch, in order
 /// (empty when the run has not finished an epoch yet).
 pub fn read_logs(run: &Path) -> Result<Vec<EpochLog>, TrainError> {
@@ -191,41 +275,48 @@ pub(crate) fn append_logs(out: &Path, e: &EpochLog) -> Result<(), TrainError> {
         Err(err) => return Err(TrainError::io(&csv_path, err)),
     };
     let with_sure_pick = existing.as_deref().is_none_or(|h| h == CSV_HEADER);
-    let mut c = open("metrics.csv")?;
-    if existing.is_none() {
-        writeln!(c, "{CSV_HEADER}").map_err(|err| TrainError::io(out, err))?;
-    }
     let m = &e.metrics;
-    let mut line = format!(
-        "{},{},{},{},{},{:.1},{},{},{},{},{},{},{},{},{},{},{}",
-        e.epoch,
-        e.lr,
-        e.train_loss,
-        e.validation_loss,
-        e.examples,
-        e.examples_per_s,
-        m.mse,
-        m.abs_error,
-        m.rel_error,
-        m.spearman,
-        m.spearman_sealed,
-        m.spearman_fully_sealed,
-        m.top10_precision,
-        m.regret_at_1,
-        m.regret_at_1_p90,
-        m.seal_auc,
-        m.mse_of_mean
+    let mut row: Vec<String> = vec![
+        e.epoch.to_string(),
+        e.lr.to_string(),
+        e.train_loss.to_string(),
+        e.validation_loss.to_string(),
+        e.examples.to_string(),
+        format!("{:.1}", e.examples_per_s),
+    ];
+    row.extend(
+        [
+            m.mse,
+            m.abs_error,
+            m.rel_error,
+            m.spearman,
+            m.spearman_sealed,
+            m.spearman_fully_sealed,
+            m.top10_precision,
+            m.regret_at_1,
+            m.regret_at_1_p90,
+            m.seal_auc,
+            m.mse_of_mean,
+        ]
+        .map(|v| v.to_string()),
     );
     if with_sure_pick {
         match &m.sure_pick {
-            Some(p) => {
-                line +=
-                    &format!(",{},{},{}", p.regret_at_1, p.catastrophic, p.best_ranked_catastrophic)
-            }
-            None => line += ",,,",
+            Some(p) => row.extend([
+                p.regret_at_1.to_string(),
+                p.catastrophic.to_string(),
+                p.best_ranked_catastrophic.to_string(),
+            ]),
+            None => row.extend([String::new(), String::new(), String::new()]),
         }
     }
-    writeln!(c, "{line}").map_err(|err| TrainError::io(out, err))
+    let mut c = csv::Writer::from_writer(open("metrics.csv")?);
+    let fail = |err: csv::Error| TrainError::io(&csv_path, err.into());
+    if existing.is_none() {
+        c.write_record(CSV_HEADER.split(',')).map_err(fail)?;
+    }
+    c.write_record(&row).map_err(fail)?;
+    c.flush().map_err(|err| TrainError::io(&csv_path, err))
 }
 
 #[cfg(test)]

@@ -16,7 +16,7 @@ pub struct ModelConfig {
     /// How the last layer reads the reduced features (the paper leaves it open).
     #[serde(default, skip_serializing_if = "Readout::is_mean")]
     pub readout: Readout,
-    /// Whether the linear layer also reads [`crate::model::SUMMARIES`] summaries of the
+    /// Whether the linear layer also reads [`crate::model::READOUT_SUMMARIES`] summaries of the
     /// patch's height inside the cup (plane and quadratic fit residuals, the ring's range,
     /// the height's extremes; [`crate::model::patch_summaries`]). They are invariant under the
     /// patch's 8 symmetries, so augmentation and symmetric scoring see the same values.
@@ -152,9 +152,9 @@ pub struct TrainConfig {
     #[serde(default, skip_serializing_if = "is_zero_usize")]
     pub workers: usize,
     /// Empty (the default): regression on the quality. Otherwise a classifier into
-    /// `len + 1` ordered levels: level `ℓ(q)` = how many thresholds `q` reaches (`q >= t`), so
-    /// `[3, 10]` gives level 0 for `q < 3 N`, 1 for `3 <= q < 10`, 2 for `q >= 10` (lower is
-    /// better, as for the quality). Trained with cross-entropy; it predicts the arg-max level.
+    /// `len + 1` ordered quality classes: class `ℓ(q)` = how many thresholds `q` reaches (`q >= t`), so
+    /// `[3, 10]` gives class 0 for `q < 3 N`, 1 for `3 <= q < 10`, 2 for `q >= 10` (lower is
+    /// better, as for the quality). Trained with cross-entropy; it predicts the arg-max class.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub class_thresholds: Vec<f32>,
     /// How the network sees the patch and what it predicts (the training recipe).
@@ -166,7 +166,7 @@ pub struct TrainConfig {
     /// preset fits them: with them its model meets issue 9's targets on fresh datasets, the
     /// network alone misses regret@1 on about half of them (train/README.md, "Session 30").
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub trees: Option<crate::trees::TreeSettings>,
+    pub trees: Option<TreeSettings>,
 }
 
 /// What the network is shown.
@@ -287,7 +287,7 @@ pub struct Recipe {
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub calibrate: bool,
     /// The model scores a patch as the mean of its predictions over this many symmetries of
-    /// the patch (1, 2, 4 or 8; see `crate::infer::symmetry_views`), which leave the label
+    /// the patch (1, 2, 4 or 8; see `crate::input::symmetry_views`), which leave the label
     /// unchanged: the final report, `suction-train evaluate`, the planner and the picking
     /// benchmark all score so ([`crate::Scorer::load`]). Training and the per-epoch metrics
     /// use one view. `n` views cost `n` times the scoring time.
@@ -376,9 +376,60 @@ impl Recipe {
     }
 }
 
-/// The level of quality `q` for ascending `thresholds` (see [`TrainConfig::class_thresholds`]).
-pub fn level(q: f32, thresholds: &[f32]) -> usize {
+/// The quality class of `q` for ascending `thresholds` (see [`TrainConfig::class_thresholds`]).
+pub fn quality_class(q: f32, thresholds: &[f32]) -> usize {
     thresholds.iter().filter(|&&t| q >= t).count()
+}
+
+/// How the trees are fitted and mixed, written into `trees.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TreeSettings {
+    /// Training rows: every 2nd row of the training split (the CNN's, validation rows left
+    /// out), up to this many.
+    pub rows: usize,
+    /// Boosting rounds per model.
+    pub iterations: usize,
+    /// Shrinkage per round.
+    pub learning_rate: f32,
+    /// Leaves per tree (grown best-first).
+    pub max_leaves: usize,
+    /// The CNN's weight `w` in the mix (`1`: the CNN alone, `0`: the trees alone). 0.8 was
+    /// chosen on fresh sets 13 and 14 (train/README.md, "Session 26").
+    pub weight: f32,
+}
+
+impl Default for TreeSettings {
+    fn default() -> Self {
+        Self { rows: 100_000, iterations: 150, learning_rate: 0.05, max_leaves: 255, weight: 0.8 }
+    }
+}
+
+impl TreeSettings {
+    /// Checks the ranges.
+    pub fn validate(&self) -> Result<(), suction_schema::InvalidConfig> {
+        let bad =
+            |field: &'static str, why: String| Err(suction_schema::InvalidConfig::new(field, why));
+        if self.rows < 100 {
+            return bad("trees.rows", format!("must be at least 100, got {}", self.rows));
+        }
+        if self.iterations == 0 {
+            return bad("trees.iterations", "must be at least 1".into());
+        }
+        if !(self.learning_rate > 0.0 && self.learning_rate <= 1.0) {
+            return bad(
+                "trees.learning_rate",
+                format!("must be in (0, 1], got {}", self.learning_rate),
+            );
+        }
+        if self.max_leaves < 2 {
+            return bad("trees.max_leaves", format!("must be at least 2, got {}", self.max_leaves));
+        }
+        if !(0.0..=1.0).contains(&self.weight) {
+            return bad("trees.weight", format!("must be in [0, 1], got {}", self.weight));
+        }
+        Ok(())
+    }
 }
 
 /// Names of the presets.
@@ -398,6 +449,15 @@ impl suction_schema::preset::Preset for TrainConfig {
 }
 
 impl TrainConfig {
+    /// The metric options of this config for labels made with normal force `f_n` (N).
+    pub fn eval_options(&self, f_n: f32) -> crate::metrics::EvalOptions {
+        crate::metrics::EvalOptions {
+            rel_floor: self.relative_error_floor,
+            f_n,
+            ..crate::metrics::EvalOptions::default()
+        }
+    }
+
     /// `paper`: 200 epochs over the 91 % split, decay at 100 and 150; `default`: c = 1 over
     /// 4.8 M examples (12 × 400,000), a budget meant for 45 minutes on 2 CPU cores (30 min
     /// measured), with the ranking pool and the combined term; `full`: the same recipe at c = 2
@@ -444,7 +504,7 @@ impl TrainConfig {
                 recipe: Recipe { rank_pool: 32, combined_weight: 1.0, ..Recipe::ranking() },
                 // The trees' mix (weight 0.8) was chosen for this network; they add about 2
                 // minutes to training, 31 MB to the run and 50 ms per 2,000 scores.
-                trees: Some(crate::trees::TreeSettings::default()),
+                trees: Some(TreeSettings::default()),
                 ..base
             }),
             // Session 13's `default`: c = 2 at the budget at which every issue-9 target is met
@@ -551,7 +611,7 @@ impl TrainConfig {
                 "needs a validation split to fit on (validation_fraction > 0)",
             ));
         }
-        if !crate::infer::VIEW_COUNTS.contains(&r.score_symmetries) {
+        if !crate::input::VIEW_COUNTS.contains(&r.score_symmetries) {
             return Err(InvalidConfig::new(
                 "recipe.score_symmetries",
                 format!("must be 1, 2, 4 or 8, got {}", r.score_symmetries),
@@ -581,7 +641,7 @@ impl TrainConfig {
         Ok(())
     }
 
-    /// Outputs of the network: 1 for regression, one logit per level for a classifier.
+    /// Outputs of the network: 1 for regression, one logit per quality class for a classifier.
     pub fn outputs(&self) -> i64 {
         match (self.class_thresholds.len(), self.recipe.head) {
             (0, Head::Quality) => 1,

@@ -421,7 +421,7 @@ impl Normalization {
 pub struct Batch {
     /// `len × 363`.
     pub x: Vec<f32>,
-    /// `len`: the normalised target, or the level index for a classifier.
+    /// `len`: the normalised target, or the quality class for a classifier.
     pub y: Vec<f32>,
     /// `len`: `sealed_fraction` (the seal head's target and the quality head's weight).
     pub s: Vec<f32>,
@@ -486,7 +486,7 @@ pub fn train_batches(st: Stream) -> Receiver<Result<Batch, TrainError>> {
             out.y.push(if st.class_thresholds.is_empty() {
                 norm.target(row.1, row.2)
             } else {
-                crate::config::level(row.1, &st.class_thresholds) as f32
+                crate::config::quality_class(row.1, &st.class_thresholds) as f32
             });
             out.s.push(row.2);
             emitted += 1;

@@ -4,10 +4,12 @@
 
 use crate::Scorer;
 use crate::TrainError;
-use crate::baselines::{BaselineResult, run_baselines, scores_of};
+use crate::baselines::{run_baselines, scores_of};
+pub use crate::card::{BaselineResult, CONFIDENT_BELOW, LEAK_ABOVE, ObjectRow};
+use crate::config::{TrainConfig, quality_class};
 use crate::data::{Examples, Rows, ShardSet, read_meshes, read_rows};
+use crate::metrics::evaluate_classes;
 use crate::metrics::{EvalOptions, Metrics, best_ranked, evaluate, groups, regret_at_1, sure_pick};
-use crate::run::eval_options;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
@@ -92,38 +94,6 @@ pub fn head_oracle(
         true_seal: evaluate(&true_seal, &ex.truth(), opts),
         true_quality: evaluate(&true_quality, &ex.truth(), opts),
     }
-}
-
-/// A prediction below this (N) is a confident "excellent grasp" in [`ObjectRow`].
-pub const CONFIDENT_BELOW: f32 = 1.0;
-/// A true quality, or a regret, above this (N) is a leak in [`ObjectRow`]: a partial seal
-/// where the model promised a good one.
-pub const LEAK_ABOVE: f32 = crate::metrics::CATASTROPHIC_ABOVE as f32;
-
-/// One object's part in a model's planning mistakes. At 50 groups regret@1 is decided by a
-/// few catastrophic picks, and they concentrate on a few objects (session 20 found 12 of 13
-/// on the Rubik's cube, `train/README.md`): this says which, on every evaluation.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ObjectRow {
-    /// The object (the shards' `mesh` column).
-    pub mesh: String,
-    /// Scored rows on it.
-    pub rows: u64,
-    /// Share of them that seal under some of the cup's rotations but not all.
-    pub partial_seal_share: f64,
-    /// Rows predicted below [`CONFIDENT_BELOW`] N.
-    pub confident: u64,
-    /// Of those, rows truly above [`LEAK_ABOVE`] N.
-    pub confident_leaking: u64,
-    /// Mean true `sealed_fraction` of the confident rows (what the seal head is trained on).
-    pub confident_sealed_fraction: f64,
-    /// Mean seal probability `p̂` of the confident rows, for a model with a seal head.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub confident_seal_probability: Option<f64>,
-    /// Groups (those of the metrics) whose best-ranked row is on this object.
-    pub picks: u64,
-    /// Of those, picks whose regret is above [`LEAK_ABOVE`] N.
-    pub catastrophic_picks: u64,
 }
 
 /// [`ObjectRow`]s of `rows` (scored in the order of `meshes`), over the metrics' groups of
@@ -244,28 +214,29 @@ impl Evaluation {
     /// the summary metrics — for example, how often the model's best-ranked row is one the
     /// patch metric would have refused.
     pub fn write_predictions(&self, path: &Path) -> Result<(), TrainError> {
-        use std::fmt::Write;
         let cell = |scores: Option<&[f32]>, i: usize| {
             scores.and_then(|s| s.get(i)).map_or(String::new(), |v| v.to_string())
         };
         let (plane, patch) =
             (scores_of(&self.baselines, "plane-fit"), scores_of(&self.baselines, "patch-metric"));
-        let mut text = String::from(
-            "row,quality,sealed_fraction,prediction,seal_probability,plane_fit,patch_metric\n",
-        );
+        let mut w = csv::Writer::from_writer(Vec::new());
+        let header =
+            "row,quality,sealed_fraction,prediction,seal_probability,plane_fit,patch_metric";
+        w.write_record(header.split(',')).expect("in memory");
         for (i, r) in self.predictions.iter().enumerate() {
-            let p = r.seal_probability.map_or(String::new(), |p| p.to_string());
-            let _ = writeln!(
-                text,
-                "{i},{},{},{},{p},{},{}",
-                r.quality,
-                r.sealed_fraction,
-                r.prediction,
+            w.write_record([
+                i.to_string(),
+                r.quality.to_string(),
+                r.sealed_fraction.to_string(),
+                r.prediction.to_string(),
+                r.seal_probability.map_or(String::new(), |p| p.to_string()),
                 cell(plane, i),
-                cell(patch, i)
-            );
+                cell(patch, i),
+            ])
+            .expect("in memory");
         }
-        suction_schema::write_atomic(path, text.as_bytes()).map_err(|e| TrainError::io(path, e))
+        let bytes = w.into_inner().expect("in memory");
+        suction_schema::write_atomic(path, &bytes).map_err(|e| TrainError::io(path, e))
     }
 }
 
@@ -290,6 +261,20 @@ pub fn time_scoring(scorer: &Scorer, patches: &[f32], n: usize, repeats: usize) 
         .collect();
     t.sort_by(f64::total_cmp);
     t[t.len() / 2]
+}
+
+/// The metrics of predictions `pred` for the rows `ex` of a model trained with `cfg`: against
+/// the quality for a regressor, against the quality class (the config's thresholds) for a
+/// classifier. Training's held-out report and the sweep both score through this, so a
+/// member's table and its model card agree.
+pub fn held_out_metrics(pred: &[f32], ex: &Examples, cfg: &TrainConfig, f_n: f32) -> Metrics {
+    if cfg.class_thresholds.is_empty() {
+        evaluate(pred, &ex.truth(), &cfg.eval_options(f_n))
+    } else {
+        let truth: Vec<f32> =
+            ex.quality.iter().map(|&q| quality_class(q, &cfg.class_thresholds) as f32).collect();
+        evaluate_classes(pred, &truth, &ex.sealed_fraction)
+    }
 }
 
 /// Scores up to `limit` rows (`0`: all) of `data` selected by `rows` with the model in `run`
@@ -322,7 +307,7 @@ pub fn evaluate_run(
         return Err(TrainError::NoRows { data: data.into(), what: "no rows selected" });
     }
     let f_n = shards.metric.normal_force() as f32;
-    let opts = eval_options(&scorer.card.config, f_n);
+    let opts = scorer.card.config.eval_options(f_n);
     let (mut pred, mut seal) = scorer.score_with_seal_uncalibrated(&ex.patches);
     let uncalibrated = scorer.calibration().map(|_| evaluate(&pred, &ex.truth(), &opts));
     scorer.calibrate(&mut pred);
@@ -611,4 +596,110 @@ mod tests {
             Path::new("runs/a/evaluation-ycb-seed7.json")
         );
     }
+}
+
+/// A model card's test-split table as `suction-train train` and `trees` print it: the saved
+/// model (with its trees, if any), the network alone and before its calibration, the
+/// baselines.
+pub fn card_report(card: &crate::ModelCard, data: &Path) -> String {
+    let net = format!("network ({})", card.model);
+    let mut others: Vec<(String, &Metrics)> = Vec::new();
+    let (name, main) = match &card.trees {
+        Some(t) => {
+            others.push((format!("{net} alone"), &card.metrics));
+            (format!("model: {net} + trees (network weight {})", t.weight), &t.metrics)
+        }
+        None => (format!("model: {net}"), &card.metrics),
+    };
+    if let Some(u) = &card.uncalibrated {
+        others.push((format!("{net}, before calibration"), u));
+    }
+    let mut s = format!(
+        "held-out test split of {} ({} rows, {} groups of 2,000):\n\n{}",
+        data.display(),
+        card.metrics.rows,
+        card.metrics.groups,
+        table_with(&name, main, &others, None, &card.baselines)
+    );
+    if !card.objects.is_empty() {
+        s += &format!(
+            "\nThe objects behind the {}'s mistakes on the test split (the worst five; all in \
+             model.json's `objects`):\n\n{}",
+            if card.trees.is_some() { "network alone" } else { "model" },
+            objects_table(&card.objects, 5)
+        );
+    }
+    s
+}
+
+impl Evaluation {
+    /// The evaluation as `suction-train evaluate` prints it: the model (with its trees, and
+    /// the network alone beside it), before calibration, the baselines; with `heads`, the
+    /// model with one head replaced by the truth; and the objects behind its mistakes.
+    pub fn report(&self, data: &Path) -> String {
+        let name = match self.trees_weight {
+            Some(w) => format!("model + trees (network weight {w})"),
+            None => "model".into(),
+        };
+        let mut others: Vec<(String, &Metrics)> = self
+            .without_trees
+            .iter()
+            .map(|m| ("network alone (no trees)".to_string(), m))
+            .collect();
+        let before = if self.trees_weight.is_some() {
+            "network alone, before calibration"
+        } else {
+            "model, before calibration"
+        };
+        others.extend(self.uncalibrated.iter().map(|m| (before.to_string(), m)));
+        let mut s = format!(
+            "{} rows ({}) of {} ({} groups of 2,000):\n\n{}",
+            self.metrics.rows,
+            self.rows,
+            data.display(),
+            self.metrics.groups,
+            table_with(&name, &self.metrics, &others, Some(self.ms_per_2000), &self.baselines)
+        );
+        if let Some(h) = &self.heads {
+            s += &format!(
+                "\nThe model with one head replaced by the truth (before calibration): what an \
+                 exact head would add.\n\n{TABLE_HEADER}{}",
+                head_rows(h)
+            );
+        }
+        // The regret@1 mean is decided by a few picks, and they concentrate on a few objects.
+        s += &format!(
+            "\nThe objects behind the model's mistakes (the worst five; all in the JSON's \
+             `objects`):\n\n{}",
+            objects_table(&self.objects, 5)
+        );
+        s
+    }
+}
+
+/// Scores every row of the shard `shard` with the model in `run` and writes
+/// `example_id,quality,predicted` (CSV) to `out`; returns the rows scored.
+pub fn score_shard(
+    run: &Path,
+    shard: &Path,
+    out: &Path,
+    device: tch::Device,
+) -> Result<usize, TrainError> {
+    let scorer = Scorer::load(run, device)?;
+    let (mut ids, mut quality, mut patches) = (Vec::new(), Vec::new(), Vec::new());
+    crate::data::for_each_row(shard, Rows::All, |r| {
+        ids.push(r.example_id);
+        quality.push(r.quality);
+        patches.extend_from_slice(r.patch);
+        true
+    })?;
+    let pred = scorer.score(&patches);
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(["example_id", "quality", "predicted"]).expect("in memory");
+    for ((i, q), p) in ids.iter().zip(&quality).zip(&pred) {
+        w.write_record([i.to_string(), q.to_string(), p.to_string()]).expect("in memory");
+    }
+    let bytes = w.into_inner().expect("in memory");
+    suction_schema::write_atomic(out, &bytes).map_err(|e| TrainError::io(out, e))?;
+    Ok(ids.len())
 }

@@ -54,12 +54,12 @@ pub(crate) fn raw_outputs(
     out
 }
 
-/// Predicts qualities (N) for flattened raw patches; for a classifier, the arg-max level.
+/// Predicts qualities (N) for flattened raw patches; for a classifier, the arg-max quality class.
 pub fn predict(net: &GraspNet, norm: &Normalization, patches: &[f32], device: Device) -> Vec<f32> {
     predictions(net, norm, &raw_outputs(net, norm, patches, device))
 }
 
-/// The predictions (N, or the arg-max level of a classifier) of raw outputs `y` of `net`
+/// The predictions (N, or the arg-max quality class of a classifier) of raw outputs `y` of `net`
 /// ([`raw_outputs`]).
 pub(crate) fn predictions(net: &GraspNet, norm: &Normalization, y: &[f32]) -> Vec<f32> {
     let k = net.outputs() as usize;
@@ -74,21 +74,7 @@ pub(crate) fn predictions(net: &GraspNet, norm: &Normalization, y: &[f32]) -> Ve
     }
 }
 
-/// The view counts a model can average its predictions over ([`symmetry_views`]).
-pub const VIEW_COUNTS: [u8; 4] = [1, 2, 4, 8];
-
-/// The symmetries ([`crate::input::apply_symmetry`]) a prediction averaged over `n` views
-/// uses: 2 the mirror, 4 the quarter turns, 8 all; anything else one view.
-pub fn symmetry_views(n: u8) -> &'static [u8] {
-    match n {
-        2 => &[0, 4],
-        4 => &[0, 1, 2, 3],
-        8 => &[0, 1, 2, 3, 4, 5, 6, 7],
-        _ => &[0],
-    }
-}
-
-/// [`predict`] averaged over `n` symmetric views of each patch ([`symmetry_views`]), which
+/// [`predict`] averaged over `n` symmetric views of each patch ([`crate::input::symmetry_views`]), which
 /// the label does not change, and for a seal-head model the seal probability `p̂` averaged
 /// over the same views (`None` for the other heads): one forward pass per view gives both.
 /// A classifier's levels are not averaged: it scores one view.
@@ -99,7 +85,7 @@ pub(crate) fn predict_views(
     device: Device,
     n: u8,
 ) -> (Vec<f32>, Option<Vec<f32>>) {
-    let views = if net.is_classifier() { &[0][..] } else { symmetry_views(n) };
+    let views = if net.is_classifier() { &[0][..] } else { crate::input::symmetry_views(n) };
     let rows = patches.len() / suction_schema::PATCH_LEN;
     let mut pred = vec![0f32; rows];
     let mut seal = has_seal_head(net, norm).then(|| vec![0f32; rows]);
@@ -211,7 +197,7 @@ impl Scorer {
     }
 
     /// Scores flattened raw patches (`n × 363`, mm, the schema's layout): predicted quality
-    /// in N, lower is better; for a classifier, the predicted level (0 best). The mean over
+    /// in N, lower is better; for a classifier, the predicted quality class (0 best). The mean over
     /// the symmetric views, then the calibration, then the mix with the trees (if any).
     pub fn score(&self, patches: &[f32]) -> Vec<f32> {
         self.score_with_seal(patches).0
@@ -252,7 +238,7 @@ impl Scorer {
         predict_views(&self.net, &self.norm, patches, self.device, self.symmetries())
     }
 
-    /// Whether the model is a classifier into quality levels.
+    /// Whether the model is a classifier into quality classes.
     pub fn is_classifier(&self) -> bool {
         self.net.is_classifier()
     }
@@ -274,7 +260,7 @@ impl Scorer {
 impl suction_plan::score::Scorer for Scorer {
     fn name(&self) -> String {
         match self.trees_weight() {
-            _ if self.is_classifier() => "model (classifier: predicted level)".into(),
+            _ if self.is_classifier() => "model (classifier: predicted quality class)".into(),
             Some(w) => format!("model + trees (weight {w})"),
             None => "model".into(),
         }

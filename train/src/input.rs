@@ -95,6 +95,20 @@ fn mirror_x(p: &[f32; PATCH_LEN]) -> [f32; PATCH_LEN] {
     out
 }
 
+/// The view counts a model can average its predictions over ([`symmetry_views`]).
+pub const VIEW_COUNTS: [u8; 4] = [1, 2, 4, 8];
+
+/// The symmetries ([`apply_symmetry`]) a prediction averaged over `n` views
+/// uses: 2 the mirror, 4 the quarter turns, 8 all; anything else one view.
+pub fn symmetry_views(n: u8) -> &'static [u8] {
+    match n {
+        2 => &[0, 4],
+        4 => &[0, 1, 2, 3],
+        8 => &[0, 1, 2, 3, 4, 5, 6, 7],
+        _ => &[0],
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -13,12 +13,12 @@
 //!   (`suction_plan::select::sure_order`, the rule the planner's `surest` strategy executes).
 //!
 //! The planning figures come with a 90 % bootstrap interval over the groups
-//! ([`bootstrap_mean_interval`]): at 50 groups one catastrophic pick (a partial seal ranked
+//! ([`suction_stats::bootstrap_mean_interval`]): at 50 groups one catastrophic pick (a partial seal ranked
 //! first, 10–20 N of regret) moves the regret@1 mean by 0.2–0.4 N, and the interval says how
 //! far another draw of as many groups could take it.
 
+use rand::SeedableRng;
 use rand::seq::index::sample;
-use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -97,7 +97,7 @@ pub struct SurePick {
     pub regret_at_1: f64,
     /// Its 90th percentile over groups (N).
     pub regret_at_1_p90: f64,
-    /// Its 90 % bootstrap interval ([`bootstrap_mean_interval`], N).
+    /// Its 90 % bootstrap interval ([`suction_stats::bootstrap_mean_interval`], N).
     pub regret_at_1_ci90: [f64; 2],
     /// Groups whose sure pick's regret is above [`CATASTROPHIC_ABOVE`] N.
     pub catastrophic: u64,
@@ -136,6 +136,7 @@ pub struct CheckedPick {
 
 pub use suction_plan::config::{CHECK_BELOW_N, SURE_PICK_TOLERANCE_N};
 use suction_plan::select::{first_passing, sure_order};
+use suction_stats::{bootstrap_mean_interval, quantile, ranks, spearman};
 
 /// A regret above this (N) is a catastrophic pick: a partial seal where a good grasp was
 /// promised (a sealed grasp costs at most a few N, an unsealed one `F_N`).
@@ -193,7 +194,7 @@ pub fn sure_pick(
         CheckedPick {
             check_below_n: CHECK_BELOW_N,
             regret_at_1: mean(&regrets),
-            regret_at_1_p90: quantile(&regrets, 0.9),
+            regret_at_1_p90: quantile(&regrets, 0.9).unwrap_or(0.0),
             regret_at_1_ci90: bootstrap_mean_interval(
                 &regrets,
                 0.9,
@@ -207,7 +208,7 @@ pub fn sure_pick(
     SurePick {
         tolerance_n: SURE_PICK_TOLERANCE_N,
         regret_at_1: mean(&sure),
-        regret_at_1_p90: quantile(&sure, 0.9),
+        regret_at_1_p90: quantile(&sure, 0.9).unwrap_or(0.0),
         regret_at_1_ci90: bootstrap_mean_interval(&sure, 0.9, BOOTSTRAP_RESAMPLES, opts.seed),
         catastrophic: over(&sure),
         best_ranked_catastrophic: over(&best),
@@ -246,46 +247,6 @@ impl Default for EvalOptions {
     fn default() -> Self {
         Self { rel_floor: 1.0, f_n: 35.0, group: 2000, min_groups: 50, k: 10, seed: 0 }
     }
-}
-
-pub(crate) fn ranks(v: &[f32]) -> Vec<f64> {
-    let mut idx: Vec<usize> = (0..v.len()).collect();
-    idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
-    let mut r = vec![0.0; v.len()];
-    let mut i = 0;
-    while i < idx.len() {
-        let mut j = i;
-        while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
-            j += 1;
-        }
-        let avg = (i + j) as f64 / 2.0 + 1.0;
-        for &k in &idx[i..=j] {
-            r[k] = avg;
-        }
-        i = j + 1;
-    }
-    r
-}
-
-/// Pearson correlation.
-fn pearson(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len() as f64;
-    if a.is_empty() {
-        return 0.0;
-    }
-    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
-    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
-    for (x, y) in a.iter().zip(b) {
-        sab += (x - ma) * (y - mb);
-        saa += (x - ma).powi(2);
-        sbb += (y - mb).powi(2);
-    }
-    if saa == 0.0 || sbb == 0.0 { 0.0 } else { sab / (saa * sbb).sqrt() }
-}
-
-/// Spearman rank correlation.
-pub fn spearman(pred: &[f32], truth: &[f32]) -> f64 {
-    pearson(&ranks(pred), &ranks(truth))
 }
 
 /// Spearman over the rows where `keep` holds.
@@ -371,42 +332,8 @@ pub fn auc_lower_is_positive(score: &[f32], positive: &[bool]) -> f64 {
     (neg_rank_sum - n_neg * (n_neg + 1.0) / 2.0) / (n_pos * n_neg)
 }
 
-/// The `q`-quantile of `v` (linear interpolation), 0 for an empty slice.
-pub fn quantile(v: &[f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let x = q.clamp(0.0, 1.0) * (s.len() - 1) as f64;
-    let (lo, hi) = (x.floor() as usize, x.ceil() as usize);
-    s[lo] + (s[hi] - s[lo]) * (x - lo as f64)
-}
-
-/// Resamples behind [`bootstrap_mean_interval`]'s intervals in [`evaluate`].
+/// Resamples behind [`suction_stats::bootstrap_mean_interval`]'s intervals in [`evaluate`].
 pub const BOOTSTRAP_RESAMPLES: usize = 1000;
-
-/// Percentile-bootstrap interval of the mean of `v` at `level` (0.9: the 5th and 95th
-/// percentiles of the means of `resamples` resamples of `v` with replacement, drawn from
-/// `seed`). `[mean, mean]` for fewer than two values.
-///
-/// Read it as the spread of the mean over another draw of as many groups. Where the groups
-/// overlap (seeded draws from a small split) it is too narrow, and a tail event that no group
-/// caught (no catastrophic pick among 50) cannot widen it.
-pub fn bootstrap_mean_interval(v: &[f64], level: f64, resamples: usize, seed: u64) -> [f64; 2] {
-    let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
-    if v.len() < 2 || resamples == 0 {
-        return [mean, mean];
-    }
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let means: Vec<f64> = (0..resamples)
-        .map(|_| {
-            (0..v.len()).map(|_| v[rng.random_range(0..v.len())]).sum::<f64>() / v.len() as f64
-        })
-        .collect();
-    let tail = (1.0 - level.clamp(0.0, 1.0)) / 2.0;
-    [quantile(&means, tail), quantile(&means, 1.0 - tail)]
-}
 
 /// All metrics.
 pub fn evaluate(pred: &[f32], truth: &Truth, opts: &EvalOptions) -> Metrics {
@@ -447,7 +374,7 @@ pub fn evaluate(pred: &[f32], truth: &Truth, opts: &EvalOptions) -> Metrics {
         spearman_fully_sealed: spearman_where(pred, q, |i| truth.sealed_fraction[i] >= 1.0),
         top10_precision: hits as f64 / picked.max(1) as f64,
         regret_at_1: mean_of(&regrets),
-        regret_at_1_p90: quantile(&regrets, 0.9),
+        regret_at_1_p90: quantile(&regrets, 0.9).unwrap_or(0.0),
         regret_at_1_ci90: interval(&regrets),
         top10_ci90: interval(&shares),
         groups: gs.len() as u64,
@@ -460,7 +387,7 @@ pub fn evaluate(pred: &[f32], truth: &Truth, opts: &EvalOptions) -> Metrics {
 
 /// Metrics of a classifier: predicted and true levels (as `f32`); [`evaluate`]'s error and
 /// ranking fields are then in levels, and `accuracy` is set.
-pub fn evaluate_levels(pred: &[f32], truth: &[f32], sealed_fraction: &[f32]) -> Metrics {
+pub fn evaluate_classes(pred: &[f32], truth: &[f32], sealed_fraction: &[f32]) -> Metrics {
     let hits = pred.iter().zip(truth).filter(|(p, t)| p == t).count();
     let opts = EvalOptions { rel_floor: f32::INFINITY, f_n: f32::INFINITY, ..Default::default() };
     Metrics {
@@ -620,7 +547,6 @@ mod tests {
         assert_eq!(m.groups, 2);
         assert!((m.regret_at_1 - 2.5).abs() < 1e-5, "{}", m.regret_at_1);
         assert!((m.top10_precision - 0.95).abs() < 1e-12);
-        assert!((quantile(&[0.0, 5.0], 0.9) - 4.5).abs() < 1e-12);
     }
 
     #[test]

@@ -10,8 +10,8 @@
 //!    2: 121 → 61 → 31 positions, `32c → 32c → 16c` channels) reduce the dimensions;
 //! 4. the mean over positions (or, with `readout = "flatten"`, every position's features)
 //!    and a linear layer give the scalar (or, for the classifier of the evaluation, one logit
-//!    per quality level). With `summaries = true` the linear layer also reads
-//!    [`SUMMARIES`] fixed summaries of the height channel inside the cup
+//!    per quality class). With `summaries = true` the linear layer also reads
+//!    [`READOUT_SUMMARIES`] fixed summaries of the height channel inside the cup
 //!    ([`patch_summaries`]): what a tree model on hand features reads directly, and what tells
 //!    a confident leak on a can's rim from a seal (train/README, "Session 25"; off in the presets).
 //!
@@ -27,7 +27,7 @@ use tch::nn::{self, Module};
 const REDUCED_POSITIONS: i64 = 31;
 
 /// Values [`patch_summaries`] gives per patch.
-pub const SUMMARIES: i64 = 10;
+pub const READOUT_SUMMARIES: i64 = 10;
 
 /// The fixed linear maps behind [`patch_summaries`], over the grid cells inside the cup
 /// (grid radius ≤ 5 cells: 81 of 121), as constant tensors on the model's device.
@@ -115,7 +115,7 @@ impl SummaryMaps {
 /// residual's root mean square, maximum and minimum; the residual's range on the outer ring,
 /// under the lip; the quadratic's residual root mean square and largest magnitude; the
 /// height's maximum and minimum above its mean, and its standard deviation. `[batch,
-/// SUMMARIES]`. Each is invariant under the patch's quarter turns and mirrors (tested).
+/// READOUT_SUMMARIES]`. Each is invariant under the patch's quarter turns and mirrors (tested).
 pub fn patch_summaries(x: &Tensor) -> Tensor {
     patch_summaries_with(&SummaryMaps::new(x.device()), x)
 }
@@ -176,7 +176,7 @@ impl GraspNet {
     }
 
     /// Creates the layers a training config asks for: a regressor (one or, with the seal head,
-    /// two outputs) or a classifier (one logit per level).
+    /// two outputs) or a classifier (one logit per quality class).
     pub fn for_config(root: &nn::Path, cfg: &crate::TrainConfig) -> Self {
         Self {
             classifier: !cfg.class_thresholds.is_empty(),
@@ -211,7 +211,7 @@ impl GraspNet {
         let inputs = match cfg.readout {
             Readout::Mean => 16 * c,
             Readout::Flatten => 16 * c * REDUCED_POSITIONS,
-        } + if cfg.summaries { SUMMARIES } else { 0 };
+        } + if cfg.summaries { READOUT_SUMMARIES } else { 0 };
         let head = nn::linear(root / "head", inputs, outputs, Default::default());
         let summaries = cfg.summaries.then(|| SummaryMaps::new(root.device()));
         Self {

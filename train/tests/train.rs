@@ -5,7 +5,7 @@ use std::path::Path;
 use std::sync::OnceLock;
 use suction_train::config::{Readout, Recipe};
 use suction_train::input::apply_symmetry;
-use suction_train::model::{GraspNet, SUMMARIES, parameter_count, patch_summaries};
+use suction_train::model::{GraspNet, READOUT_SUMMARIES, parameter_count, patch_summaries};
 use suction_train::{ModelConfig, TrainConfig, TrainOptions, train};
 use tch::nn::{Module, VarStore};
 use tch::{Device, Kind, Tensor};
@@ -69,7 +69,7 @@ fn summaries_of(patches: &[Vec<f32>]) -> Vec<Vec<f32>> {
     let flat: Vec<f32> = patches.concat();
     let s = patch_summaries(&Tensor::from_slice(&flat).reshape([patches.len() as i64, 3, 11, 11]));
     (0..patches.len() as i64)
-        .map(|i| (0..SUMMARIES).map(|j| s.double_value(&[i, j]) as f32).collect())
+        .map(|i| (0..READOUT_SUMMARIES).map(|j| s.double_value(&[i, j]) as f32).collect())
         .collect()
 }
 
@@ -105,7 +105,7 @@ fn patch_summaries_are_invariant_under_the_patch_symmetries() {
     let views: Vec<Vec<f32>> = (0..8).map(|g| apply_symmetry(&p, g).to_vec()).collect();
     let s = summaries_of(&views);
     for (g, v) in s.iter().enumerate() {
-        for j in 0..SUMMARIES as usize {
+        for j in 0..READOUT_SUMMARIES as usize {
             assert!(
                 (v[j] - s[0][j]).abs() < 1e-5,
                 "symmetry {g}, summary {j}: {v:?} vs {:?}",
@@ -126,7 +126,7 @@ fn the_summaries_add_their_weights_to_the_linear_layer() {
         assert_eq!(y.size()[0], 4);
         let flatten =
             expected_parameters(c, 3, 2) + (outputs - 1) * (16 * c + 1) + outputs * 30 * 16 * c;
-        assert_eq!(parameter_count(&vs), flatten + outputs * SUMMARIES, "c={c}");
+        assert_eq!(parameter_count(&vs), flatten + outputs * READOUT_SUMMARIES, "c={c}");
     }
 }
 
@@ -192,7 +192,7 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
     let shards = suction_train::data::ShardSet::open(dataset()).unwrap();
     let eval = suction_train::data::read_test(&shards.files, 0).unwrap();
     let pred = scorer.score(&eval.patches);
-    let opts = suction_train::run::eval_options(&tiny(), 35.0);
+    let opts = tiny().eval_options(35.0);
     let again = suction_train::metrics::evaluate(&pred, &eval.truth(), &opts);
     assert_eq!(again.rows, m.rows);
     assert!((again.mse - m.mse).abs() < 1e-6 * m.mse.max(1.0));
@@ -398,13 +398,13 @@ fn a_classifier_beats_always_guessing_the_commonest_level() {
     let levels: Vec<usize> = eval
         .quality
         .iter()
-        .map(|&q| suction_train::config::level(q, &cfg.class_thresholds))
+        .map(|&q| suction_train::config::quality_class(q, &cfg.class_thresholds))
         .collect();
     let commonest = (0..3)
         .map(|l| levels.iter().filter(|&&v| v == l).count() as f64 / levels.len() as f64)
         .fold(0.0, f64::max);
     let acc = card.metrics.accuracy.expect("a classifier reports accuracy");
-    assert!(acc > commonest + 0.05, "accuracy {acc} vs commonest level {commonest}");
+    assert!(acc > commonest + 0.05, "accuracy {acc} vs commonest class {commonest}");
     // The saved classifier predicts levels, and the same ones.
     let scorer = suction_train::Scorer::load(out.path(), Device::Cpu).unwrap();
     assert!(scorer.is_classifier());
@@ -490,7 +490,7 @@ fn a_model_scores_over_its_recipes_symmetries_everywhere() {
     assert_eq!(suction_train::Scorer::load(one.path(), Device::Cpu).unwrap().symmetries(), 1);
     let shards = suction_train::data::ShardSet::open(dataset()).unwrap();
     let eval = suction_train::data::read_test(&shards.files, 0).unwrap();
-    let opts = suction_train::run::eval_options(&cfg4, 35.0);
+    let opts = cfg4.eval_options(35.0);
     let m = suction_train::metrics::evaluate(&scorer.score(&eval.patches), &eval.truth(), &opts);
     assert!((m.mse - card4.metrics.mse).abs() < 1e-6 * m.mse.max(1.0), "{m:?}");
     assert_eq!(m.top10_precision, card4.metrics.top10_precision);
@@ -540,14 +540,14 @@ fn trees_fitted_beside_a_model_are_mixed_into_every_score_and_can_be_left_out() 
         suction_train::trees::TreeSettings { rows: 1_000, iterations: 20, ..Default::default() };
     // Only on the model's own training data.
     let other = suction_dataset::testing::tiny_dataset(600);
-    let err = suction_train::trees::fit_for_run(run.path(), &other, settings.clone())
+    let err = suction_train::run::fit_for_run(run.path(), &other, settings.clone())
         .err()
         .expect("another dataset is refused")
         .to_string();
     assert!(err.contains("is not the dataset"), "{err}");
     assert!(!run.path().join(suction_train::trees::TREES_FILE).exists());
 
-    let trees = suction_train::trees::fit_for_run(run.path(), dataset(), settings).unwrap();
+    let trees = suction_train::run::fit_for_run(run.path(), dataset(), settings).unwrap();
     assert_eq!(trees.settings().weight, 0.8);
     let (tq, tp) = trees.predict(&test.patches);
     let mixed = suction_train::Scorer::load(run.path(), Device::Cpu).unwrap();

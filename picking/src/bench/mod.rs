@@ -11,100 +11,31 @@
 //! OUT/summary.csv, OUT/index.md                   the report (the bar chart comes from eval)
 //! ```
 
+mod config;
+mod verdicts;
+
+pub use config::{BenchConfig, CONFIG_FILE, PLANNER_RULES};
+pub use verdicts::{
+    checked_verdict, feedback_verdict, load_verdict, paired_gain, strategy_table, surest_verdict,
+};
+use verdicts::{failure_table, paired_line};
+
 use crate::PickError;
-use crate::episode::{EpisodeConfig, EpisodeRecord, ShapeCache, run_episode};
+use crate::episode::{EpisodeRecord, ShapeCache, run_episode};
 use crate::planners::PlannerKind;
 use crate::report::{Cell, csv, markdown, summarize};
-use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use suction_plan::score::Scorer;
 use suction_scene::{GenerateConfig, Level, SceneFile, generate};
-
-/// The config file inside a benchmark folder.
-pub const CONFIG_FILE: &str = "bench.toml";
-
-/// The version of the planners' rules: raised whenever a planner of this build would play a
-/// finished episode differently (1: session 23, `cnnb-cl-surest` and `cnnb-cl-checked` take
-/// the sure pick's 0.2 N tolerance instead of the surest of the whole top 10; 2: session 27,
-/// every planner centres its patches on the surface's median height around the candidate,
-/// `suction_plan::candidates::Cropper::crop_on_surface`; 3: session 29, `cnnb-cl-load`'s check
-/// adds the cup's vacuum, friction and torsion limits on the patch's surface to the bending
-/// limit, `suction_plan::load::LoadCheck::lift`). A folder of another version is
-/// refused, so its episodes never mix with this build's.
-pub const PLANNER_RULES: u32 = 3;
-
-/// What a benchmark runs.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BenchConfig {
-    /// Clutter levels (1–6).
-    pub levels: Vec<u8>,
-    /// Planners.
-    pub planners: Vec<PlannerKind>,
-    /// Episodes per (level, planner).
-    pub episodes: u64,
-    /// Seed of the scenes (and so of everything).
-    pub seed: u64,
-    /// Mesh set of the basic levels.
-    pub basic_meshes: String,
-    /// Mesh set of the typical levels.
-    pub typical_meshes: String,
-    /// The trained model's run folder, for the CNN planners.
-    pub model: Option<String>,
-    /// Per-episode settings.
-    pub episode: EpisodeConfig,
-    /// [`PLANNER_RULES`] of the build that ran it (0: before the field existed).
-    #[serde(default)]
-    pub planner_rules: u32,
-}
-
-impl BenchConfig {
-    /// This config with `other`'s levels, planners and episode count: what a benchmark may
-    /// change and still resume, since those settings only say how many cells and episodes run.
-    fn with_extent_of(mut self, other: &BenchConfig) -> BenchConfig {
-        self.levels.clone_from(&other.levels);
-        self.planners.clone_from(&other.planners);
-        self.episodes = other.episodes;
-        self
-    }
-
-    /// The default budget: every level and planner, `episodes` each.
-    pub fn new(levels: Vec<u8>, planners: Vec<PlannerKind>, episodes: u64) -> Self {
-        Self {
-            levels,
-            planners,
-            episodes,
-            seed: 1,
-            basic_meshes: "builtin".into(),
-            typical_meshes: "../shared/meshes/ycb".into(),
-            model: None,
-            episode: EpisodeConfig::default(),
-            planner_rules: PLANNER_RULES,
-        }
-    }
-}
+use suction_schema::FileError;
 
 /// Why the benchmark folder cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
-    /// A file could not be read or written.
-    #[error("{}: {source}", path.display())]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The reason.
-        #[source]
-        source: std::io::Error,
-    },
-    /// A file that does not parse or does not fit.
-    #[error("{}: {problem}", path.display())]
-    Format {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        problem: String,
-    },
+    /// A file could not be read or written, or does not parse or does not fit.
+    #[error(transparent)]
+    File(#[from] FileError),
     /// An episode failed.
     #[error("level {level}, {planner}, episode {episode}: {source}")]
     Episode {
@@ -121,7 +52,7 @@ pub enum BenchError {
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> BenchError + '_ {
-    move |source| BenchError::Io { path: path.into(), source }
+    move |source| BenchError::File(FileError::io(path, source))
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), BenchError> {
@@ -145,10 +76,10 @@ impl Bench {
     pub fn create(dir: &Path, config: BenchConfig) -> Result<Self, BenchError> {
         for &l in &config.levels {
             if Level::from_number(l).is_none() {
-                return Err(BenchError::Format {
-                    path: dir.join(CONFIG_FILE),
-                    problem: format!("level {l}: levels are 1–6"),
-                });
+                return Err(BenchError::File(FileError::format(
+                    dir.join(CONFIG_FILE),
+                    format!("level {l}: levels are 1–6"),
+                )));
             }
         }
         let text = toml::to_string(&config).expect("serializable");
@@ -158,20 +89,20 @@ impl Bench {
             if old != text {
                 let old = toml::from_str::<BenchConfig>(&old).ok();
                 if let Some(o) = old.as_ref().filter(|o| o.planner_rules != config.planner_rules) {
-                    return Err(BenchError::Format {
+                    return Err(BenchError::File(FileError::format(
                         path,
-                        problem: format!(
+                        format!(
                             "was run by planners of rule version {} and this build's are version {} (they would play its episodes differently); use another --out",
                             o.planner_rules, config.planner_rules
                         ),
-                    });
+                    )));
                 }
                 let same_settings = old.is_some_and(|old| old.with_extent_of(&config) == config);
                 if !same_settings {
-                    return Err(BenchError::Format {
+                    return Err(BenchError::File(FileError::format(
                         path,
-                        problem: "holds a benchmark with other settings; use another --out, or the same settings to resume (more episodes, levels or planners may be added)".into(),
-                    });
+                        "holds a benchmark with other settings; use another --out, or the same settings to resume (more episodes, levels or planners may be added)",
+                    )));
                 }
                 // Only the extent changed: every cell and episode is seeded by (seed, level,
                 // episode) alone, so the finished episodes are the new config's too.
@@ -188,7 +119,7 @@ impl Bench {
         let path = dir.join(CONFIG_FILE);
         let text = std::fs::read_to_string(&path).map_err(io(&path))?;
         let config = toml::from_str(&text)
-            .map_err(|e| BenchError::Format { path: path.clone(), problem: e.to_string() })?;
+            .map_err(|e| BenchError::File(FileError::format(path.clone(), e.to_string())))?;
         Ok(Self { dir: dir.into(), config })
     }
 
@@ -216,17 +147,17 @@ impl Bench {
             .join(format!("scene-{episode:03}.json"));
         if path.exists() {
             return SceneFile::read(&path)
-                .map_err(|e| BenchError::Format { path, problem: e.to_string() });
+                .map_err(|e| BenchError::File(FileError::format(path, e.to_string())));
         }
         let lv = Level::from_number(level).expect("checked in create");
         let meshes =
             if lv.typical() { &self.config.typical_meshes } else { &self.config.basic_meshes };
         let seed = self.config.seed.wrapping_mul(1_000_003) ^ ((level as u64) << 40) ^ episode;
         let scene = generate(&GenerateConfig::new(lv, seed, meshes))
-            .map_err(|e| BenchError::Format { path: path.clone(), problem: e.to_string() })?;
+            .map_err(|e| BenchError::File(FileError::format(path.clone(), e.to_string())))?;
         scene
             .write(&path)
-            .map_err(|e| BenchError::Format { path: path.clone(), problem: e.to_string() })?;
+            .map_err(|e| BenchError::File(FileError::format(path.clone(), e.to_string())))?;
         Ok(scene)
     }
 
@@ -248,10 +179,10 @@ impl Bench {
     ) -> Result<(), BenchError> {
         let cells = self.cells();
         let Some(&(level, planner)) = cells.get(index) else {
-            return Err(BenchError::Format {
-                path: self.dir.join(CONFIG_FILE),
-                problem: format!("cell {index}: the benchmark has {} cells", cells.len()),
-            });
+            return Err(BenchError::File(FileError::format(
+                self.dir.join(CONFIG_FILE),
+                format!("cell {index}: the benchmark has {} cells", cells.len()),
+            )));
         };
         for e in 0..self.config.episodes {
             if self.record(level, planner, e).is_some() {
@@ -292,7 +223,7 @@ impl Bench {
                 let path = self.dir.join(format!("level-{level}.png"));
                 let plan = &self.config.episode.plan;
                 suction_plan::draw::write_top_view(p, plan.radius_mm, plan.f_n, &path).map_err(
-                    |e| BenchError::Format { path: path.clone(), problem: e.to_string() },
+                    |e| BenchError::File(FileError::format(path.clone(), e.to_string())),
                 )?;
             }
             let json = serde_json::to_string_pretty(r).expect("serializable") + "\n";
@@ -330,7 +261,7 @@ impl Bench {
     ) -> Result<(PathBuf, Vec<Cell>), BenchError> {
         let records = self.records();
         let cells = summarize(&records);
-        write(&self.dir.join("summary.csv"), csv(&cells).as_bytes())?;
+        write(&self.dir.join("summary.csv"), &csv(&cells))?;
         let c = &self.config;
         let expected = self.cells().len() as u64 * c.episodes;
         let mut s = String::new();
@@ -394,263 +325,12 @@ impl Bench {
         Ok((path, cells))
     }
 }
-
-/// What the data say about the paper's claim that feedback (CNNB-CL over the CNN without
-/// it) helps most at Levels 3 and 6, with the intervals' overlap stated.
-pub fn feedback_verdict(cells: &[Cell]) -> String {
-    let (a, b) = (PlannerKind::CnnbCl, PlannerKind::CnnNoFeedback);
-    let gains = success_gains(cells, a, b);
-    let mut s = comparison(&gains, a, b, "CNNB-CL − CNN without feedback");
-    if gains.is_empty() {
-        return s;
-    }
-    let mut by_gain = gains.clone();
-    by_gain.sort_by(|a, b| b.1.total_cmp(&a.1));
-    let top: Vec<u8> = by_gain.iter().take(2).map(|g| g.0).collect();
-    let reproduces = gains.len() >= 3 && top.contains(&3) && top.contains(&6);
-    let _ = writeln!(
-        s,
-        "\nThe largest gains are at levels {top:?}: this data {} the paper's ordering.",
-        if reproduces { "reproduces" } else { "does not reproduce" }
-    );
-    s
-}
-
-/// Per level, planner `a`'s success rate per attempt minus `b`'s (points), and whether their
-/// 95 % intervals overlap; levels where either did not run are left out.
-fn success_gains(cells: &[Cell], a: PlannerKind, b: PlannerKind) -> Vec<(u8, f64, bool)> {
-    let find = |l: u8, p: PlannerKind| cells.iter().find(|c| c.level == l && c.planner == p);
-    (1..=6)
-        .filter_map(|l| {
-            let (a, b) = (find(l, a)?, find(l, b)?);
-            let overlap = a.ci_pct[0] <= b.ci_pct[1] && b.ci_pct[0] <= a.ci_pct[1];
-            Some((l, a.success_pct - b.success_pct, overlap))
-        })
-        .collect()
-}
-
-/// Successes and attempts of one episode.
-type Tally = (f64, f64);
-/// One scene's [`Tally`] for planners `a` and `b`.
-type Paired = [Tally; 2];
-
-/// Planner `a`'s success rate per attempt minus `b`'s over every level both ran (points,
-/// attempts pooled), with a 95 % interval from a paired bootstrap: the episodes both played
-/// (the same scenes) are resampled together, within each level. Pairing removes the scenes'
-/// own spread, which the per-level intervals of [`success_gains`] carry, so it resolves
-/// smaller gains. `None` when no episode was played by both.
-pub fn paired_gain(
-    records: &[EpisodeRecord],
-    a: PlannerKind,
-    b: PlannerKind,
-) -> Option<(f64, [f64; 2])> {
-    use rand::{RngExt, SeedableRng};
-    use std::collections::BTreeMap;
-    let tally = |r: &EpisodeRecord| {
-        (r.attempts.iter().filter(|t| t.success).count() as f64, r.attempts.len() as f64)
-    };
-    let mut by_level: BTreeMap<u8, BTreeMap<u64, [Option<Tally>; 2]>> = BTreeMap::new();
-    for r in records {
-        let side = if r.planner == a {
-            0
-        } else if r.planner == b {
-            1
-        } else {
-            continue;
-        };
-        by_level.entry(r.level).or_default().entry(r.episode).or_default()[side] = Some(tally(r));
-    }
-    let levels: Vec<Vec<Paired>> = by_level
-        .into_values()
-        .map(|eps| eps.into_values().filter_map(|[x, y]| Some([x?, y?])).collect::<Vec<_>>())
-        .filter(|eps| !eps.is_empty())
-        .collect();
-    if levels.is_empty() {
-        return None;
-    }
-    let gain = |pick: &mut dyn FnMut(&[Paired]) -> Vec<usize>| {
-        let mut sum = [(0.0, 0.0); 2];
-        for eps in &levels {
-            for i in pick(eps) {
-                for side in 0..2 {
-                    sum[side].0 += eps[i][side].0;
-                    sum[side].1 += eps[i][side].1;
-                }
-            }
-        }
-        let rate = |(s, n): Tally| if n > 0.0 { s / n } else { 0.0 };
-        100.0 * (rate(sum[0]) - rate(sum[1]))
-    };
-    let point = gain(&mut |eps| (0..eps.len()).collect());
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0xB007);
-    let mut draws: Vec<f64> = (0..2000)
-        .map(|_| gain(&mut |eps| (0..eps.len()).map(|_| rng.random_range(0..eps.len())).collect()))
-        .collect();
-    draws.sort_by(f64::total_cmp);
-    Some((point, [draws[49], draws[1949]]))
-}
-
-/// [`paired_gain`] as a sentence of the report ("" when not measured).
-fn paired_line(records: &[EpisodeRecord], a: PlannerKind, b: PlannerKind) -> String {
-    let Some((g, [lo, hi])) = paired_gain(records, a, b) else { return String::new() };
-    let verdict =
-        if lo > 0.0 || hi < 0.0 { "resolved" } else { "not resolved: the interval spans 0" };
-    format!(
-        "\nAll levels, paired on the same scenes: {} − {} = {g:+.1} points, 95 % interval \
-         [{lo:+.1}, {hi:+.1}] (bootstrap over the episodes within each level; {verdict}).\n",
-        a.name(),
-        b.name()
-    )
-}
-
-fn gain_lines(gains: &[(u8, f64, bool)], what: &str) -> String {
-    let mut s = String::new();
-    for (l, g, overlap) in gains {
-        let _ = writeln!(
-            s,
-            "- Level {l}: {what} = {g:+.1} points{}",
-            if *overlap {
-                " (the 95 % intervals overlap: not resolved by this many attempts)"
-            } else {
-                ""
-            }
-        );
-    }
-    s
-}
-
-/// Whether picking the surest seal of the top 10 first (cnnb-cl-surest) changes CNNB-CL's
-/// success rate, level by level.
-pub fn surest_verdict(cells: &[Cell]) -> String {
-    let (a, b) = (PlannerKind::CnnbClSurest, PlannerKind::CnnbCl);
-    comparison(&success_gains(cells, a, b), a, b, "CNNB-CL with the surest seal first − CNNB-CL")
-}
-
-/// Whether passing over the top-10 grasps the analytic metric on their observed patch refuses
-/// (cnnb-cl-checked) changes the success rate of cnnb-cl-surest, the same planner without the
-/// check, level by level.
-pub fn checked_verdict(cells: &[Cell]) -> String {
-    let (a, b) = (PlannerKind::CnnbClChecked, PlannerKind::CnnbClSurest);
-    comparison(&success_gains(cells, a, b), a, b, "checked − unchecked (both surest first)")
-}
-
-/// Whether ranking the grasps the cup cannot lift the object by last (cnnb-cl-load, the load
-/// check from each object's estimated mass and centre of mass) changes CNNB-CL's success
-/// rate, level by level.
-pub fn load_verdict(cells: &[Cell]) -> String {
-    let (a, b) = (PlannerKind::CnnbClLoad, PlannerKind::CnnbCl);
-    comparison(&success_gains(cells, a, b), a, b, "CNNB-CL with the load check − CNNB-CL")
-}
-
-/// `a`'s [`success_gains`] over `b` as the report's lines, each headed `what`; a "Not
-/// measured" line when they did not both run.
-fn comparison(gains: &[(u8, f64, bool)], a: PlannerKind, b: PlannerKind, what: &str) -> String {
-    if gains.is_empty() {
-        return format!(
-            "Not measured: it needs both {} and {}, which need --model.\n",
-            a.name(),
-            b.name()
-        );
-    }
-    gain_lines(gains, what)
-}
-
-/// For the planners whose attempts used more than one strategy (the feedback planners), each
-/// strategy's success rate per attempt by level, and its share of attempts dropped on the
-/// cup's elastic torque limit: a first strategy is judged by its own attempts, not by the
-/// fallbacks that follow its failures (the least-torque nearest-centre against the sure pick,
-/// `train/README.md`, "Session 23").
-pub fn strategy_table(records: &[EpisodeRecord]) -> String {
-    use std::collections::{BTreeMap, BTreeSet};
-    // (planner, strategy) → level → (successes, attempts, torque drops)
-    let mut by: BTreeMap<(&'static str, String), BTreeMap<u8, [usize; 3]>> = BTreeMap::new();
-    for r in records {
-        for a in &r.attempts {
-            let c = by.entry((r.planner.name(), a.strategy.clone())).or_default();
-            let c = c.entry(r.level).or_default();
-            c[0] += usize::from(a.success);
-            c[1] += 1;
-            let torque = matches!(
-                &a.failure,
-                Some(crate::Failure::Dropped { limit }) if limit == crate::execute::ELASTIC_TORQUE
-            );
-            c[2] += usize::from(torque);
-        }
-    }
-    let levels: BTreeSet<u8> = records.iter().map(|r| r.level).collect();
-    let mut s = String::new();
-    let strategies_of = |planner: &str| by.keys().filter(|(p, _)| *p == planner).count();
-    let multi: Vec<&(&str, String)> = by.keys().filter(|(p, _)| strategies_of(p) > 1).collect();
-    if multi.is_empty() {
-        s.push_str("No planner here switches strategies.\n");
-        return s;
-    }
-    s.push_str(
-        "Success per attempt, % (attempts), and the share dropped on the elastic torque limit, \
-         by the strategy that chose the grasp (planners that switch strategies only):\n\n| planner | strategy |",
-    );
-    for l in &levels {
-        let _ = write!(s, " Level {l} |");
-    }
-    s.push_str("\n|---|---|");
-    s.push_str(&"---:|".repeat(levels.len()));
-    s.push('\n');
-    for key in multi {
-        let _ = write!(s, "| {} | {} |", key.0, key.1);
-        for l in &levels {
-            match by[key].get(l) {
-                Some(&[ok, n, torque]) if n > 0 => {
-                    let pct = |k: usize| 100.0 * k as f64 / n as f64;
-                    let _ = write!(s, " {:.1} ({n}); torque {:.1} |", pct(ok), pct(torque));
-                }
-                _ => s.push_str(" – |"),
-            }
-        }
-        s.push('\n');
-    }
-    s
-}
-
-fn failure_table(records: &[EpisodeRecord]) -> String {
-    use std::collections::BTreeMap;
-    let mut counts: BTreeMap<(u8, &'static str), BTreeMap<String, usize>> = BTreeMap::new();
-    let mut stops: BTreeMap<(u8, &'static str), BTreeMap<String, usize>> = BTreeMap::new();
-    for r in records {
-        let stop = serde_json::to_value(r.stop).ok().and_then(|v| v.as_str().map(String::from));
-        *stops
-            .entry((r.level, r.planner.name()))
-            .or_default()
-            .entry(stop.unwrap_or_default())
-            .or_default() += 1;
-        let e = counts.entry((r.level, r.planner.name())).or_default();
-        for a in &r.attempts {
-            let Some(key) = a.failure.as_ref().map(crate::Failure::cause) else { continue };
-            *e.entry(key).or_default() += 1;
-        }
-    }
-    let mut s = String::from(
-        "Episodes end when the scene is clear, after 2 attempts per object, after 5 failures in a \
-         row, or (planners that predict quality) when the planner predicts that no grasp left \
-         seals.\n\n| level | planner | failed attempts by cause | episodes by how they ended |\n\
-         |---:|---|---|---|\n",
-    );
-    let join = |m: Option<&BTreeMap<String, usize>>| {
-        let list: Vec<String> = m.into_iter().flatten().map(|(k, v)| format!("{k}: {v}")).collect();
-        if list.is_empty() { "none".to_string() } else { list.join(", ") }
-    };
-    for (key, m) in &counts {
-        let _ =
-            writeln!(s, "| {} | {} | {} | {} |", key.0, key.1, join(Some(m)), join(stops.get(key)));
-    }
-    s
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn cell(level: u8, planner: PlannerKind, successes: usize, attempts: usize) -> Cell {
-        let ci = crate::report::wilson(successes, attempts);
+        let ci = suction_stats::wilson(successes, attempts);
         Cell {
             level,
             planner,

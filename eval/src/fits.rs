@@ -1,5 +1,6 @@
-//! The statistics of the report: least-squares polynomial fits and their monotonicity (Fig. 10),
-//! Kendall's τ-b and top-k overlap (how much a ranking changes under noise).
+//! The noise study's fits: least-squares polynomial fits and their monotonicity (Fig. 10),
+//! top-k overlap and bias (how much a ranking changes under noise). The general statistics
+//! (Kendall's τ-b, Spearman, quantiles, intervals) are `suction_stats`'.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -71,30 +72,6 @@ impl PolyFit {
     }
 }
 
-/// Kendall's τ-b between two scorings of the same items (ties on either side handled), in
-/// `[−1, 1]`; 0 when either side is constant. O(n²): fine for the study's thousands.
-pub fn kendall_tau_b(a: &[f32], b: &[f32]) -> f64 {
-    let n = a.len().min(b.len());
-    let (mut concordant, mut discordant, mut tie_a, mut tie_b) = (0i64, 0i64, 0i64, 0i64);
-    for i in 0..n {
-        for j in i + 1..n {
-            let da = a[i].total_cmp(&a[j]) as i32;
-            let db = b[i].total_cmp(&b[j]) as i32;
-            match (da, db) {
-                (0, 0) => {}
-                (0, _) => tie_a += 1,
-                (_, 0) => tie_b += 1,
-                _ if da == db => concordant += 1,
-                _ => discordant += 1,
-            }
-        }
-    }
-    let denom = (((concordant + discordant + tie_a) as f64)
-        * ((concordant + discordant + tie_b) as f64))
-        .sqrt();
-    if denom == 0.0 { 0.0 } else { (concordant - discordant) as f64 / denom }
-}
-
 /// The share of the best `k` (lowest scores) under `reference` that stay among the best `k`
 /// under `other`, averaged over the given groups of item indices.
 pub fn top_k_overlap(reference: &[f32], other: &[f32], k: usize, groups: &[Vec<usize>]) -> f64 {
@@ -121,7 +98,6 @@ pub fn mean_bias(pred: &[f32], truth: &[f32]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use proptest::prelude::*;
 
     #[test]
     fn a_polynomial_is_recovered_exactly() {
@@ -159,19 +135,6 @@ mod tests {
     }
 
     #[test]
-    fn kendall_reference_values() {
-        let a = [1.0, 2.0, 3.0, 4.0, 5.0];
-        assert_eq!(kendall_tau_b(&a, &a), 1.0);
-        assert_eq!(kendall_tau_b(&a, &[5.0, 4.0, 3.0, 2.0, 1.0]), -1.0);
-        // One swapped pair of 10: (10 − 2·1)/10 = 0.8.
-        assert!((kendall_tau_b(&a, &[1.0, 2.0, 3.0, 5.0, 4.0]) - 0.8).abs() < 1e-12);
-        // With ties (scipy.stats.kendalltau([1,2,3,4], [1,1,2,2]) = 0.8164965809).
-        let t = kendall_tau_b(&[1.0, 2.0, 3.0, 4.0], &[1.0, 1.0, 2.0, 2.0]);
-        assert!((t - 0.816_496_580_927_726).abs() < 1e-12, "{t}");
-        assert_eq!(kendall_tau_b(&a, &[2.0; 5]), 0.0);
-    }
-
-    #[test]
     fn top_k_overlap_counts_kept_members() {
         let r = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0];
         let o = [0.0, 9.0, 2.0, 3.0, 4.0, 5.0]; // item 1 leaves the best 2
@@ -179,19 +142,5 @@ mod tests {
         assert_eq!(top_k_overlap(&r, &r, 2, &groups), 1.0);
         assert_eq!(top_k_overlap(&r, &o, 2, &groups), 0.5);
         assert_eq!(mean_bias(&[2.0, 4.0], &[1.0, 1.0]), 2.0);
-    }
-
-    proptest! {
-        /// τ-b is symmetric and unchanged by a strictly increasing transform of either side.
-        #[test]
-        fn kendall_is_rank_based(v in proptest::collection::vec((0u8..20, 0u8..20), 2..40)) {
-            let a: Vec<f32> = v.iter().map(|p| p.0 as f32).collect();
-            let b: Vec<f32> = v.iter().map(|p| p.1 as f32).collect();
-            let t = kendall_tau_b(&a, &b);
-            prop_assert!((-1.0..=1.0).contains(&t));
-            prop_assert!((t - kendall_tau_b(&b, &a)).abs() < 1e-12);
-            let a3: Vec<f32> = a.iter().map(|x| x * x * x + 1.0).collect();
-            prop_assert!((t - kendall_tau_b(&a3, &b)).abs() < 1e-12);
-        }
     }
 }

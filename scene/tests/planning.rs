@@ -1,5 +1,5 @@
-//! End to end on rendered scenes: a box on a table, the two input paths, the crop against the
-//! generator's patch, feedback, and bad input.
+//! The planner (`suction-plan`) end to end on scenes this crate renders: a box on a table, the two
+//! input paths, the crop against the generator's patch, feedback, and bad input.
 
 use parry3d_f64::glamx::DVec3;
 use suction_grasp::patch::{GRID, HALF, PATCH_LEN, index, render_clean};

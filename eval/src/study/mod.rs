@@ -1,0 +1,75 @@
+//! The two studies on the picking benchmark's scenes, as library calls the `suction-eval`
+//! binary makes: [`picking`] (every planner picks every scene; Table 4) and [`ranking`] (how
+//! each scorer ranks the planner's own candidates against their labels on the true scene).
+//! [`note`] says how to read the CNN rows (the model, its convergence, its target).
+
+pub mod note;
+pub mod picking;
+pub mod ranking;
+
+use crate::EvalError;
+use std::path::{Path, PathBuf};
+use suction_picking::{Bench, BenchConfig};
+use suction_train::Scorer;
+
+/// A new benchmark folder's scenes: which levels, how many per level, their seed and where
+/// the YCB meshes of Levels 4–6 are.
+#[derive(Debug, Clone)]
+pub struct Scenes {
+    /// Clutter levels (1–6).
+    pub levels: Vec<u8>,
+    /// Scenes (episodes) per level.
+    pub per_level: u64,
+    /// Seed of the scenes.
+    pub seed: u64,
+    /// The YCB mesh folder of Levels 4–6.
+    pub typical_meshes: PathBuf,
+}
+
+impl Scenes {
+    /// The benchmark config of these scenes for `planners`: the YCB folder checked when a
+    /// level needs it, and recorded as an absolute path.
+    pub fn config(
+        &self,
+        planners: Vec<suction_picking::PlannerKind>,
+    ) -> Result<BenchConfig, EvalError> {
+        if self.levels.iter().any(|&l| l >= 4) && !self.typical_meshes.is_dir() {
+            return Err(EvalError::Usage(format!(
+                "levels 4–6 use the YCB meshes at {}, which is absent: run `make meshes` (it \
+                 writes meshes/ycb, the default), pass --typical-meshes DIR, or choose --levels 1-3",
+                self.typical_meshes.display()
+            )));
+        }
+        let mut cfg = BenchConfig::new(self.levels.clone(), planners, self.per_level);
+        cfg.seed = self.seed;
+        cfg.typical_meshes = absolute(&self.typical_meshes).display().to_string();
+        Ok(cfg)
+    }
+}
+
+/// `path` made absolute, or as given when it does not exist.
+fn absolute(path: &Path) -> PathBuf {
+    std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf())
+}
+
+/// Loads the model in `run` with `load` (the network alone, or with its trees), naming the run
+/// when it cannot.
+fn load_model(
+    run: &Path,
+    device: tch::Device,
+    load: fn(&Path, tch::Device) -> Result<Scorer, suction_train::TrainError>,
+) -> Result<Scorer, EvalError> {
+    load(run, device).map_err(|source| EvalError::Model { run: run.into(), source })
+}
+
+/// Opens the benchmark folder `out`, or creates it with `cfg` when it holds none.
+fn open_or_create(
+    out: &Path,
+    cfg: impl FnOnce() -> Result<BenchConfig, EvalError>,
+) -> Result<Bench, EvalError> {
+    if out.join(suction_picking::bench::CONFIG_FILE).exists() {
+        Ok(Bench::open(out)?)
+    } else {
+        Ok(Bench::create(out, cfg()?)?)
+    }
+}

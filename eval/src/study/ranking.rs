@@ -1,0 +1,104 @@
+//! The ranking study: the candidates the planner draws in the benchmark's scenes (the first
+//! view of each), scored by the model (and its trees), the plane fit and the patch metric,
+//! against each candidate's label on the true scene. Writes `OUT/ranking/`.
+
+use super::{Scenes, load_model, open_or_create};
+use crate::EvalError;
+use crate::ranking::{SceneScore, candidates_csv, csv, markdown, score_scene, summarize};
+use std::path::PathBuf;
+use suction_picking::{ShapeCache, rank_scene};
+use suction_plan::score::{PatchMetric, PlaneFit, Scorer};
+use suction_train::config::DeviceChoice;
+
+/// What the ranking study scores.
+#[derive(Debug, Clone)]
+pub struct RankingStudy {
+    /// The trained model's run folder.
+    pub model: PathBuf,
+    /// The benchmark folder whose scenes are used (created with `scenes` when absent).
+    pub out: PathBuf,
+    /// The scenes of a new folder; their levels and count are the study's in any folder.
+    pub scenes: Scenes,
+    /// Also write every candidate's label and scores (`candidates.csv`) and both of its
+    /// patches (`camera.f32`, `dataset.f32`).
+    pub candidates: bool,
+    /// Where the model runs.
+    pub device: DeviceChoice,
+}
+
+/// Runs the study, logging each scene; returns the summary table (Markdown), which
+/// `OUT/ranking/index.md` holds too.
+pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, EvalError> {
+    let dev = suction_train::infer::device(study.device)?;
+    let mut network = load_model(&study.model, dev, suction_train::Scorer::load_network)?;
+    let mut trees = suction_train::trees::Trees::load_from_run(&study.model)?;
+    let mut mixed = match trees {
+        Some(_) => Some(load_model(&study.model, dev, suction_train::Scorer::load)?),
+        None => None,
+    };
+    let bench = open_or_create(&study.out, || study.scenes.config(Vec::new()))?;
+    let cfg = bench.config.episode.clone();
+    let f_n = cfg.plan.f_n;
+    let mut plane = PlaneFit { f_n };
+    let mut patch = PatchMetric { metric: cfg.exec.metric.clone() };
+    let mut scorers: Vec<&mut dyn Scorer> = vec![&mut network];
+    if let (Some(m), Some(t)) = (mixed.as_mut(), trees.as_mut()) {
+        scorers.push(m);
+        scorers.push(t);
+    }
+    scorers.push(&mut plane);
+    scorers.push(&mut patch);
+    let names: Vec<String> = scorers.iter().map(|s| s.name()).collect();
+    log(&format!("scorers: {}", names.join(", ")));
+    let mut shapes = ShapeCache::default();
+    let mut scores: Vec<SceneScore> = Vec::new();
+    let mut all_candidates: Vec<u8> = Vec::new();
+    let (mut camera, mut dataset): (Vec<u8>, Vec<u8>) = (Vec::new(), Vec::new());
+    let per_level = study.scenes.per_level;
+    for &level in &study.scenes.levels {
+        for e in 0..per_level {
+            let scene = bench.scene(level, e)?;
+            let (c, views) = rank_scene(&scene, e, &mut scorers, &mut shapes, &cfg)
+                .map_err(|source| EvalError::Scene { level, scene: e, source })?;
+            let rows: Vec<SceneScore> =
+                views.iter().map(|v| score_scene(&c, v, f_n as f32)).collect();
+            log(&format!(
+                "level {level} scene {e}: {} candidates, {} sealing; pick regret {}",
+                c.positions.len(),
+                rows.first().map_or(0, |r| r.sealing),
+                rows.iter()
+                    .map(|r| format!("{:.2}", r.pick_regret))
+                    .collect::<Vec<_>>()
+                    .join(" / ")
+            ));
+            if study.candidates {
+                let first = all_candidates.is_empty();
+                all_candidates.extend(candidates_csv(&c, &views, first));
+                camera.extend(c.patches.iter().flat_map(|v| v.to_le_bytes()));
+                dataset.extend(c.dataset_patches.iter().flat_map(|v| v.to_le_bytes()));
+            }
+            scores.extend(rows);
+        }
+    }
+    let table = markdown(&summarize(&scores));
+    let note = super::note::run_note(
+        &study.model.display().to_string(),
+        mixed.as_ref().unwrap_or(&network),
+    );
+    let text = format!(
+        "# Ranking the planner's candidates\n\nModel `{}`; scenes of `{}` (the first view of each, as a picking episode's first attempt sees it: {per_level} per level); candidates drawn and cropped by CNNB-CL's planner, each labelled by the metric on the true scene (neighbours and table included). Mean over scenes; `top-10` tie-aware; `regret@1` the label of the best-scored candidate minus the scene's best; `pick` the grasp the planner selects (smoothed scores, first strategy); confident leak: predicted < 1 N, labelled > 5 N. The *dataset-style* columns score the same candidates, with the same labels, on patches rendered as the dataset generator renders them (Algorithm 1 on the true scene, the generator's noise): the difference to the first columns is what the camera costs the scorer. *First attempt lifts*: the selected grasp executed as the episode's first attempt would be (same wrist rotation, support and lift rules, `docs/picking.md`); it depends on more than the label (support, the lift's load at the object's centre of mass), so a better ranking of the label need not raise it.\n\n{note}\n\n{table}",
+        study.model.display(),
+        bench.dir.display(),
+    );
+    let dir = bench.dir.join("ranking");
+    std::fs::create_dir_all(&dir).map_err(|e| EvalError::io(&dir, e))?;
+    let write = |name: &str, body: &[u8]| crate::write_file(&dir.join(name), body);
+    write("scenes.csv", &csv(&scores))?;
+    if study.candidates {
+        write("candidates.csv", &all_candidates)?;
+        write("camera.f32", &camera)?;
+        write("dataset.f32", &dataset)?;
+    }
+    write("index.md", text.as_bytes())?;
+    Ok(table)
+}

@@ -1,0 +1,70 @@
+//! What a benchmark runs (`bench.toml`), and the version of the planners' rules its
+//! episodes were played with.
+
+use crate::episode::EpisodeConfig;
+use crate::planners::PlannerKind;
+use serde::{Deserialize, Serialize};
+
+/// The config file inside a benchmark folder.
+pub const CONFIG_FILE: &str = "bench.toml";
+
+/// The version of the planners' rules: raised whenever a planner of this build would play a
+/// finished episode differently (1: `cnnb-cl-surest` and `cnnb-cl-checked` take the sure
+/// pick's 0.2 N tolerance instead of the surest of the whole top 10; 2: every planner centres
+/// its patches on the surface's median height around the candidate,
+/// `suction_plan::candidates::Cropper::crop_on_surface`; 3: `cnnb-cl-load`'s check adds the
+/// cup's vacuum, friction and torsion limits on the patch's surface to the bending limit,
+/// `suction_plan::load::LoadCheck::lift`). A folder of another version is refused, so its
+/// episodes never mix with this build's.
+pub const PLANNER_RULES: u32 = 3;
+
+/// What a benchmark runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BenchConfig {
+    /// Clutter levels (1–6).
+    pub levels: Vec<u8>,
+    /// Planners.
+    pub planners: Vec<PlannerKind>,
+    /// Episodes per (level, planner).
+    pub episodes: u64,
+    /// Seed of the scenes (and so of everything).
+    pub seed: u64,
+    /// Mesh set of the basic levels.
+    pub basic_meshes: String,
+    /// Mesh set of the typical levels.
+    pub typical_meshes: String,
+    /// The trained model's run folder, for the CNN planners.
+    pub model: Option<String>,
+    /// Per-episode settings.
+    pub episode: EpisodeConfig,
+    /// [`PLANNER_RULES`] of the build that ran it (0: before the field existed).
+    #[serde(default)]
+    pub planner_rules: u32,
+}
+
+impl BenchConfig {
+    /// This config with `other`'s levels, planners and episode count: what a benchmark may
+    /// change and still resume, since those settings only say how many cells and episodes run.
+    pub(super) fn with_extent_of(mut self, other: &BenchConfig) -> BenchConfig {
+        self.levels.clone_from(&other.levels);
+        self.planners.clone_from(&other.planners);
+        self.episodes = other.episodes;
+        self
+    }
+
+    /// The default budget: every level and planner, `episodes` each.
+    pub fn new(levels: Vec<u8>, planners: Vec<PlannerKind>, episodes: u64) -> Self {
+        Self {
+            levels,
+            planners,
+            episodes,
+            seed: 1,
+            basic_meshes: "builtin".into(),
+            typical_meshes: "../shared/meshes/ycb".into(),
+            model: None,
+            episode: EpisodeConfig::default(),
+            planner_rules: PLANNER_RULES,
+        }
+    }
+}

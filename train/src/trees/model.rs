@@ -1,0 +1,319 @@
+//! A fitted pair of tree models (a seal classifier and a sealed-quality regressor), their mix
+//! with the network's predictions, and their file (`trees.json`).
+
+use super::features::{FEATURES, feature_columns};
+use crate::TrainError;
+use crate::config::TreeSettings;
+use crate::data::{Examples, seal_probability, sealed_quality};
+use forust_ml::gradientbooster::GrowPolicy;
+use forust_ml::objective::ObjectiveType;
+use forust_ml::{GradientBooster, Matrix};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The file in a run folder that holds a model's trees.
+pub const TREES_FILE: &str = "trees.json";
+
+/// What `trees.json` says it is (checked on load).
+const FORMAT: &str = "suction-trees/1";
+
+/// The serialised form (`trees.json`).
+#[derive(Serialize, Deserialize)]
+struct TreesFile {
+    format: String,
+    settings: TreeSettings,
+    /// `F_N` of the training data (N): what a leak costs.
+    f_n: f32,
+    /// The dataset the trees were fitted on.
+    dataset: String,
+    /// SHA-256 of its manifest.
+    dataset_manifest_sha256: String,
+    seal: GradientBooster,
+    quality: GradientBooster,
+}
+
+/// A fitted pair of tree models (seal classifier, sealed-quality regressor).
+pub struct Trees {
+    file: TreesFile,
+}
+
+fn booster(objective: ObjectiveType, s: &TreeSettings, min_leaf_weight: f32) -> GradientBooster {
+    let mut b = GradientBooster::default()
+        .set_objective_type(objective)
+        .set_iterations(s.iterations)
+        .set_learning_rate(s.learning_rate)
+        .set_max_leaves(s.max_leaves)
+        .set_max_depth(32)
+        .set_min_leaf_weight(min_leaf_weight)
+        .set_colsample_bytree(0.8)
+        .set_seed(0)
+        .set_allow_missing_splits(false);
+    b.grow_policy = GrowPolicy::LossGuide;
+    b
+}
+
+fn forust_error(what: &str, e: forust_ml::errors::ForustError) -> TrainError {
+    TrainError::Trees(format!("{what}: {e}"))
+}
+
+impl Trees {
+    /// Fits both models on the rows `ex` (every row; pick them beforehand) whose labels were
+    /// made with normal force `f_n` (N).
+    pub fn fit(
+        ex: &Examples,
+        f_n: f32,
+        settings: TreeSettings,
+        dataset: String,
+        dataset_manifest_sha256: String,
+    ) -> Result<Self, TrainError> {
+        settings.validate()?;
+        let (cols, n) = feature_columns(&ex.patches);
+        let x = Matrix::new(&cols, n, FEATURES);
+        let s: Vec<f64> = ex.sealed_fraction.iter().map(|&v| v as f64).collect();
+        // The logistic loss's hessian is p(1 − p) ≤ 1/4 per row; the squared loss's is 1.
+        let mut seal = booster(ObjectiveType::LogLoss, &settings, 5.0);
+        seal.fit(&x, &s, &vec![1.0; n], None)
+            .map_err(|e| forust_error("fitting the seal trees", e))?;
+        let sealing: Vec<usize> = (0..n).filter(|&i| s[i] > 0.0).collect();
+        if sealing.len() < 2 {
+            return Err(TrainError::Trees(format!(
+                "{} of {n} training rows seal: too few to fit the quality trees",
+                sealing.len()
+            )));
+        }
+        let mut qcols = Vec::with_capacity(sealing.len() * FEATURES);
+        for j in 0..FEATURES {
+            qcols.extend(sealing.iter().map(|&i| cols[j * n + i]));
+        }
+        let xq = Matrix::new(&qcols, sealing.len(), FEATURES);
+        let yq: Vec<f64> = sealing
+            .iter()
+            .map(|&i| (sealed_quality(ex.quality[i], ex.sealed_fraction[i], f_n) as f64).ln_1p())
+            .collect();
+        let wq: Vec<f64> = sealing.iter().map(|&i| s[i]).collect();
+        let mut quality = booster(ObjectiveType::SquaredLoss, &settings, 50.0);
+        quality
+            .fit(&xq, &yq, &wq, None)
+            .map_err(|e| forust_error("fitting the quality trees", e))?;
+        let format = FORMAT.into();
+        Ok(Self {
+            file: TreesFile {
+                format,
+                settings,
+                f_n,
+                dataset,
+                dataset_manifest_sha256,
+                seal,
+                quality,
+            },
+        })
+    }
+
+    /// The settings they were fitted with.
+    pub fn settings(&self) -> &TreeSettings {
+        &self.file.settings
+    }
+
+    /// Changes the CNN's weight in [`Trees::mix`].
+    pub fn set_weight(&mut self, weight: f32) -> Result<(), TrainError> {
+        let s = TreeSettings { weight, ..self.file.settings.clone() };
+        s.validate()?;
+        self.file.settings = s;
+        Ok(())
+    }
+
+    /// The dataset the trees were fitted on.
+    pub fn dataset(&self) -> &str {
+        &self.file.dataset
+    }
+
+    /// Predicted quality (N) and seal probability of each flattened raw patch.
+    pub fn predict(&self, patches: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        let (cols, n) = feature_columns(patches);
+        if n == 0 {
+            return (vec![], vec![]);
+        }
+        let x = Matrix::new(&cols, n, FEATURES);
+        let logit = self.file.seal.predict(&x, true);
+        let q_s = self.file.quality.predict(&x, true);
+        let f_n = self.file.f_n;
+        logit
+            .iter()
+            .zip(&q_s)
+            .map(|(&l, &y)| {
+                let p = seal_probability(l as f32);
+                let q = (y as f32).exp_m1().clamp(0.0, f_n);
+                ((1.0 - p) * f_n + p * q, p)
+            })
+            .unzip()
+    }
+
+    /// Mixes the CNN's (calibrated) predictions `pred` (N) and seal probabilities `seal` of the
+    /// same patches with the trees': `exp(w ln(1 + q_cnn) + (1 − w) ln(1 + q_trees)) − 1`, and
+    /// `w p_cnn + (1 − w) p_trees`.
+    pub fn mix(&self, patches: &[f32], pred: &mut [f32], seal: Option<&mut Vec<f32>>) {
+        let w = self.file.settings.weight;
+        if w >= 1.0 {
+            return;
+        }
+        let (q, p) = self.predict(patches);
+        for (c, t) in pred.iter_mut().zip(&q) {
+            *c = (w * c.max(0.0).ln_1p() + (1.0 - w) * t.max(0.0).ln_1p()).exp_m1();
+        }
+        if let Some(seal) = seal {
+            for (c, t) in seal.iter_mut().zip(&p) {
+                *c = w * *c + (1.0 - w) * t;
+            }
+        }
+    }
+
+    /// Writes `path` (JSON; through a temporary file).
+    pub fn save(&self, path: &Path) -> Result<(), TrainError> {
+        let bytes = serde_json::to_vec(&self.file)
+            .map_err(|source| TrainError::Json { path: path.into(), source })?;
+        suction_schema::write_atomic(path, &bytes).map_err(|e| TrainError::io(path, e))
+    }
+
+    /// Reads trees written by [`Trees::save`].
+    pub fn load(path: &Path) -> Result<Self, TrainError> {
+        let text = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
+        let file: TreesFile = serde_json::from_slice(&text)
+            .map_err(|source| TrainError::Json { path: path.into(), source })?;
+        if file.format != FORMAT {
+            return Err(TrainError::Trees(format!(
+                "{}: format {:?}, expected {FORMAT:?}",
+                path.display(),
+                file.format
+            )));
+        }
+        file.settings.validate()?;
+        Ok(Self { file })
+    }
+
+    /// Loads `run/trees.json` if the run folder has one.
+    pub fn load_from_run(run: &Path) -> Result<Option<Self>, TrainError> {
+        let path = run.join(TREES_FILE);
+        if path.exists() { Self::load(&path).map(Some) } else { Ok(None) }
+    }
+}
+
+/// The trees alone as a planner's scorer (for comparisons: `suction-eval ranking`); the
+/// model's `Scorer` mixes them with the network instead.
+impl suction_plan::score::Scorer for Trees {
+    fn name(&self) -> String {
+        "trees alone".into()
+    }
+
+    fn score(
+        &mut self,
+        patches: &[f32],
+        _: suction_grasp::Radius,
+        _: &[f32],
+    ) -> Result<Vec<f32>, suction_plan::PlanError> {
+        Ok(self.predict(patches).0)
+    }
+
+    fn score_with_seal(
+        &mut self,
+        patches: &[f32],
+        _: suction_grasp::Radius,
+        _: &[f32],
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>), suction_plan::PlanError> {
+        let (q, p) = self.predict(patches);
+        Ok((q, Some(p)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::features::tests::patch;
+    use super::*;
+    use suction_schema::PATCH_LEN;
+
+    /// Rows whose label follows the plane's tilt: sealed below 0.4, the quality rising with it.
+    fn tilted_rows(n: usize) -> Examples {
+        let mut ex = Examples::default();
+        for i in 0..n {
+            let t = (i % 97) as f32 / 97.0 * 0.8;
+            let phase = (i % 13) as f32 / 13.0;
+            let p = patch(10.0, |gx, gy| t * (gx * phase.cos() + gy * phase.sin()));
+            let sealed = if t < 0.4 { 1.0 } else { 0.0 };
+            ex.patches.extend_from_slice(&p);
+            ex.quality.push(if sealed > 0.0 { 10.0 * t } else { 35.0 });
+            ex.sealed_fraction.push(sealed);
+            ex.radius_mm.push(10.0);
+            ex.table_mm.push(-100.0);
+        }
+        ex
+    }
+
+    fn small() -> TreeSettings {
+        TreeSettings { rows: 100, iterations: 30, learning_rate: 0.3, max_leaves: 8, weight: 0.5 }
+    }
+
+    #[test]
+    fn trees_learn_a_tilt_rule_and_survive_a_round_trip() {
+        let ex = tilted_rows(600);
+        let trees = Trees::fit(&ex, 35.0, small(), "d".into(), "sha".into()).unwrap();
+        let (q, p) = trees.predict(&ex.patches);
+        let wrong =
+            (0..ex.len()).filter(|&i| (p[i] > 0.5) != (ex.sealed_fraction[i] > 0.5)).count();
+        assert!(wrong < 12, "{wrong} of 600 seal calls wrong");
+        let sealed_err: f32 = (0..ex.len())
+            .filter(|&i| ex.sealed_fraction[i] > 0.0)
+            .map(|i| (q[i] - ex.quality[i]).abs())
+            .fold(0.0, f32::max);
+        assert!(sealed_err < 2.0, "largest error on sealed rows {sealed_err} N");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(TREES_FILE);
+        trees.save(&path).unwrap();
+        let back = Trees::load(&path).unwrap();
+        assert_eq!(back.predict(&ex.patches), (q, p));
+        assert_eq!(back.settings(), &small());
+    }
+
+    #[test]
+    fn the_fit_does_not_depend_on_the_thread_count() {
+        let ex = tilted_rows(300);
+        let fit = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let t = Trees::fit(&ex, 35.0, small(), "d".into(), "s".into()).unwrap();
+                serde_json::to_string(&t.file).unwrap()
+            })
+        };
+        assert_eq!(fit(1), fit(3));
+    }
+
+    #[test]
+    fn the_mix_is_a_weighted_mean_on_the_log_scale() {
+        let ex = tilted_rows(300);
+        let mut trees = Trees::fit(&ex, 35.0, small(), "d".into(), "s".into()).unwrap();
+        let (tq, tp) = trees.predict(&ex.patches[..PATCH_LEN]);
+        let (mut pred, mut seal) = (vec![3.0f32], vec![0.9f32]);
+        trees.mix(&ex.patches[..PATCH_LEN], &mut pred, Some(&mut seal));
+        let want = (0.5 * 4f32.ln() + 0.5 * tq[0].ln_1p()).exp_m1();
+        assert!((pred[0] - want).abs() < 1e-4, "{} against {want}", pred[0]);
+        assert!((seal[0] - (0.45 + 0.5 * tp[0])).abs() < 1e-6);
+        trees.set_weight(1.0).unwrap();
+        let mut same = vec![3.0f32];
+        trees.mix(&ex.patches[..PATCH_LEN], &mut same, None);
+        assert_eq!(same, [3.0]);
+        assert!(trees.set_weight(1.5).is_err());
+    }
+
+    #[test]
+    fn a_file_of_another_format_is_refused_by_name() {
+        let ex = tilted_rows(200);
+        let mut trees = Trees::fit(&ex, 35.0, small(), "d".into(), "s".into()).unwrap();
+        trees.file.format = "something/9".into();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(TREES_FILE);
+        trees.save(&path).unwrap();
+        let err = Trees::load(&path).err().unwrap().to_string();
+        assert!(err.contains("trees.json") && err.contains("something/9"), "{err}");
+        std::fs::write(&path, b"{not json").unwrap();
+        let err = Trees::load(&path).err().unwrap().to_string();
+        assert!(err.contains("trees.json"), "{err}");
+    }
+}
