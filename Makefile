@@ -23,7 +23,7 @@
 #                           benchmark's scenes (levels 1-6, 10 each), against their labels on the
 #                           true scene, into OUT/ranking/index.md (OUT: reports/picking)
 #   make tree-baseline DATA=shards/ycb TEST="shards/ycb-seed13 shards/ycb-seed14"
-#                           issue 9's tree model (LightGBM on hand features, own venv .venv-trees)
+#                           the reference tree model (LightGBM on hand features, own venv .venv-trees)
 #                           scored like `make evaluate`, for the table beside the CNN
 #                           (CNN=DIR: also the CNN and a CNN + trees ensemble, from make evaluate's PREDICTIONS CSVs)
 #
@@ -175,8 +175,8 @@ tree-baseline: venv-trees
 	  $(if $(ROWS),--rows $(ROWS)) $(if $(THREADS),--threads $(THREADS)) $(if $(OUT),--out $(OUT)) $(if $(CNN),--cnn $(CNN))
 
 # The `default` preset fits gradient-boosted trees beside the network and mixes them into its
-# scores: with them the model meets issue 9's targets on fresh datasets (train/README.md,
-# "Session 30"). TREES=0: the network alone.
+# scores: with them the model meets the training targets on fresh datasets (train/README.md,
+# "Results"). TREES=0: the network alone.
 train: release
 	$(TORCH_ENV) target/release/suction-train train --preset $(PRESET) --data $(DATA) --out $(RUN_OUT) \
 	  $(if $(RESUME),--resume) $(if $(DEVICE),--device $(DEVICE)) $(if $(THREADS),--threads $(THREADS)) \

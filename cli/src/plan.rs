@@ -128,7 +128,7 @@ pub struct Args {
     #[arg(long, value_name = "N", help_heading = "Algorithm")]
     sure_tolerance: Option<f64>,
     /// Centre each patch on the cloud point the candidate was drawn at, as the planner did
-    /// before session 27, instead of on the surface's median height around it (which is how
+    /// before the 2026-12-18 run, instead of on the surface's median height around it (which is how
     /// the training patches are centred; see plan/README.md).
     #[arg(long, help_heading = "Algorithm")]
     centre_on_point: bool,

@@ -149,7 +149,7 @@ impl SweepConfig {
                         name: "default".into(),
                         // 150,000 examples per member: what 2 hours hold on 2 cores, where
                         // c = 4, k = 7 trains at ~100 examples/s (24 min) and the nine grid
-                        // members take 62 min together (session 19). Ten short epochs rather
+                        // members take 62 min together (the 2026-12-17 run). Ten short epochs rather
                         // than a few long ones: the plateau test reads the last epoch, so it
                         // judges the last tenth of the budget, where the cosine schedule has
                         // all but stopped; the report prints each member's last-epoch gain so

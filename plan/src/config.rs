@@ -44,13 +44,13 @@ impl Strategy {
 
 /// The sure pick's tolerance (N): candidates scored within this of the best are treated as
 /// equally good, and [`Strategy::Surest`] executes the surest seal among them. Chosen in
-/// session 21 on fresh sets of seeds 9, 7 and 8 and held to on sets made after it was fixed
+/// the 2026-12-18 run on fresh sets of seeds 9, 7 and 8 and held to on sets made after it was fixed
 /// (`train/README.md`, "the sure pick"); the metric `suction-train` reports uses it too.
 pub const SURE_PICK_TOLERANCE_N: f64 = 0.2;
 
 /// The bar of the patch check ([`PlanConfig::check_below_n`]) the project measured (N): a
 /// candidate whose observed patch the analytic metric scores at or above it is passed over.
-/// Chosen in session 22 on fresh sets of seeds 9, 7 and 8 (of 2, 3, 5, 8 and 10 N) and held
+/// Chosen in the 2026-12-18 run on fresh sets of seeds 9, 7 and 8 (of 2, 3, 5, 8 and 10 N) and held
 /// to on seeds 10, 11 and 12 (`train/README.md`, "the checked sure pick").
 pub const CHECK_BELOW_N: f64 = 3.0;
 
@@ -104,7 +104,7 @@ pub struct PlanConfig {
     /// Whether each patch's heights are relative to the surface under the candidate (the
     /// median of the centre cells, [`crate::candidates::Cropper::crop_on_surface`]), as the
     /// generator's are relative to the true surface; `false`: relative to the one cloud point
-    /// the candidate was drawn at, with that point's noise (the planner before session 27).
+    /// the candidate was drawn at, with that point's noise (the planner before the 2026-12-18 run).
     /// On the planner's candidates in 240 simulated scenes the network's sealed Spearman is
     /// 0.75 with it and about 0.58 without; simulated picking success was 2.8 points lower
     /// with it (`docs/picking.md`, "Ranking the planner's candidates").

@@ -252,7 +252,7 @@ pub fn read_logs(run: &Path) -> Result<Vec<EpochLog>, TrainError> {
 }
 
 /// The columns of `metrics.csv`. The last three (the sure pick, empty for a model without a
-/// seal head) came in session 22: a run resumed from an older file keeps its older header.
+/// seal head) came in the 2026-12-18 run: a run resumed from an older file keeps its older header.
 const CSV_HEADER: &str = "epoch,lr,train_loss,validation_loss,examples,examples_per_s,mse,abs_error,rel_error,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,regret_at_1,regret_at_1_p90,seal_auc,mse_of_mean,sure_pick_regret_at_1,sure_pick_catastrophic,best_ranked_catastrophic";
 
 /// Appends one epoch to `metrics.jsonl` and `metrics.csv` (with a header when new).

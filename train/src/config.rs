@@ -163,8 +163,8 @@ pub struct TrainConfig {
     /// Gradient-boosted trees fitted beside the network once it is trained and mixed into
     /// every score of the saved model ([`crate::trees`], `trees.json`; the mix's metrics on
     /// the test split go into the model card). Absent: the network alone. The `default`
-    /// preset fits them: with them its model meets issue 9's targets on fresh datasets, the
-    /// network alone misses regret@1 on about half of them (train/README.md, "Session 30").
+    /// preset fits them: with them its model meets the training targets on fresh datasets, the
+    /// network alone misses regret@1 on about half of them (`docs/experiments.md`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trees: Option<TreeSettings>,
 }
@@ -395,7 +395,7 @@ pub struct TreeSettings {
     /// Leaves per tree (grown best-first).
     pub max_leaves: usize,
     /// The CNN's weight `w` in the mix (`1`: the CNN alone, `0`: the trees alone). 0.8 was
-    /// chosen on fresh sets 13 and 14 (train/README.md, "Session 26").
+    /// chosen on fresh sets 13 and 14 (`docs/experiments.md`).
     pub weight: f32,
 }
 
@@ -490,7 +490,7 @@ impl TrainConfig {
             // The flatten readout and the combined term rank sealed grasps better (train/README
             // rows N and O, and the full-budget rows). Inside a 45-minute CPU budget a c = 1
             // network that sees 4.8 M examples ranks as well as c = 2 over 2 M and misses
-            // fewer catastrophic picks (train/README, session 18): it trains ~2,700 examples/s
+            // fewer catastrophic picks (train/README, the 2026-12-17 run): it trains ~2,700 examples/s
             // on 2 cores with its two data-parallel workers (crate::parallel) against ~900, and
             // scores 2,000 candidates in ~200 ms against ~470. The cosine schedule is per
             // batch, so a shorter run anneals earlier instead of stopping half-way.
@@ -507,7 +507,7 @@ impl TrainConfig {
                 trees: Some(TreeSettings::default()),
                 ..base
             }),
-            // Session 13's `default`: c = 2 at the budget at which every issue-9 target is met
+            // the 2026-12-17 run's `default`: c = 2 at the budget at which every issue-9 target is met
             // with margin on both fresh datasets, for a machine or a GPU that has the time.
             "full" => {
                 let default = Self::preset("default")?;
@@ -516,7 +516,7 @@ impl TrainConfig {
                     model: ModelConfig { width: 2, ..default.model },
                     epochs: 10,
                     examples_per_epoch: 400_000,
-                    // Not measured with the trees: c = 2 met the targets alone (session 13).
+                    // Not measured with the trees: c = 2 met the targets alone (the 2026-12-17 run).
                     trees: None,
                     ..default
                 })

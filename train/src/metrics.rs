@@ -86,7 +86,7 @@ pub struct Metrics {
 ///
 /// Why: the seal head is calibrated among good grasps, but on a few objects it cannot tell
 /// the leaking grasps from the sealing ones (the Rubik's cube's grooves; `train/README.md`,
-/// session 21), and the best-predicted grasp of a group is then, about once in 50 groups, a
+/// the 2026-12-18 run), and the best-predicted grasp of a group is then, about once in 50 groups, a
 /// partial seal costing 10–20 N. Among near-equal predictions a failed seal costs far more
 /// than the quality given up, so the surest of them is the better bet.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -106,7 +106,7 @@ pub struct SurePick {
     pub best_ranked_catastrophic: u64,
     /// The sure pick checked by the analytic metric on the observed patch
     /// ([`surest_checked`]), where that metric's scores were at hand (`suction-train
-    /// evaluate`, the model card, the per-epoch logs and the sweep's members since session 23).
+    /// evaluate`, the model card, the per-epoch logs and the sweep's members since the 2026-12-18 run).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub checked: Option<CheckedPick>,
 }
@@ -117,7 +117,7 @@ pub struct SurePick {
 /// confident grasp leak; the project's own seal test and QP run on the same observed patch
 /// (the `patch-metric` baseline) see some of them. It ranks poorly on its own but, asked only
 /// about the few candidates the sure pick chooses among, it vetoes a share of the partial
-/// seals for well under a millisecond (`train/README.md`, session 22).
+/// seals for well under a millisecond (`train/README.md`, the 2026-12-18 run).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CheckedPick {
     /// A candidate passes the check when the patch metric scores it below this (N).

@@ -13,7 +13,7 @@
 //!    per quality class). With `summaries = true` the linear layer also reads
 //!    [`READOUT_SUMMARIES`] fixed summaries of the height channel inside the cup
 //!    ([`patch_summaries`]): what a tree model on hand features reads directly, and what tells
-//!    a confident leak on a can's rim from a seal (train/README, "Session 25"; off in the presets).
+//!    a confident leak on a can's rim from a seal (train/README, "2026-12-18"; off in the presets).
 //!
 //! For u = 2 the widths are `c × [16, 16, 32, 32, 32, 32, 16]`, the paper's list; the paper
 //! leaves the 1D reduction and the head open, and these are our choices. ReLU everywhere,

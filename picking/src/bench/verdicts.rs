@@ -171,7 +171,7 @@ fn comparison(gains: &[(u8, f64, bool)], a: PlannerKind, b: PlannerKind, what: &
 /// strategy's success rate per attempt by level, and its share of attempts dropped on the
 /// cup's elastic torque limit: a first strategy is judged by its own attempts, not by the
 /// fallbacks that follow its failures (the least-torque nearest-centre against the sure pick,
-/// `train/README.md`, "Session 23").
+/// `docs/experiments.md`).
 pub fn strategy_table(records: &[EpisodeRecord]) -> String {
     use std::collections::{BTreeMap, BTreeSet};
     // (planner, strategy) → level → (successes, attempts, torque drops)
