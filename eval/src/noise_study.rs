@@ -168,17 +168,23 @@ pub fn noise_study(sweep: &Sweep) -> Result<NoiseStudy, EvalError> {
     // Every prediction, for anyone who wants to redo the analysis.
     let dir = sweep.dir.join("noise");
     std::fs::create_dir_all(&dir).map_err(|e| EvalError::io(&dir, e))?;
-    let mut csv = String::from("example_id,quality,true_level,sigma,regression,classifier_level\n");
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let header = ["example_id", "quality", "true_level", "sigma", "regression", "classifier_level"];
+    w.write_record(header).expect("in memory");
     for (i, &sigma) in set.sigmas.iter().enumerate() {
         for (j, g) in set.grasps.iter().enumerate() {
-            let _ = writeln!(
-                csv,
-                "{},{},{},{},{},{}",
-                g.example_id, g.quality, true_levels[j], sigma, reg_pred[i][j], cls_pred[i][j]
-            );
+            w.write_record([
+                g.example_id.to_string(),
+                g.quality.to_string(),
+                true_levels[j].to_string(),
+                sigma.to_string(),
+                reg_pred[i][j].to_string(),
+                cls_pred[i][j].to_string(),
+            ])
+            .expect("in memory");
         }
     }
-    write_file(&dir.join("predictions.csv"), csv.as_bytes())?;
+    write_file(&dir.join("predictions.csv"), &w.into_inner().expect("in memory"))?;
 
     let panels: Vec<NoisePanel> = set
         .sigmas

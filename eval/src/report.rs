@@ -115,39 +115,36 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
     let dir = &sweep.dir;
 
     // Architecture results as CSV.
-    let mut csv = String::from(
-        "id,width,kernel,units,classifier,parameters,converged,last_epoch_gain,mse,abs_error,rel_error,rmse,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,top10_ci90_lo,top10_ci90_hi,regret_at_1,regret_at_1_ci90_lo,regret_at_1_ci90_hi,regret_at_1_p90,sure_pick_regret_at_1,sure_pick_regret_at_1_ci90_lo,sure_pick_regret_at_1_ci90_hi,checked_sure_pick_regret_at_1,seal_auc,accuracy,score_ms,candidates,train_seconds,train_examples,eval_rows\n",
-    );
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record("id,width,kernel,units,classifier,parameters,converged,last_epoch_gain,mse,abs_error,rel_error,rmse,spearman,spearman_sealed,spearman_fully_sealed,top10_precision,top10_ci90_lo,top10_ci90_hi,regret_at_1,regret_at_1_ci90_lo,regret_at_1_ci90_hi,regret_at_1_p90,sure_pick_regret_at_1,sure_pick_regret_at_1_ci90_lo,sure_pick_regret_at_1_ci90_hi,checked_sure_pick_regret_at_1,seal_auc,accuracy,score_ms,candidates,train_seconds,train_examples,eval_rows".split(',')).expect("in memory");
     for r in &results {
         let m = &r.metrics;
         let sure = |f: fn(&SurePick) -> f64| {
             m.sure_pick.as_ref().map(f).map_or(String::new(), |v| v.to_string())
         };
-        let _ = writeln!(
-            csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{},{}",
-            r.id,
-            r.width,
-            r.kernel,
-            r.units,
-            r.classifier,
-            r.parameters,
-            r.converged,
-            r.last_epoch_gain,
-            m.mse,
-            m.abs_error,
-            m.rel_error,
-            r.rmse,
-            m.spearman,
-            m.spearman_sealed,
-            m.spearman_fully_sealed,
-            m.top10_precision,
-            m.top10_ci90[0],
-            m.top10_ci90[1],
-            m.regret_at_1,
-            m.regret_at_1_ci90[0],
-            m.regret_at_1_ci90[1],
-            m.regret_at_1_p90,
+        w.write_record([
+            r.id.clone(),
+            r.width.to_string(),
+            r.kernel.to_string(),
+            r.units.to_string(),
+            r.classifier.to_string(),
+            r.parameters.to_string(),
+            r.converged.to_string(),
+            r.last_epoch_gain.to_string(),
+            m.mse.to_string(),
+            m.abs_error.to_string(),
+            m.rel_error.to_string(),
+            r.rmse.to_string(),
+            m.spearman.to_string(),
+            m.spearman_sealed.to_string(),
+            m.spearman_fully_sealed.to_string(),
+            m.top10_precision.to_string(),
+            m.top10_ci90[0].to_string(),
+            m.top10_ci90[1].to_string(),
+            m.regret_at_1.to_string(),
+            m.regret_at_1_ci90[0].to_string(),
+            m.regret_at_1_ci90[1].to_string(),
+            m.regret_at_1_p90.to_string(),
             sure(|p| p.regret_at_1),
             sure(|p| p.regret_at_1_ci90[0]),
             sure(|p| p.regret_at_1_ci90[1]),
@@ -155,16 +152,17 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
                 .as_ref()
                 .and_then(|p| p.checked.as_ref())
                 .map_or(String::new(), |c| c.regret_at_1.to_string()),
-            m.seal_auc,
+            m.seal_auc.to_string(),
             m.accuracy.map(|a| a.to_string()).unwrap_or_default(),
-            r.score_ms,
-            r.candidates,
-            r.train_seconds,
-            r.train_examples,
-            r.eval_rows
-        );
+            r.score_ms.to_string(),
+            r.candidates.to_string(),
+            format!("{:.1}", r.train_seconds),
+            r.train_examples.to_string(),
+            r.eval_rows.to_string(),
+        ])
+        .expect("in memory");
     }
-    write_file(&dir.join("members.csv"), csv.as_bytes())?;
+    write_file(&dir.join("members.csv"), &w.into_inner().expect("in memory"))?;
 
     let get = |c: i64, k: i64, u: i64| {
         results.iter().find(|r| !r.classifier && (r.width, r.kernel, r.units) == (c, k, u))
@@ -230,35 +228,32 @@ pub fn write_report(sweep: &Sweep) -> Result<PathBuf, EvalError> {
     let study = noise_study(sweep)?;
     write_file(&dir.join("noise.json"), &serde_json::to_vec_pretty(&study).expect("serializable"))?;
     let levels = study.thresholds.len() + 1;
-    let mut ncsv = String::from(
-        "sigma,spearman,mean_bias,abs_error,fit_increasing,fit_min_slope,kendall_vs_reference,top_k_kept,class_changed,class_accuracy,class_kendall_vs_reference",
-    );
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut header: Vec<String> = "sigma,spearman,mean_bias,abs_error,fit_increasing,fit_min_slope,kendall_vs_reference,top_k_kept,class_changed,class_accuracy,class_kendall_vs_reference".split(',').map(String::from).collect();
     for h in changes_header(levels) {
-        let _ = write!(ncsv, ",class_change_{h},regression_change_{h}");
+        header.extend([format!("class_change_{h}"), format!("regression_change_{h}")]);
     }
-    ncsv.push('\n');
+    w.write_record(&header).expect("in memory");
     for s in &study.sigmas {
-        let _ = write!(
-            ncsv,
-            "{},{},{},{},{},{},{},{},{},{},{}",
-            s.sigma,
-            s.spearman,
-            s.mean_bias,
-            s.abs_error,
-            s.fit_increasing,
-            s.fit_min_slope,
-            s.kendall_vs_reference,
-            s.top_k_kept,
-            s.class_changed,
-            s.class_accuracy,
-            s.class_kendall_vs_reference
-        );
+        let mut row: Vec<String> = vec![
+            s.sigma.to_string(),
+            s.spearman.to_string(),
+            s.mean_bias.to_string(),
+            s.abs_error.to_string(),
+            s.fit_increasing.to_string(),
+            s.fit_min_slope.to_string(),
+            s.kendall_vs_reference.to_string(),
+            s.top_k_kept.to_string(),
+            s.class_changed.to_string(),
+            s.class_accuracy.to_string(),
+            s.class_kendall_vs_reference.to_string(),
+        ];
         for (a, b) in s.class_level_changes.iter().zip(&s.regression_level_changes) {
-            let _ = write!(ncsv, ",{a},{b}");
+            row.extend([a.to_string(), b.to_string()]);
         }
-        ncsv.push('\n');
+        w.write_record(&row).expect("in memory");
     }
-    write_file(&dir.join("noise.csv"), ncsv.as_bytes())?;
+    write_file(&dir.join("noise.csv"), &w.into_inner().expect("in memory"))?;
 
     let baselines = sweep.baselines()?;
     let md = index_md(sweep, &baselines, &results, &grid_rows, &depth_rows, &study);

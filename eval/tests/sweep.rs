@@ -1,6 +1,8 @@
 //! A tiny sweep end to end (train, evaluate, report), resume of an interrupted sweep, refusal
 //! to mix sweeps, the noise study's re-rendering on real shard rows, and the CLI.
 
+mod common;
+
 use std::path::Path;
 use std::process::Command;
 use std::sync::OnceLock;
@@ -72,6 +74,24 @@ fn a_tiny_sweep_trains_evaluates_and_reports() {
     }
     let csv = std::fs::read_to_string(out.path().join("members.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 3);
+    let noise_rows =
+        std::fs::read_to_string(out.path().join("noise.csv")).unwrap().lines().count() - 1;
+    let prediction_rows =
+        std::fs::read_to_string(out.path().join("noise/predictions.csv")).unwrap().lines().count()
+            - 1;
+    common::pandas_reads(&[
+        (
+            &out.path().join("members.csv"),
+            3,
+            &["id", "width", "last_epoch_gain", "spearman_sealed"],
+        ),
+        (&out.path().join("noise.csv"), noise_rows, &["sigma", "spearman", "kendall_vs_reference"]),
+        (
+            &out.path().join("noise/predictions.csv"),
+            prediction_rows,
+            &["example_id", "sigma", "regression"],
+        ),
+    ]);
     // Every member's last-epoch validation gain, the number its "converged" cell is judged by.
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
     let col =

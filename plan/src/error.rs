@@ -33,7 +33,7 @@ pub enum PlanError {
     },
     /// Nothing is left above the table to grasp.
     #[error(
-        "{source_name}: no object above the table ({points} points above it, clusters need {min_points})"
+        "{source_name}: no object above the table ({points} points above it, clusters need {min_points})\nhint: a cloud already in the world frame (z up, table at z = 0) is read as a camera's (z along the view); pass --extrinsics with an identity pose for it"
     )]
     NoObjects {
         /// The file or input the cloud came from.

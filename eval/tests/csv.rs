@@ -1,0 +1,73 @@
+//! Every CSV the toolkit writes, read back by pandas (the project's `.venv`, or
+//! `SUCTION_PYTHON`): a run's `metrics.csv`, `suction-train evaluate --predictions`,
+//! `suction-train score`, the picking benchmark's `summary.csv` and the ranking study's
+//! `scenes.csv` and `candidates.csv`. (The sweep's CSVs are read in `sweep.rs`.)
+
+mod common;
+
+use common::pandas_reads;
+use suction_eval::study::{Scenes, picking, ranking};
+use suction_picking::PlannerKind;
+use suction_train::config::DeviceChoice;
+
+#[test]
+fn every_csv_of_training_evaluation_picking_and_ranking_reads_in_pandas() {
+    let data = suction_dataset::testing::tiny_dataset(4_000);
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let mut cfg = suction_train::TrainConfig::preset("tiny").unwrap();
+    cfg.epochs = 2;
+    let card = suction_train::train(&cfg, &data, &run, Default::default(), |_| {})
+        .unwrap()
+        .expect("finished");
+    let metrics = run.join("metrics.csv");
+    let ev = suction_train::evaluation::evaluate_run(
+        &run,
+        &data,
+        suction_train::data::Rows::Test,
+        0,
+        tch::Device::Cpu,
+        None,
+        false,
+        true,
+    )
+    .unwrap();
+    let predictions = dir.path().join("predictions.csv");
+    ev.write_predictions(&predictions).unwrap();
+    let shard = std::fs::read_dir(&data)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "parquet"))
+        .unwrap();
+    let scored = dir.path().join("scored.csv");
+    let n =
+        suction_train::evaluation::score_shard(&run, &shard, &scored, tch::Device::Cpu).unwrap();
+
+    let scenes = Scenes { levels: vec![1], per_level: 1, seed: 3, typical_meshes: "absent".into() };
+    let new = picking::NewPicking {
+        scenes: scenes.clone(),
+        planners: vec![PlannerKind::PlaneFit, PlannerKind::CnnbCl],
+        all_planners: false,
+        model: Some(run.clone()),
+    };
+    let bench_dir = dir.path().join("picking");
+    let bench = picking::bench(&bench_dir, Some(&new), &mut |_| {}).unwrap();
+    picking::run(&bench, picking::Work::All, DeviceChoice::Cpu, &mut |_| {}).unwrap();
+    let study = ranking::RankingStudy {
+        model: run.clone(),
+        out: bench_dir.clone(),
+        scenes,
+        candidates: true,
+        device: DeviceChoice::Cpu,
+    };
+    ranking::run(&study, &mut |_| {}).unwrap();
+    let candidates = std::fs::read(bench_dir.join("ranking/camera.f32")).unwrap().len() / (363 * 4);
+    pandas_reads(&[
+        (&metrics, card.epochs as usize, &["epoch", "validation_loss", "spearman_sealed"]),
+        (&predictions, ev.metrics.rows as usize, &["row", "quality", "prediction", "plane_fit"]),
+        (&scored, n, &["example_id", "quality", "predicted"]),
+        (&bench_dir.join("summary.csv"), 2, &["level", "planner", "success_pct", "ci_low_pct"]),
+        (&bench_dir.join("ranking/scenes.csv"), 3, &["scorer", "sealed_spearman", "pick_regret"]),
+        (&bench_dir.join("ranking/candidates.csv"), candidates, &["label", "sealed_fraction"]),
+    ]);
+}
