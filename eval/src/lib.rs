@@ -181,7 +181,7 @@ pub enum EvalError {
         run: PathBuf,
         /// Why.
         #[source]
-        source: suction_train::TrainError,
+        source: Box<suction_train::TrainError>,
     },
     /// `--cell` or `--report-only` on a folder without a benchmark.
     #[error("{}: --cell and --report-only need an existing benchmark folder", dir.display())]
@@ -190,11 +190,11 @@ pub enum EvalError {
         dir: PathBuf,
         /// Why it could not be opened.
         #[source]
-        source: suction_picking::BenchError,
+        source: Box<suction_picking::BenchError>,
     },
     /// The benchmark folder cannot be used.
     #[error(transparent)]
-    Bench(#[from] suction_picking::BenchError),
+    Bench(Box<suction_picking::BenchError>),
     /// A scene of the ranking study could not be planned or labelled.
     #[error("level {level}, scene {scene}")]
     Scene {
@@ -204,7 +204,7 @@ pub enum EvalError {
         scene: u64,
         /// Why.
         #[source]
-        source: suction_picking::PickError,
+        source: Box<suction_picking::PickError>,
     },
     /// A plot could not be drawn.
     #[error("plot {}: {message}", path.display())]
@@ -221,6 +221,12 @@ fn short(sha256: &str) -> &str {
     &sha256[..12.min(sha256.len())]
 }
 
+impl From<suction_picking::BenchError> for EvalError {
+    fn from(e: suction_picking::BenchError) -> Self {
+        Self::Bench(Box::new(e))
+    }
+}
+
 impl EvalError {
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
         Self::Io { path: path.into(), source }
@@ -230,4 +236,26 @@ impl EvalError {
 /// Writes a file atomically ([`suction_schema::write_atomic`]), naming it on failure.
 pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
     suction_schema::write_atomic(path, bytes).map_err(|e| EvalError::io(path, e))
+}
+
+/// Trains and evaluates every member of `sweep` in turn (skipping finished ones), then, with
+/// `report`, writes the report and returns its path: `suction-eval sweep`.
+pub fn run_sweep(
+    sweep: &Sweep,
+    report: bool,
+    log: &mut dyn FnMut(&str),
+) -> Result<Option<PathBuf>, EvalError> {
+    let members = sweep.members();
+    log(&format!(
+        "sweep {} over {}: {} members into {}",
+        sweep.config.name,
+        sweep.data.path.display(),
+        members.len(),
+        sweep.dir.display()
+    ));
+    for (i, m) in members.iter().enumerate() {
+        log(&format!("[{}/{}] {}", i + 1, members.len(), m.id));
+        sweep.run_member(i, None, true, &mut *log)?;
+    }
+    if report { report::write_report(sweep).map(Some) } else { Ok(None) }
 }

@@ -58,7 +58,7 @@ fn levels(s: &str) -> Result<Vec<u8>> {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Sweep { which, no_report } => {
-            if let Some(path) = which.open()?.run_all(!no_report, &mut log)? {
+            if let Some(path) = suction_eval::run_sweep(&which.open()?, !no_report, &mut log)? {
                 log(&format!("wrote {}", path.display()));
                 print(path.display())?;
             }

@@ -11,7 +11,6 @@ use crate::{EvalError, write_file};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use serde::Serialize;
-use std::fmt::Write as _;
 use suction_stats::kendall_tau_b;
 use suction_stats::spearman;
 use suction_train::Scorer;

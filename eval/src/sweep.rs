@@ -254,28 +254,6 @@ impl Sweep {
             .collect()
     }
 
-    /// Trains and evaluates every member in turn (skipping finished ones), then, with
-    /// `report`, writes the report and returns its path.
-    pub fn run_all(
-        &self,
-        report: bool,
-        log: &mut dyn FnMut(&str),
-    ) -> Result<Option<PathBuf>, EvalError> {
-        let members = self.members();
-        log(&format!(
-            "sweep {} over {}: {} members into {}",
-            self.config.name,
-            self.data.path.display(),
-            members.len(),
-            self.dir.display()
-        ));
-        for (i, m) in members.iter().enumerate() {
-            log(&format!("[{}/{}] {}", i + 1, members.len(), m.id));
-            self.run_member(i, None, true, &mut *log)?;
-        }
-        if report { crate::report::write_report(self).map(Some) } else { Ok(None) }
-    }
-
     /// Trains (or resumes) and evaluates member `index`; skips one already done. With
     /// `stop_after_epoch` it stops checkpointed after that epoch and returns `None`.
     pub fn run_member(

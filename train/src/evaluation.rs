@@ -499,105 +499,6 @@ pub fn head_rows(h: &HeadOracle) -> String {
         + &table_row("model, true sealed quality (diagnostic)", &h.true_quality, None)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn write(dir: &Path, file: &str, dataset: &str, sha: &str, rows: usize, symmetries: u8) {
-        let metrics = serde_json::json!({
-            "rows": rows, "mse": 1.0, "rmse": 1.0, "abs_error": 1.0, "rel_error": 0.2,
-            "spearman": 0.9, "spearman_sealed": 0.8, "spearman_fully_sealed": 0.8,
-            "top10_precision": 0.4, "regret_at_1": 0.3, "regret_at_1_p90": 0.5, "groups": 1,
-            "seal_auc": 0.99, "mse_of_mean": 100.0
-        });
-        let ev = serde_json::json!({
-            "model": "run", "dataset": dataset, "dataset_manifest_sha256": sha, "rows": "all",
-            "metrics": metrics, "ms_per_2000": 1.0, "symmetries": symmetries, "baselines": []
-        });
-        std::fs::write(dir.join(file), serde_json::to_vec(&ev).unwrap()).unwrap();
-    }
-
-    #[test]
-    fn objects_are_charged_with_their_confident_leaks_and_catastrophic_picks() {
-        // Two groups of four rows; "cube" rows 0, 1, 4, 5 and "block" rows 2, 3, 6, 7.
-        let row = |quality: f32, sealed_fraction: f32, prediction: f32| ScoredRow {
-            quality,
-            sealed_fraction,
-            prediction,
-            seal_probability: Some(0.9),
-        };
-        let rows = [
-            row(20.0, 0.5, 0.2), // group 0's pick: a partial seal, 19.9 N of regret
-            row(35.0, 0.0, 30.0),
-            row(0.1, 1.0, 0.5),
-            row(3.0, 1.0, 2.0),
-            row(0.3, 1.0, 0.4), // group 1's pick, 0.2 N of regret: not catastrophic
-            row(35.0, 0.0, 33.0),
-            row(0.1, 1.0, 0.6),
-            row(6.0, 1.0, 9.0),
-        ];
-        let meshes: Vec<String> =
-            ["cube", "cube", "block", "block", "cube", "cube", "block", "block"]
-                .map(String::from)
-                .to_vec();
-        let opts = EvalOptions { group: 4, min_groups: 2, ..Default::default() };
-        let o = by_object(&meshes, &rows, &opts);
-        let names: Vec<&str> = o.iter().map(|r| r.mesh.as_str()).collect();
-        assert_eq!(names, ["cube", "block"], "most catastrophic picks first");
-        let (cube, block) = (&o[0], &o[1]);
-        assert_eq!((cube.rows, cube.picks, cube.catastrophic_picks), (4, 2, 1));
-        assert_eq!((cube.confident, cube.confident_leaking), (2, 1));
-        assert!((cube.partial_seal_share - 0.25).abs() < 1e-12);
-        assert!((cube.confident_sealed_fraction - 0.75).abs() < 1e-12);
-        assert!((cube.confident_seal_probability.unwrap() - 0.9).abs() < 1e-6);
-        assert_eq!(
-            (block.rows, block.picks, block.confident, block.confident_leaking),
-            (4, 0, 2, 0)
-        );
-        let t = objects_table(&o, 1);
-        assert!(t.contains("| cube | 4 | 25.0 % | 2 | 1 | 0.900 / 0.750 | 2 | 1 |"), "{t}");
-        assert!(!t.contains("| block |"), "only the top one");
-    }
-
-    #[test]
-    fn the_planning_cells_carry_their_interval_when_it_was_measured() {
-        assert_eq!(with_interval(0.48, [0.19, 0.99], 2), "0.48 [0.19–0.99]");
-        assert_eq!(with_interval(0.468, [0.0, 0.0], 3), "0.468", "a file from before intervals");
-        assert_eq!(with_interval(0.0, [0.0, 0.0], 2), "0.00 [0.00–0.00]", "a perfect model");
-        let m: Metrics = serde_json::from_value(serde_json::json!({
-            "mse": 1.0, "abs_error": 1.0, "rel_error": 0.2, "spearman": 0.9,
-            "top10_precision": 0.4, "mse_of_mean": 100.0
-        }))
-        .expect("metrics written before the intervals still read");
-        assert_eq!((m.regret_at_1_ci90, m.top10_ci90), ([0.0; 2], [0.0; 2]));
-        assert!(table_row("old", &m, None).contains("| 0.400 | 0.00 [0.00–0.00] / 0.00 |"));
-    }
-
-    #[test]
-    fn only_evaluations_on_another_dataset_count_as_unseen() {
-        let dir = tempfile::tempdir().unwrap();
-        let d = dir.path();
-        write(d, "evaluation-ycb.json", "shards/ycb", "trained", 30_000, 1);
-        write(d, "evaluation-seed7.json", "shards/seed7", "other7", 100_000, 1);
-        write(d, "evaluation-seed8.json", "shards/seed8", "other8", 300_000, 1);
-        write(d, "evaluation-sym.json", "shards/seed9", "other9", 900_000, 8);
-        write(d, "notes.json", "shards/seed10", "other10", 900_000, 1);
-        std::fs::write(d.join("evaluation-broken.json"), b"{ half a file").unwrap();
-        let found = other_dataset_evaluations(d, "trained", 1, None);
-        let names: Vec<_> = found.iter().map(|e| e.dataset.as_str()).collect();
-        // The training set's own split, scoring other than the model's (8 views), other
-        // files and a broken file are left out; the largest evaluation comes first.
-        assert_eq!(names, ["shards/seed8", "shards/seed7"]);
-        let eight = other_dataset_evaluations(d, "trained", 8, None);
-        assert_eq!(eight.iter().map(|e| e.dataset.as_str()).collect::<Vec<_>>(), ["shards/seed9"]);
-        assert!(other_dataset_evaluations(&d.join("missing"), "trained", 1, None).is_empty());
-        assert_eq!(
-            evaluation_file(Path::new("runs/a"), Path::new("shards/ycb-seed7/")),
-            Path::new("runs/a/evaluation-ycb-seed7.json")
-        );
-    }
-}
-
 /// A model card's test-split table as `suction-train train` and `trees` print it: the saved
 /// model (with its trees, if any), the network alone and before its calibration, the
 /// baselines.
@@ -702,4 +603,103 @@ pub fn score_shard(
     let bytes = w.into_inner().expect("in memory");
     suction_schema::write_atomic(out, &bytes).map_err(|e| TrainError::io(out, e))?;
     Ok(ids.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(dir: &Path, file: &str, dataset: &str, sha: &str, rows: usize, symmetries: u8) {
+        let metrics = serde_json::json!({
+            "rows": rows, "mse": 1.0, "rmse": 1.0, "abs_error": 1.0, "rel_error": 0.2,
+            "spearman": 0.9, "spearman_sealed": 0.8, "spearman_fully_sealed": 0.8,
+            "top10_precision": 0.4, "regret_at_1": 0.3, "regret_at_1_p90": 0.5, "groups": 1,
+            "seal_auc": 0.99, "mse_of_mean": 100.0
+        });
+        let ev = serde_json::json!({
+            "model": "run", "dataset": dataset, "dataset_manifest_sha256": sha, "rows": "all",
+            "metrics": metrics, "ms_per_2000": 1.0, "symmetries": symmetries, "baselines": []
+        });
+        std::fs::write(dir.join(file), serde_json::to_vec(&ev).unwrap()).unwrap();
+    }
+
+    #[test]
+    fn objects_are_charged_with_their_confident_leaks_and_catastrophic_picks() {
+        // Two groups of four rows; "cube" rows 0, 1, 4, 5 and "block" rows 2, 3, 6, 7.
+        let row = |quality: f32, sealed_fraction: f32, prediction: f32| ScoredRow {
+            quality,
+            sealed_fraction,
+            prediction,
+            seal_probability: Some(0.9),
+        };
+        let rows = [
+            row(20.0, 0.5, 0.2), // group 0's pick: a partial seal, 19.9 N of regret
+            row(35.0, 0.0, 30.0),
+            row(0.1, 1.0, 0.5),
+            row(3.0, 1.0, 2.0),
+            row(0.3, 1.0, 0.4), // group 1's pick, 0.2 N of regret: not catastrophic
+            row(35.0, 0.0, 33.0),
+            row(0.1, 1.0, 0.6),
+            row(6.0, 1.0, 9.0),
+        ];
+        let meshes: Vec<String> =
+            ["cube", "cube", "block", "block", "cube", "cube", "block", "block"]
+                .map(String::from)
+                .to_vec();
+        let opts = EvalOptions { group: 4, min_groups: 2, ..Default::default() };
+        let o = by_object(&meshes, &rows, &opts);
+        let names: Vec<&str> = o.iter().map(|r| r.mesh.as_str()).collect();
+        assert_eq!(names, ["cube", "block"], "most catastrophic picks first");
+        let (cube, block) = (&o[0], &o[1]);
+        assert_eq!((cube.rows, cube.picks, cube.catastrophic_picks), (4, 2, 1));
+        assert_eq!((cube.confident, cube.confident_leaking), (2, 1));
+        assert!((cube.partial_seal_share - 0.25).abs() < 1e-12);
+        assert!((cube.confident_sealed_fraction - 0.75).abs() < 1e-12);
+        assert!((cube.confident_seal_probability.unwrap() - 0.9).abs() < 1e-6);
+        assert_eq!(
+            (block.rows, block.picks, block.confident, block.confident_leaking),
+            (4, 0, 2, 0)
+        );
+        let t = objects_table(&o, 1);
+        assert!(t.contains("| cube | 4 | 25.0 % | 2 | 1 | 0.900 / 0.750 | 2 | 1 |"), "{t}");
+        assert!(!t.contains("| block |"), "only the top one");
+    }
+
+    #[test]
+    fn the_planning_cells_carry_their_interval_when_it_was_measured() {
+        assert_eq!(with_interval(0.48, [0.19, 0.99], 2), "0.48 [0.19–0.99]");
+        assert_eq!(with_interval(0.468, [0.0, 0.0], 3), "0.468", "a file from before intervals");
+        assert_eq!(with_interval(0.0, [0.0, 0.0], 2), "0.00 [0.00–0.00]", "a perfect model");
+        let m: Metrics = serde_json::from_value(serde_json::json!({
+            "mse": 1.0, "abs_error": 1.0, "rel_error": 0.2, "spearman": 0.9,
+            "top10_precision": 0.4, "mse_of_mean": 100.0
+        }))
+        .expect("metrics written before the intervals still read");
+        assert_eq!((m.regret_at_1_ci90, m.top10_ci90), ([0.0; 2], [0.0; 2]));
+        assert!(table_row("old", &m, None).contains("| 0.400 | 0.00 [0.00–0.00] / 0.00 |"));
+    }
+
+    #[test]
+    fn only_evaluations_on_another_dataset_count_as_unseen() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        write(d, "evaluation-ycb.json", "shards/ycb", "trained", 30_000, 1);
+        write(d, "evaluation-seed7.json", "shards/seed7", "other7", 100_000, 1);
+        write(d, "evaluation-seed8.json", "shards/seed8", "other8", 300_000, 1);
+        write(d, "evaluation-sym.json", "shards/seed9", "other9", 900_000, 8);
+        write(d, "notes.json", "shards/seed10", "other10", 900_000, 1);
+        std::fs::write(d.join("evaluation-broken.json"), b"{ half a file").unwrap();
+        let found = other_dataset_evaluations(d, "trained", 1, None);
+        let names: Vec<_> = found.iter().map(|e| e.dataset.as_str()).collect();
+        // The training set's own split, scoring other than the model's (8 views), other
+        // files and a broken file are left out; the largest evaluation comes first.
+        assert_eq!(names, ["shards/seed8", "shards/seed7"]);
+        let eight = other_dataset_evaluations(d, "trained", 8, None);
+        assert_eq!(eight.iter().map(|e| e.dataset.as_str()).collect::<Vec<_>>(), ["shards/seed9"]);
+        assert!(other_dataset_evaluations(&d.join("missing"), "trained", 1, None).is_empty());
+        assert_eq!(
+            evaluation_file(Path::new("runs/a"), Path::new("shards/ycb-seed7/")),
+            Path::new("runs/a/evaluation-ycb-seed7.json")
+        );
+    }
 }

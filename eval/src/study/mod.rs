@@ -59,7 +59,7 @@ fn load_model(
     device: tch::Device,
     load: fn(&Path, tch::Device) -> Result<Scorer, suction_train::TrainError>,
 ) -> Result<Scorer, EvalError> {
-    load(run, device).map_err(|source| EvalError::Model { run: run.into(), source })
+    load(run, device).map_err(|e| EvalError::Model { run: run.into(), source: Box::new(e) })
 }
 
 /// Opens the benchmark folder `out`, or creates it with `cfg` when it holds none.

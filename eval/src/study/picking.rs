@@ -40,7 +40,8 @@ pub fn bench(
     log: &mut dyn FnMut(&str),
 ) -> Result<Bench, EvalError> {
     let Some(new) = new else {
-        return Bench::open(out).map_err(|source| EvalError::NoBench { dir: out.into(), source });
+        return Bench::open(out)
+            .map_err(|e| EvalError::NoBench { dir: out.into(), source: Box::new(e) });
     };
     let mut planners = new.planners.clone();
     if new.model.is_none() && planners.iter().any(|p| p.needs_model()) {

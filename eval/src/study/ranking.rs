@@ -59,7 +59,7 @@ pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, Ev
         for e in 0..per_level {
             let scene = bench.scene(level, e)?;
             let (c, views) = rank_scene(&scene, e, &mut scorers, &mut shapes, &cfg)
-                .map_err(|source| EvalError::Scene { level, scene: e, source })?;
+                .map_err(|err| EvalError::Scene { level, scene: e, source: Box::new(err) })?;
             let rows: Vec<SceneScore> =
                 views.iter().map(|v| score_scene(&c, v, f_n as f32)).collect();
             log(&format!(
