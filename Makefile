@@ -63,7 +63,7 @@ TORCH_LIB := $$(echo $(abspath $(VENV))/lib/python3*/site-packages/torch/lib)
 # allocation over its (dynamic) mmap threshold fresh, so libtorch's per-step activations were
 # faulted in page by page: 20 % of a CPU training run went to page faults. Keeping freed
 # memory (no trimming) and a fixed 32 MB mmap threshold take training from 722 to 867
-# examples/s on 2 cores, with the same weights (train/README.md, "Speed").
+# examples/s on 2 cores, with the same weights (docs/experiments.md, "Speed on the CPU").
 MALLOC_ENV := MALLOC_TRIM_THRESHOLD_=4294967295 MALLOC_MMAP_THRESHOLD_=33554432
 
 # libtorch for the `train` crate (tch): the venv's torch, or LIBTORCH if you set it.

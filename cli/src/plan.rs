@@ -4,10 +4,7 @@ use anyhow::{Context, Result, bail};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use suction_plan::score::{PatchMetric, PlaneFit, RandomScorer, Scorer};
-use suction_plan::{
-    DepthImage, FeedbackState, Intrinsics, Outcome, PlanConfig, PointCloud, Rigid, Strategy,
-    depth_to_cloud,
-};
+use suction_plan::{FeedbackState, Input, Outcome, Overrides, PlanConfig, Rigid, Strategy};
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ScorerKind {
@@ -64,9 +61,10 @@ pub struct Args {
     /// table plane is found by RANSAC and the frame built from it.
     #[arg(long, value_name = "FILE", help_heading = "Input")]
     extrinsics: Option<PathBuf>,
-    /// The table's height in the --extrinsics world frame (metres).
-    #[arg(long, default_value_t = 0.0, help_heading = "Input")]
-    table_z: f64,
+    /// The table's height in the --extrinsics world frame (metres; default 0, or the
+    /// config's `table_z_m`).
+    #[arg(long, help_heading = "Input")]
+    table_z: Option<f64>,
 
     /// A training run folder (model.json + model.safetensors from `suction-train train`).
     #[arg(long, value_name = "RUN", help_heading = "Scoring")]
@@ -127,9 +125,9 @@ pub struct Args {
     /// within it of the best count as equally good. 35 (F_N): the whole top k.
     #[arg(long, value_name = "N", help_heading = "Algorithm")]
     sure_tolerance: Option<f64>,
-    /// Centre each patch on the cloud point the candidate was drawn at, as the planner did
-    /// before the 2026-12-18 run, instead of on the surface's median height around it (which is how
-    /// the training patches are centred; see plan/README.md).
+    /// Centre each patch on the cloud point the candidate was drawn at instead of on the
+    /// surface's median height around it (how the training patches are centred, and the
+    /// default): for comparing the two on your own data (plan/README.md).
     #[arg(long, help_heading = "Algorithm")]
     centre_on_point: bool,
     /// Estimate each object's mass and centre of mass from its points (a solid under the
@@ -198,46 +196,40 @@ struct ModelRef {
     trees_weight: Option<f32>,
 }
 
-pub fn run(a: Args) -> Result<()> {
-    let mut cfg: PlanConfig = match &a.config {
-        Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            toml::from_str(&text)
-                .with_context(|| format!("{}: not a planner config", p.display()))?
+impl Args {
+    /// The planner settings the flags give, over `--config` (or the defaults).
+    fn overrides(&self) -> Overrides {
+        Overrides {
+            radius_mm: self.radius_mm,
+            candidates: self.candidates,
+            seed: self.seed,
+            smoothing_mm: self.smoothing_mm,
+            top_k: self.top_k,
+            check_below_n: self.check_below,
+            sure_tolerance_n: self.sure_tolerance,
+            table_z_m: self.table_z,
+            centre_on_point: self.centre_on_point,
+            load_check: self.load_check,
         }
-        None => PlanConfig::default(),
-    };
-    if let Some(v) = a.radius_mm {
-        cfg.radius_mm = v;
     }
-    if let Some(v) = a.candidates {
-        cfg.candidates = v;
-    }
-    if let Some(v) = a.seed {
-        cfg.seed = v;
-    }
-    if let Some(v) = a.smoothing_mm {
-        cfg.smoothing_radius_mm = Some(v);
-    }
-    if let Some(v) = a.top_k {
-        cfg.top_k = v;
-    }
-    if a.check_below.is_some() {
-        cfg.check_below_n = a.check_below;
-    }
-    if let Some(v) = a.sure_tolerance {
-        cfg.sure_tolerance_n = v;
-    }
-    if a.centre_on_point {
-        cfg.centre_on_surface = false;
-    }
-    if a.load_check && cfg.load_check.is_none() {
-        cfg.load_check = Some(Default::default());
-    }
-    cfg.table_z_m = a.table_z;
-    cfg.validate()?;
 
+    /// The scene input the flags name.
+    fn input(&self) -> Result<Input> {
+        match (&self.cloud, &self.depth) {
+            (Some(c), None) => Ok(Input::Cloud { path: c.clone(), scale: self.scale }),
+            (None, Some(d)) => Ok(Input::Depth {
+                path: d.clone(),
+                intrinsics: self.intrinsics.clone().expect("clap requires --intrinsics"),
+                depth_scale: self.depth_scale,
+                mask: self.mask.clone(),
+            }),
+            _ => bail!("give the scene as --cloud FILE, or as --depth FILE --intrinsics FILE"),
+        }
+    }
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let cfg = PlanConfig::read(a.config.as_deref())?.with(&a.overrides())?;
     if let Some(fb) = a.feedback {
         let path = a.state.as_deref().expect("clap requires --state");
         let mut state = FeedbackState::load(path, cfg.strategies.clone())?;
@@ -252,7 +244,6 @@ pub fn run(a: Args) -> Result<()> {
         )?;
         return Ok(());
     }
-
     let export = match a.export.as_deref() {
         None => None,
         Some([format, file]) if format == "suctionnet" => Some(PathBuf::from(file)),
@@ -276,9 +267,8 @@ pub fn run(a: Args) -> Result<()> {
         ScorerKind::PatchMetric => (Box::new(PatchMetric { metric: Default::default() }), None),
         ScorerKind::Random => (Box::new(RandomScorer::new(cfg.seed, cfg.f_n)), None),
     };
-    let cloud = read_input(&a)?;
+    let cloud = a.input()?.read()?;
     let extrinsics = a.extrinsics.as_deref().map(Rigid::read).transpose()?;
-
     let mut state = match &a.state {
         Some(p) => FeedbackState::load(p, cfg.strategies.clone())?,
         None => FeedbackState::new(cfg.strategies.clone()),
@@ -290,7 +280,16 @@ pub fn run(a: Args) -> Result<()> {
         (planning.order, planning.current) = (vec![s], 0);
     }
     if let Some(n) = a.repeat {
-        return bench(n, &cloud, extrinsics.as_ref(), scorer.as_mut(), &planning, &cfg);
+        let r = suction_plan::repeat::repeat(
+            n,
+            &cloud,
+            extrinsics.as_ref(),
+            scorer.as_mut(),
+            &planning,
+            &cfg,
+        )?;
+        write!(std::io::stdout(), "{}", r.table(&cloud))?;
+        return Ok(());
     }
     let planned =
         suction_plan::plan(&cloud, extrinsics.as_ref(), scorer.as_mut(), &mut planning, &cfg)?;
@@ -313,113 +312,8 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(npz) = &export {
         suction_plan::export::write_suctionnet(&planned, cfg.f_n, npz)?;
     }
-    let g = &plan.selected;
-    let c = g.position_camera;
-    let t = &plan.timings_ms;
-    writeln!(
-        std::io::stdout(),
-        "selected #{} ({}) at camera ({:.4}, {:.4}, {:.4}) m, cluster {}: quality {:.3} N (smoothed {:.3}){}; {} of {} candidates scored by {}, {} leaky; {:.1} ms",
-        g.rank,
-        plan.strategy.name(),
-        c[0],
-        c[1],
-        c[2],
-        g.cluster,
-        g.quality,
-        g.quality_smoothed,
-        g.seal_probability.map_or(String::new(), |p| format!(", seal probability {p:.3}"))
-            + &g.patch_metric.map_or(String::new(), |q| format!(", patch check {q:.2} N")),
-        plan.counts.scored,
-        plan.counts.sampled,
-        plan.scorer,
-        plan.counts.leaky,
-        t.total
-    )?;
-    writeln!(
-        std::io::stdout(),
-        "timings (ms): preprocess {:.1}, sample {:.1}, crop {:.1}, score {:.1}, smooth {:.1}, select {:.1}, total {:.1}",
-        t.preprocess,
-        t.sample,
-        t.crop,
-        t.score,
-        t.smooth,
-        t.select,
-        t.total
-    )?;
+    writeln!(std::io::stdout(), "{}", plan.summary())?;
     Ok(())
-}
-
-/// Plans `n` times (each from the same state) and prints a table of step times.
-fn bench(
-    n: usize,
-    cloud: &PointCloud,
-    extrinsics: Option<&Rigid>,
-    scorer: &mut dyn Scorer,
-    state: &FeedbackState,
-    cfg: &PlanConfig,
-) -> Result<()> {
-    if n == 0 {
-        bail!("--repeat 0: nothing to measure");
-    }
-    let mut runs = Vec::with_capacity(n);
-    let mut last = None;
-    for _ in 0..n {
-        let p = suction_plan::plan(cloud, extrinsics, scorer, &mut state.clone(), cfg)?.plan;
-        runs.push(p.timings_ms.clone());
-        last = Some(p);
-    }
-    let p = last.expect("n > 0");
-    let stat = |f: &dyn Fn(&suction_plan::planner::Timings) -> f64| {
-        let mut v: Vec<f64> = runs.iter().map(f).collect();
-        v.sort_by(f64::total_cmp);
-        (v[v.len() / 2], v[((v.len() as f64 * 0.95).ceil() as usize).clamp(1, v.len()) - 1])
-    };
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    writeln!(
-        std::io::stdout(),
-        "{}: {} points, {} clusters, {} candidates scored ({} drawn, {} leaky), scorer {}, {n} runs, {threads} cores",
-        cloud.source,
-        cloud.points.len(),
-        p.counts.clusters,
-        p.counts.scored,
-        p.counts.sampled,
-        p.counts.leaky,
-        p.scorer
-    )?;
-    writeln!(std::io::stdout(), "| step | median (ms) | p95 (ms) |\n|---|---:|---:|")?;
-    type Get = fn(&suction_plan::planner::Timings) -> f64;
-    let steps: [(&str, Get); 7] = [
-        ("preprocess", |t| t.preprocess),
-        ("sample", |t| t.sample),
-        ("crop", |t| t.crop),
-        ("score", |t| t.score),
-        ("smooth", |t| t.smooth),
-        ("select", |t| t.select),
-        ("total", |t| t.total),
-    ];
-    for (name, get) in steps {
-        let (m, p95) = stat(&get);
-        writeln!(std::io::stdout(), "| {name} | {m:.1} | {p95:.1} |")?;
-    }
-    Ok(())
-}
-
-fn read_input(a: &Args) -> Result<PointCloud> {
-    match (&a.cloud, &a.depth) {
-        (Some(c), None) => Ok(PointCloud::read(c, a.scale)?),
-        (None, Some(d)) => {
-            let intr_path = a.intrinsics.as_deref().expect("clap requires --intrinsics");
-            let intr = Intrinsics::read(intr_path)?;
-            let depth = DepthImage::read(d, a.depth_scale)?;
-            let mask = a
-                .mask
-                .as_deref()
-                .map(|m| suction_plan::camera::read_mask(m, depth.width, depth.height))
-                .transpose()?;
-            Ok(depth_to_cloud(&depth, &intr, mask.as_deref(), d)?)
-        }
-        _ => bail!("give the scene as --cloud FILE, or as --depth FILE --intrinsics FILE"),
-    }
 }
 
 /// Checks a run folder without libtorch, so a wrong path fails the same way in every build.

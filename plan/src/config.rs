@@ -3,6 +3,7 @@
 use crate::error::PlanError;
 use crate::load::LoadCheck;
 use serde::{Deserialize, Serialize};
+use std::path::Path;
 
 /// How the grasp is chosen among the top k (step 2.10).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -18,7 +19,7 @@ pub enum Strategy {
     /// [`PlanConfig::sure_tolerance_n`] of the best, the one the scorer's seal head is surest
     /// of (the best-ranked one for a scorer without a seal head). Not one of the paper's: the
     /// network's seal probability is calibrated among good grasps but misses leaks it cannot
-    /// see, and among equally good grasps the surest seal is the better bet (`train/README.md`,
+    /// see, and among equally good grasps the surest seal is the better bet (`docs/experiments.md`,
     /// "the sure pick"; the same rule as the metric `suction-train` reports).
     Surest,
 }
@@ -45,13 +46,13 @@ impl Strategy {
 /// The sure pick's tolerance (N): candidates scored within this of the best are treated as
 /// equally good, and [`Strategy::Surest`] executes the surest seal among them. Chosen in
 /// the 2026-12-18 run on fresh sets of seeds 9, 7 and 8 and held to on sets made after it was fixed
-/// (`train/README.md`, "the sure pick"); the metric `suction-train` reports uses it too.
+/// (`docs/experiments.md`, "the sure pick"); the metric `suction-train` reports uses it too.
 pub const SURE_PICK_TOLERANCE_N: f64 = 0.2;
 
 /// The bar of the patch check ([`PlanConfig::check_below_n`]) the project measured (N): a
 /// candidate whose observed patch the analytic metric scores at or above it is passed over.
 /// Chosen in the 2026-12-18 run on fresh sets of seeds 9, 7 and 8 (of 2, 3, 5, 8 and 10 N) and held
-/// to on seeds 10, 11 and 12 (`train/README.md`, "the checked sure pick").
+/// to on seeds 10, 11 and 12 (`docs/experiments.md`, "the checked sure pick").
 pub const CHECK_BELOW_N: f64 = 3.0;
 
 /// Every setting of Algorithm 2.
@@ -93,7 +94,7 @@ pub struct PlanConfig {
     /// Not the paper's: when set, the analytic metric (the label's seal test and QP) runs on
     /// the observed patch of each top-k candidate, and the strategy chooses only among those
     /// it scores below this (N); among all of them when none passes. The network cannot see
-    /// some leaks the analytic test on the same patch does (`train/README.md`, "the checked
+    /// some leaks the analytic test on the same patch does (`docs/experiments.md`, "the checked
     /// sure pick", where 3 N was chosen); it costs about 0.05 ms of one core per candidate
     /// checked.
     pub check_below_n: Option<f64>,
@@ -209,5 +210,107 @@ impl PlanConfig {
             return bad("strategies", "[]".into(), "needs at least one strategy");
         }
         Ok(())
+    }
+}
+
+/// The settings a caller changes on top of a config file or the defaults (what `suction plan`'s
+/// flags fill in); `None` keeps the config's value. [`PlanConfig::with`] applies and
+/// validates them: one settings type between the command line and the planner.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Overrides {
+    /// [`PlanConfig::radius_mm`].
+    pub radius_mm: Option<f64>,
+    /// [`PlanConfig::candidates`].
+    pub candidates: Option<usize>,
+    /// [`PlanConfig::seed`].
+    pub seed: Option<u64>,
+    /// [`PlanConfig::smoothing_radius_mm`] (0 disables the smoothing).
+    pub smoothing_mm: Option<f64>,
+    /// [`PlanConfig::top_k`].
+    pub top_k: Option<usize>,
+    /// [`PlanConfig::check_below_n`]: turns the patch check on at this bar.
+    pub check_below_n: Option<f64>,
+    /// [`PlanConfig::sure_tolerance_n`].
+    pub sure_tolerance_n: Option<f64>,
+    /// [`PlanConfig::table_z_m`].
+    pub table_z_m: Option<f64>,
+    /// Centre each patch on the cloud point the candidate was drawn at
+    /// ([`PlanConfig::centre_on_surface`] off).
+    pub centre_on_point: bool,
+    /// Turn on the load check ([`PlanConfig::load_check`]) with its defaults, unless the config
+    /// already sets it.
+    pub load_check: bool,
+}
+
+impl PlanConfig {
+    /// The planner config in `path` (TOML, the keys of this struct; absent keys take the
+    /// defaults), or the defaults without a file.
+    pub fn read(path: Option<&Path>) -> Result<Self, PlanError> {
+        let Some(path) = path else { return Ok(Self::default()) };
+        let text = std::fs::read_to_string(path).map_err(|e| PlanError::io(path, e))?;
+        toml::from_str(&text)
+            .map_err(|e| PlanError::format(path, format!("not a planner config: {e}")))
+    }
+
+    /// This config with `o` applied, validated.
+    pub fn with(mut self, o: &Overrides) -> Result<Self, PlanError> {
+        self.radius_mm = o.radius_mm.unwrap_or(self.radius_mm);
+        self.candidates = o.candidates.unwrap_or(self.candidates);
+        self.seed = o.seed.unwrap_or(self.seed);
+        if o.smoothing_mm.is_some() {
+            self.smoothing_radius_mm = o.smoothing_mm;
+        }
+        self.top_k = o.top_k.unwrap_or(self.top_k);
+        if o.check_below_n.is_some() {
+            self.check_below_n = o.check_below_n;
+        }
+        self.sure_tolerance_n = o.sure_tolerance_n.unwrap_or(self.sure_tolerance_n);
+        self.table_z_m = o.table_z_m.unwrap_or(self.table_z_m);
+        if o.centre_on_point {
+            self.centre_on_surface = false;
+        }
+        if o.load_check && self.load_check.is_none() {
+            self.load_check = Some(LoadCheck::default());
+        }
+        self.validate()?;
+        Ok(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_replace_only_what_they_name_and_are_validated() {
+        let base = PlanConfig { table_z_m: 0.7, ..PlanConfig::default() };
+        let same = base.clone().with(&Overrides::default()).unwrap();
+        assert_eq!(same, base, "no override keeps every value, the config's table height too");
+        let o = Overrides {
+            radius_mm: Some(15.0),
+            smoothing_mm: Some(0.0),
+            centre_on_point: true,
+            load_check: true,
+            ..Overrides::default()
+        };
+        let c = base.clone().with(&o).unwrap();
+        assert_eq!((c.radius_mm, c.smoothing_radius_mm), (15.0, Some(0.0)));
+        assert!(!c.centre_on_surface && c.load_check.is_some());
+        assert_eq!((c.candidates, c.table_z_m), (base.candidates, 0.7));
+        let bad = Overrides { radius_mm: Some(-1.0), ..Overrides::default() };
+        assert!(matches!(base.with(&bad), Err(PlanError::Setting { .. })));
+    }
+
+    #[test]
+    fn a_config_file_is_read_and_a_bad_one_is_named() {
+        let d = tempfile::tempdir().unwrap();
+        let good = d.path().join("plan.toml");
+        std::fs::write(&good, "radius_mm = 12.5\n").unwrap();
+        assert_eq!(PlanConfig::read(Some(&good)).unwrap().radius_mm, 12.5);
+        let bad = d.path().join("bad.toml");
+        std::fs::write(&bad, "radius = 12.5\n").unwrap();
+        let e = PlanConfig::read(Some(&bad)).unwrap_err().to_string();
+        assert!(e.contains("bad.toml") && e.contains("not a planner config"), "{e}");
+        assert_eq!(PlanConfig::read(None).unwrap(), PlanConfig::default());
     }
 }

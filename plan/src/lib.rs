@@ -8,7 +8,7 @@
 //! [`load`] the lift's load estimated from the cloud (an optional check on the top k).
 //!
 //! Sensor formats live in [`camera`] (intrinsics, extrinsics, depth images, masks) and
-//! [`cloud`] (PLY, PCD); outputs in [`draw`] (top-view PNG) and [`export`] (SuctionNet
+//! [`cloud`] (PLY, PCD), read through [`input::Input`]; [`repeat`] times repeated plans; outputs in [`draw`] (top-view PNG) and [`export`] (SuctionNet
 //! `.npz`). The trained CNN plugs in through [`score::Scorer`], implemented in the
 //! torch-linked `suction` build so that this crate stays free of libtorch.
 //!
@@ -29,17 +29,20 @@ pub mod config;
 pub mod draw;
 pub mod error;
 pub mod export;
+pub mod input;
 pub mod load;
 pub mod planner;
 pub mod preprocess;
+pub mod repeat;
 pub mod score;
 pub mod select;
 pub mod speed;
 
 pub use camera::{DepthImage, Intrinsics, NotARigidMotion, Rigid, depth_to_cloud};
 pub use cloud::PointCloud;
-pub use config::{PlanConfig, Strategy};
+pub use config::{Overrides, PlanConfig, Strategy};
 pub use error::PlanError;
+pub use input::Input;
 pub use planner::{Plan, Planned, plan};
 pub use select::{FeedbackState, Outcome};
 

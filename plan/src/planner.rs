@@ -41,7 +41,7 @@ pub struct Grasp {
     /// The seal head's probability that the cup seals here, when the scorer has one (the
     /// trained CNN). Among near-equal qualities, the surer seal is the better bet: the
     /// network is calibrated among good grasps but cannot see every leak
-    /// (`train/README.md`, "the sure pick").
+    /// (`docs/experiments.md`, "the sure pick").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seal_probability: Option<f32>,
     /// The analytic metric's quality (N) of its observed patch, when the plan checks its
@@ -119,6 +119,43 @@ pub struct Plan {
     pub table_fitted: bool,
     /// Things the user should know (fewer candidates than asked, …).
     pub warnings: Vec<String>,
+}
+
+impl Plan {
+    /// What `suction plan` prints: the selected grasp (rank, strategy, camera position,
+    /// cluster, quality, seal probability, patch check), the candidate counts, and each
+    /// step's time.
+    pub fn summary(&self) -> String {
+        let g = &self.selected;
+        let c = g.position_camera;
+        let t = &self.timings_ms;
+        format!(
+            "selected #{} ({}) at camera ({:.4}, {:.4}, {:.4}) m, cluster {}: quality {:.3} N (smoothed {:.3}){}; {} of {} candidates scored by {}, {} leaky; {:.1} ms\n\
+             timings (ms): preprocess {:.1}, sample {:.1}, crop {:.1}, score {:.1}, smooth {:.1}, select {:.1}, total {:.1}",
+            g.rank,
+            self.strategy.name(),
+            c[0],
+            c[1],
+            c[2],
+            g.cluster,
+            g.quality,
+            g.quality_smoothed,
+            g.seal_probability.map_or(String::new(), |p| format!(", seal probability {p:.3}"))
+                + &g.patch_metric.map_or(String::new(), |q| format!(", patch check {q:.2} N")),
+            self.counts.scored,
+            self.counts.sampled,
+            self.scorer,
+            self.counts.leaky,
+            t.total,
+            t.preprocess,
+            t.sample,
+            t.crop,
+            t.score,
+            t.smooth,
+            t.select,
+            t.total
+        )
+    }
 }
 
 /// Every scored candidate, for drawing and export.

@@ -127,8 +127,8 @@ pub(crate) enum Command {
     /// The trees (a seal classifier and a sealed-quality regressor on 144 hand features of the
     /// patch: plane and quadratic fits, residuals, the rim, the heights) make fewer confident
     /// leaks than the network, which ranks the best grasps better; the mix, `exp(w ln(1 +
-    /// q_cnn) + (1 − w) ln(1 + q_trees)) − 1`, keeps most of both (train/README.md, "The
-    /// trees"). Writes <model>/trees.json: from then on `evaluate`, `suction plan` and the
+    /// q_cnn) + (1 − w) ln(1 + q_trees)) − 1`, keeps most of both (docs/experiments.md, "The trees
+    /// in Rust"). Writes <model>/trees.json: from then on `evaluate`, `suction plan` and the
     /// picking benchmark score with the mix (`evaluate --no-trees` for the network alone;
     /// delete the file to undo). Then scores the mix on the run's held-out test split and
     /// records it in the model card beside the network alone. `suction-train train` does all

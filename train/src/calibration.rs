@@ -2,7 +2,7 @@
 //! training ends (`[recipe] calibrate`).
 //!
 //! The ranking term orders the good grasps better and pulls the predictions off the labels'
-//! scale (relative error 0.19 → 0.21 in `train/README.md`). A planner uses only the order; a
+//! scale (relative error 0.19 → 0.21 in `docs/experiments.md`). A planner uses only the order; a
 //! person reading "0.8 N" uses the value. The calibration is a strictly increasing
 //! piecewise-linear map from the network's prediction to newtons, fitted by isotonic
 //! regression of the validation labels on the predictions under the paper's relative error

@@ -260,7 +260,7 @@ pub struct Recipe {
     /// Let the ranking term's gradient reach the seal head too (`false`: the seal probability
     /// enters the order but is detached, and the seal head is trained by its BCE alone).
     /// Through the seal head the term ranks the best grasps better, and makes the seal
-    /// overconfident on some that leak: `train/README.md` (ablation rows I and J).
+    /// overconfident on some that leak: `docs/experiments.md` (ablation rows I and J).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub rank_through_seal: bool,
     /// Weight of the seal head's BCE against the quality head's MSE (seal head only; `1`:
@@ -351,7 +351,7 @@ impl Default for Recipe {
 }
 
 impl Recipe {
-    /// The recipe the presets use (see `train/README.md` for the ablation behind it).
+    /// The recipe the presets use (see `docs/experiments.md` for the ablation behind it).
     pub fn ranking() -> Self {
         Self {
             input: InputMode::CupRadii,

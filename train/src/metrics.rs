@@ -85,7 +85,7 @@ pub struct Metrics {
 /// same groups as [`Metrics::regret_at_1`].
 ///
 /// Why: the seal head is calibrated among good grasps, but on a few objects it cannot tell
-/// the leaking grasps from the sealing ones (the Rubik's cube's grooves; `train/README.md`,
+/// the leaking grasps from the sealing ones (the Rubik's cube's grooves; `docs/experiments.md`,
 /// the 2026-12-18 run), and the best-predicted grasp of a group is then, about once in 50 groups, a
 /// partial seal costing 10–20 N. Among near-equal predictions a failed seal costs far more
 /// than the quality given up, so the surest of them is the better bet.
@@ -117,7 +117,7 @@ pub struct SurePick {
 /// confident grasp leak; the project's own seal test and QP run on the same observed patch
 /// (the `patch-metric` baseline) see some of them. It ranks poorly on its own but, asked only
 /// about the few candidates the sure pick chooses among, it vetoes a share of the partial
-/// seals for well under a millisecond (`train/README.md`, the 2026-12-18 run).
+/// seals for well under a millisecond (`docs/experiments.md`, 2026-12-18).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CheckedPick {
     /// A candidate passes the check when the patch metric scores it below this (N).

@@ -6,7 +6,7 @@
 //! intra-op threads share each operation poorly: on the 2-core machine one thread trained
 //! 426 examples/s and two 702–746, while two single-threaded processes side by side trained
 //! 797 together. Workers aim at that figure inside one process. What they gained there
-//! (train/README.md, "Data-parallel workers") lies inside the machine's run-to-run spread;
+//! (docs/experiments.md, "Data-parallel workers") lies inside the machine's run-to-run spread;
 //! on more cores they are untested.
 //!
 //! A step is exact, not an approximation: the workers run the forward pass of their slices,

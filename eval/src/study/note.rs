@@ -27,7 +27,7 @@ pub fn run_note(run: &str, m: &suction_train::Scorer) -> String {
 }
 
 /// The training's ranking target: top-10-of-2,000 precision on a dataset the model never
-/// saw (`train/README.md`, "Targets").
+/// saw (`train/README.md`, "Results": the column heads).
 pub const TOP10_TARGET: f64 = 0.45;
 
 /// [`model_note`]'s text for the model in `run` with this card and, when the run folder has
