@@ -197,16 +197,21 @@ lint-pipeline:
 	$(CARGO) fmt --all --check
 	$(CARGO) clippy --all-targets -- -D warnings
 
+# The torch crates and `suction --features torch` in one cargo call each: one feature
+# resolution, so the crates below them are built once for both (two calls rebuilt parry,
+# rapier, grasp, plan and dataset for the second).
+TORCH_PKGS := -p suction-train -p suction-eval -p suction-cli --features suction-cli/torch
+
 lint: lint-pipeline venv
-	$(TORCH_ENV) $(CARGO) clippy -p suction-train -p suction-eval --all-targets -- -D warnings
-	$(TORCH_ENV) $(CARGO) clippy -p suction-cli --features torch --all-targets -- -D warnings
+	$(TORCH_ENV) $(CARGO) clippy $(TORCH_PKGS) --all-targets -- -D warnings
 
 test-pipeline: venv-data lint-pipeline
 	SUCTION_PYTHON=$(abspath $(PY)) $(CARGO) nextest run --no-fail-fast
 
+# suction-cli's integration tests ran in test-pipeline; here only its torch-built unit tests.
 test-torch: venv lint
-	$(TORCH_ENV) SUCTION_PYTHON=$(abspath $(PY)) $(CARGO) nextest run -p suction-train -p suction-eval --no-fail-fast
-	$(TORCH_ENV) $(CARGO) nextest run -p suction-cli --features torch --bins --no-fail-fast
+	$(TORCH_ENV) SUCTION_PYTHON=$(abspath $(PY)) $(CARGO) nextest run $(TORCH_PKGS) --no-fail-fast \
+	  -E 'package(suction-train) | package(suction-eval) | (package(suction-cli) & kind(bin))'
 
 test: test-pipeline test-torch
 

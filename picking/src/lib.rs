@@ -12,26 +12,17 @@
 
 pub mod bench;
 pub mod episode;
+mod error;
 pub mod execute;
 pub mod field;
 pub mod planners;
 pub mod ranking;
 pub mod report;
 
-pub use bench::{Bench, BenchConfig, BenchError};
+pub use bench::{Bench, BenchConfig};
 pub use episode::{EpisodeConfig, EpisodeRecord, ShapeCache, run_episode};
+pub use error::{BenchError, PickError};
 pub use execute::{ExecConfig, Failure, Trial, execute};
 pub use field::{SceneField, TrueObject};
 pub use planners::PlannerKind;
 pub use ranking::{SceneCandidates, ScorerView, rank_scene};
-
-/// Why an episode could not run.
-#[derive(Debug, thiserror::Error)]
-pub enum PickError {
-    /// The scene could not be loaded or rendered.
-    #[error(transparent)]
-    Scene(#[from] suction_scene::SceneError),
-    /// The planner failed.
-    #[error(transparent)]
-    Plan(#[from] suction_plan::PlanError),
-}

@@ -11,10 +11,12 @@
 //!
 //! Every draw derives from the scene's seed, so the same seed gives the same bytes.
 
+mod error;
 mod generate;
 pub mod physics;
 mod render;
 
+pub use error::SceneError;
 pub use generate::{Arrangement, GenerateConfig, Level, TOUCH_M, generate, in_class};
 pub use render::{Camera, RenderConfig, Rendered, render, write_render};
 
@@ -29,32 +31,6 @@ pub const SCENE_FORMAT: &str = "suction-scene/1";
 
 /// Density used for masses when a mesh has none (kg/m³): light packaging and household goods.
 pub const DEFAULT_DENSITY: f64 = 400.0;
-
-/// Why a scene could not be made, read or rendered.
-#[derive(Debug, thiserror::Error)]
-pub enum SceneError {
-    /// A file could not be read or written, or a scene file does not parse or does not
-    /// make sense.
-    #[error(transparent)]
-    File(#[from] suction_schema::FileError),
-    /// The meshes could not be loaded.
-    #[error(transparent)]
-    Mesh(#[from] suction_mesh::MeshError),
-    /// A mesh could not be prepared (degenerate hull, …).
-    #[error(transparent)]
-    Model(#[from] suction_grasp::scene::SceneError),
-    /// A level this crate cannot build.
-    #[error("level {level}: {problem}")]
-    Level {
-        /// The level asked for.
-        level: u8,
-        /// Why not.
-        problem: String,
-    },
-    /// The planner's sensor code failed (writing the depth image or cloud).
-    #[error(transparent)]
-    Sensor(#[from] suction_plan::PlanError),
-}
 
 /// Where the table is: a rectangle centred on the world origin at z = 0.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

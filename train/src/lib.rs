@@ -25,6 +25,7 @@ pub mod calibration;
 pub mod card;
 pub mod config;
 pub mod data;
+mod error;
 pub mod evaluation;
 pub mod infer;
 pub mod input;
@@ -36,85 +37,6 @@ pub mod trees;
 
 pub use card::{EpochLog, ModelCard};
 pub use config::{ModelConfig, TrainConfig};
+pub use error::TrainError;
 pub use infer::Scorer;
 pub use run::{TrainOptions, train};
-
-use std::path::{Path, PathBuf};
-
-/// What went wrong in training or inference.
-#[derive(Debug, thiserror::Error)]
-pub enum TrainError {
-    /// A file could not be read or written.
-    #[error("{}: {source}", path.display())]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The error.
-        #[source]
-        source: std::io::Error,
-    },
-    /// The dataset folder has no manifest: not generated, or not finished.
-    #[error("{0}\nhint: generate the dataset first (`make dataset`), or finalize it")]
-    NoDataset(#[source] suction_dataset::DatasetError),
-    /// The dataset's side files could not be read.
-    #[error(transparent)]
-    Dataset(#[from] suction_dataset::DatasetError),
-    /// A shard could not be read.
-    #[error(transparent)]
-    Read(#[from] suction_schema::read::ReadError),
-    /// The dataset holds none of the rows asked for.
-    #[error("{}: {what}", data.display())]
-    NoRows {
-        /// The dataset folder.
-        data: PathBuf,
-        /// Which rows were missing.
-        what: &'static str,
-    },
-    /// A JSON file of a run (model card, checkpoint state) that does not parse.
-    #[error("{}: {source}", path.display())]
-    Json {
-        /// The file.
-        path: PathBuf,
-        /// What the parser said.
-        source: serde_json::Error,
-    },
-    /// A training config value out of range.
-    #[error("invalid training config: {0}")]
-    Invalid(#[from] suction_schema::InvalidConfig),
-    /// The run folder holds a run made with another config.
-    #[error("{} holds a run with another config\nhint: choose another run folder", dir.display())]
-    OtherRun {
-        /// The run folder.
-        dir: PathBuf,
-    },
-    /// The run folder already holds this run, and resuming was not asked for.
-    #[error(
-        "{} already holds a run\nhint: pass --resume to continue it, or choose another run folder",
-        dir.display()
-    )]
-    RunExists {
-        /// The run folder.
-        dir: PathBuf,
-    },
-    /// `device = "cuda"` on a machine where libtorch sees no GPU.
-    #[error("device = \"cuda\" but libtorch sees no GPU")]
-    NoGpu,
-    /// A classifier run where a quality regressor is needed.
-    #[error("{}: a classifier predicts levels, not qualities; evaluate a regressor", run.display())]
-    NotARegressor {
-        /// The run folder.
-        run: PathBuf,
-    },
-    /// Fitting, reading or checking a model's trees ([`trees`]) failed.
-    #[error("trees: {0}")]
-    Trees(String),
-    /// libtorch failed.
-    #[error("libtorch: {0}")]
-    Torch(#[from] tch::TchError),
-}
-
-impl TrainError {
-    fn io(path: &Path, source: std::io::Error) -> Self {
-        Self::Io { path: path.into(), source }
-    }
-}

@@ -20,8 +20,8 @@ pub use verdicts::{
 };
 use verdicts::{failure_table, paired_line};
 
-use crate::PickError;
 use crate::episode::{EpisodeRecord, ShapeCache, run_episode};
+use crate::error::BenchError;
 use crate::planners::PlannerKind;
 use crate::report::{Cell, csv, markdown, summarize};
 use std::fmt::Write as _;
@@ -29,27 +29,6 @@ use std::path::{Path, PathBuf};
 use suction_plan::score::Scorer;
 use suction_scene::{GenerateConfig, Level, SceneFile, generate};
 use suction_schema::FileError;
-
-/// Why the benchmark folder cannot be used.
-#[derive(Debug, thiserror::Error)]
-pub enum BenchError {
-    /// A file could not be read or written, or does not parse or does not fit.
-    #[error(transparent)]
-    File(#[from] FileError),
-    /// An episode failed.
-    #[error("level {level}, {planner}, episode {episode}: {source}")]
-    Episode {
-        /// Its level.
-        level: u8,
-        /// Its planner.
-        planner: &'static str,
-        /// Its number.
-        episode: u64,
-        /// Why.
-        #[source]
-        source: PickError,
-    },
-}
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> BenchError + '_ {
     move |source| BenchError::File(FileError::io(path, source))
