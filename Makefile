@@ -196,6 +196,7 @@ lint-pipeline:
 	$(PYTHON) .ci/imports.py
 	$(CARGO) fmt --all --check
 	$(CARGO) clippy --all-targets -- -D warnings
+	$(PYTHON) .ci/features.py
 
 # The torch crates and `suction --features torch` in one cargo call each: one feature
 # resolution, so the crates below them are built once for both (two calls rebuilt parry,
