@@ -23,8 +23,14 @@ pub fn run_note(run: &str, m: &suction_train::Scorer) -> String {
         m.symmetries(),
         m.trees_weight(),
     );
-    model_text(run, &m.card, m.trees_weight(), fresh.first())
+    model_text(run, &m.card, m.trees_weight(), fresh.first()) + " " + SEEN_OBJECTS
 }
+
+/// Said under every CNN row: the benchmark does not yet tell seen objects from unseen ones.
+pub const SEEN_OBJECTS: &str = "**Seen objects.** The benchmark does not check which objects \
+    the model was trained on. The `default` dataset preset is made of the built-in shapes of \
+    Levels 1–3 and the `paper` dataset preset of the YCB objects of Levels 4–6, so with a model \
+    trained on either these rows measure objects it has seen, not the paper's unknown objects.";
 
 /// The training's ranking target: top-10-of-2,000 precision on a dataset the model never
 /// saw (`train/README.md`, "Results": the column heads).

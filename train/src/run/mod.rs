@@ -29,7 +29,7 @@ use crate::metrics::{Metrics, sure_pick};
 use crate::model::{GraspNet, parameter_count};
 use crate::parallel::{DataParallel, IntraOpThreads, auto_workers, threads_per_worker};
 use checkpoint::{CheckpointState, named_parameters};
-use loss::{RankPool, RankTerm, RowLoss, loss_of_outputs, mean_loss, targets};
+use loss::{RankPool, RankTerm, RowLoss, Targets, loss_of_outputs, mean_loss, targets};
 use std::path::Path;
 use std::time::Instant;
 use tch::nn::VarStore;
@@ -83,7 +83,7 @@ pub fn train(
     }
     let resumed = if opts.resume { checkpoint::read_state(out)? } else { None };
     let held = Held::read(cfg, data, &shards)?;
-    let mut job = Job::new(cfg, &shards, device, resumed.as_ref())?;
+    let mut job = Job::new(cfg, &shards, &held, device, resumed.as_ref())?;
     if let Some(s) = &resumed {
         checkpoint::restore(out, s, &mut job.vs, &mut job.adam, &job.names, device)?;
     }
@@ -148,15 +148,11 @@ pub fn train(
             trees::spinner(opts.progress, format!("fitting trees ({} rows)", settings.rows));
         let fitted = trees::fit(out, data, &shards, &card, settings.clone())?;
         spinner.finish_and_clear();
-        card.trees = Some(trees::mixed_card(&card, &fitted, &held.test, kept, f_n_of(&shards)));
+        card.trees = Some(trees::mixed_card(&card, &fitted, &held.test, kept, job.f_n));
     }
     // The card last: a run folder with `model.json` is a finished run.
     write_card(out, &card)?;
     Ok(Some(card))
-}
-
-fn f_n_of(shards: &ShardSet) -> f32 {
-    shards.metric.normal_force() as f32
 }
 
 /// Writes the model card (`model.json`).
@@ -227,12 +223,17 @@ struct Job<'a> {
     /// Rows an epoch sees, for the per-batch schedule: the configured budget, or (every
     /// training row) the dataset's size as an upper bound.
     epoch_rows: u64,
+    /// The labels' normal force (N).
+    f_n: f32,
+    /// The validation rows' loss targets, for every epoch's validation loss.
+    val_targets: Targets,
 }
 
 impl<'a> Job<'a> {
     fn new(
         cfg: &'a TrainConfig,
         shards: &ShardSet,
+        held: &Held,
         device: Device,
         resumed: Option<&CheckpointState>,
     ) -> Result<Self, TrainError> {
@@ -288,6 +289,8 @@ impl<'a> Job<'a> {
             device,
             threads,
             epoch_rows,
+            f_n,
+            val_targets: targets(&held.val, &norm, cfg),
         })
     }
 
@@ -373,7 +376,7 @@ impl<'a> Job<'a> {
             (predictions(net, norm, &test_out), seal_probabilities(net, norm, &test_out));
         drop(test_out);
         let mut metrics = held_out_metrics(&test_pred, eval, cfg, norm.f_n);
-        let f_n = shards.metric.normal_force() as f32;
+        let f_n = self.f_n;
         // On the network's own predictions (the calibration is fitted once training ends).
         metrics.sure_pick = test_seal.as_ref().map(|seal| {
             let check = epoch_check.get_or_insert_with(|| {
@@ -387,9 +390,8 @@ impl<'a> Job<'a> {
         } else {
             let out = raw_outputs(net, norm, &val.patches, device);
             let pred = predictions(net, norm, &out);
-            let val_targets = targets(val, norm, cfg);
             (
-                mean_loss(net, &self.row_loss, &out, &val_targets, device),
+                mean_loss(net, &self.row_loss, &out, &self.val_targets, device),
                 Some(held_out_metrics(&pred, val, cfg, norm.f_n)),
                 pred,
             )
@@ -414,7 +416,7 @@ impl<'a> Job<'a> {
     ) -> Result<(ModelCard, Kept), TrainError> {
         let (net, norm, device, recipe) = (&self.net, self.norm, self.device, cfg.recipe);
         let (eval, val) = (&held.test, &held.val);
-        let f_n = shards.metric.normal_force() as f32;
+        let f_n = self.f_n;
         // The kept weights' predictions on each split, as the model scores (averaged over
         // `score_symmetries` views): the ones their epoch scored when these weights are the
         // last epoch's and the model scores one view (the common case), else a fresh pass.
