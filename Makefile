@@ -2,6 +2,9 @@
 #
 #   make dataset            generate the default preset (2.3 M examples, built-in meshes) into shards/default
 #   make dataset PRESET=tiny OUT=/tmp/tiny ROWS=5000 MESHES=meshes/ycb
+#   make dataset PRESET=paper MESHES=../shared/meshes/ycb OUT=shards/ycb-unseen HOLDOUT=1
+#                           without the picking benchmark's half of the objects: a model trained on it
+#                           has never seen what make bench-picking picks
 #   make verify DATA=shards/default [QUICK=1]
 #   make stats  DATA=shards/default
 #   make meshes             download the paper-like YCB list into meshes/ycb, export the built-ins to meshes/procedural
@@ -41,6 +44,9 @@
 #   YCB      the YCB mesh folder of levels 4-6 (bench-picking, bench-ranking; default meshes/ycb
 #            when `make meshes` made it, else ../shared/meshes/ycb)
 #   RESUME=1, DEVICE=cpu|cuda (train)                BENCH_DATASET_EXAMPLES (bench-dataset)
+#   HOLDOUT=1  leave the picking benchmark's half of the objects out of the dataset (dataset)
+#   OBJECTS  benchmark | training | all: the object half the picking scenes draw from (bench-picking,
+#            bench-ranking; default benchmark)     PREMISE=0  keep objects no grasp can lift (bench-picking)
 #   TREES=0  train the network alone, without the default preset's trees (train; RESUME=1 needs it too)
 #   LIBTORCH=/path/to/libtorch uses your own libtorch instead of the venv's torch.
 
@@ -74,7 +80,8 @@ else
 endif
 
 GEN_ARGS := --preset $(PRESET) --out $(DATA_OUT) \
-            $(if $(MESHES),--meshes $(MESHES)) $(if $(ROWS),--examples $(ROWS)) $(if $(THREADS),--threads $(THREADS))
+            $(if $(MESHES),--meshes $(MESHES)) $(if $(ROWS),--examples $(ROWS)) $(if $(THREADS),--threads $(THREADS)) \
+            $(if $(filter 1,$(HOLDOUT)),--hold-out-benchmark)
 
 .PHONY: venv-trees tree-baseline release build build-torch plan-demo bench-plan bench-picking bench-ranking build-eval dataset verify stats meshes venv venv-data train evaluate sweep test test-pipeline test-torch lint lint-pipeline bench bench-metric bench-dataset bench-train clean
 
@@ -123,6 +130,7 @@ PICK_OUT := $(or $(OUT),reports/picking)
 bench-picking: build-eval
 	$(TORCH_ENV) target/release/suction-eval picking --levels $(or $(LEVELS),1-6) \
 	  --episodes $(or $(EPISODES),20) --out $(PICK_OUT) --typical-meshes $(YCB) \
+	  $(if $(OBJECTS),--objects $(OBJECTS)) $(if $(filter 0,$(PREMISE)),--no-premise) \
 	  $$(if [ -f $(MODEL_RUN)/model.json ]; then echo --model $(MODEL_RUN); \
 	     else echo "no trained model at $(MODEL_RUN) (MODEL=...): CNN planners left out" >&2; fi)
 
@@ -130,7 +138,7 @@ bench-ranking: build-eval
 	@[ -f $(MODEL_RUN)/model.json ] || { echo "no trained model at $(MODEL_RUN): pass MODEL=RUN" >&2; exit 1; }
 	$(TORCH_ENV) target/release/suction-eval ranking --levels $(or $(LEVELS),1-6) \
 	  --scenes $(or $(EPISODES),10) --out $(PICK_OUT) --typical-meshes $(YCB) \
-	  --model $(MODEL_RUN)
+	  $(if $(OBJECTS),--objects $(OBJECTS)) --model $(MODEL_RUN)
 
 dataset: build
 	$(SUCTION) generate $(GEN_ARGS)

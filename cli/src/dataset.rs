@@ -30,6 +30,11 @@ pub struct Which {
     /// Output folder. Default: shards/<name>.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Leave out the picking benchmark's half of the objects (15 YCB objects and 6 built-in
+    /// shapes, listed in `suction_mesh::split`; added to `meshes.exclude`), so that a model
+    /// trained on this dataset has never seen the objects `make bench-picking` picks.
+    #[arg(long)]
+    hold_out_benchmark: bool,
 }
 
 impl Which {
@@ -47,6 +52,13 @@ impl Which {
         }
         if let Some(n) = self.examples {
             cfg.examples = n;
+        }
+        if self.hold_out_benchmark {
+            for name in suction_mesh::split::benchmark_exclusions() {
+                if !cfg.meshes.exclude.contains(&name) {
+                    cfg.meshes.exclude.push(name);
+                }
+            }
         }
         cfg.validate().context("invalid dataset config")?;
         let out = self.out.clone().unwrap_or_else(|| PathBuf::from("shards").join(&cfg.name));

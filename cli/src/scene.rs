@@ -4,7 +4,7 @@ use anyhow::{Result, bail};
 use std::io::Write;
 use std::path::PathBuf;
 use suction_scene::{
-    Camera, GenerateConfig, Level, RenderConfig, SceneFile, generate, render, write_render,
+    Camera, GenerateConfig, Level, Masses, RenderConfig, SceneFile, generate, render, write_render,
 };
 
 #[derive(clap::Subcommand)]
@@ -31,9 +31,17 @@ pub struct GenerateArgs {
     /// The seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// `builtin` (basic shapes) or a mesh folder (typical: ../shared/meshes/ycb or meshes/ycb).
+    /// `builtin` (basic shapes) or a mesh folder. Default: builtin for levels 1–3; for 4–6
+    /// meshes/ycb (what `make meshes` writes) when present, else ../shared/meshes/ycb.
     #[arg(long)]
     meshes: Option<String>,
+    /// Masses of your own objects (kg by mesh name), JSON (`{"box": 0.3}`) or TOML
+    /// (`box = 0.3`). Meshes it does not name weigh their published YCB mass, else volume ×
+    /// 460 kg/m³ (built-in shapes: solid wood) or 450 kg/m³ (other meshes: the YCB objects'
+    /// median). The scene file
+    /// records each object's mass and its source.
+    #[arg(long, value_name = "FILE")]
+    masses: Option<PathBuf>,
     /// Objects per scene, `MIN-MAX` (default by level: 5-8 independent, 8-12 single layer,
     /// 10-15 multi layer); fewer when they do not fit.
     #[arg(long)]
@@ -70,8 +78,10 @@ pub fn run(c: Command) -> Result<()> {
             let Some(level) = Level::from_number(a.level) else {
                 bail!("--level {}: levels are 1–6", a.level)
             };
-            let meshes = a.meshes.unwrap_or_else(|| {
-                if level.typical() { "../shared/meshes/ycb".into() } else { "builtin".into() }
+            let meshes = a.meshes.unwrap_or_else(|| match level.typical() {
+                false => "builtin".into(),
+                true if std::path::Path::new("meshes/ycb").is_dir() => "meshes/ycb".into(),
+                true => "../shared/meshes/ycb".into(),
             });
             let mut cfg = GenerateConfig::new(level, a.seed, &meshes);
             if let Some(objects) = &a.objects {
@@ -84,11 +94,15 @@ pub fn run(c: Command) -> Result<()> {
                 }
                 cfg.objects = [lo, hi];
             }
+            if let Some(path) = &a.masses {
+                cfg.masses = Masses::read(path)?;
+            }
             let scene = generate(&cfg)?;
             scene.write(&a.out)?;
+            let kg: f64 = scene.objects.iter().map(|o| o.mass_kg).sum();
             writeln!(
                 std::io::stdout(),
-                "{}: level {}, {} objects ({})",
+                "{}: level {}, {} objects ({}), {kg:.3} kg in all",
                 a.out.display(),
                 scene.level,
                 scene.objects.len(),

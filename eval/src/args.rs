@@ -134,6 +134,16 @@ pub(crate) struct RankingArgs {
     /// Seed of the scenes (a new folder only).
     #[arg(long, default_value_t = 1)]
     pub(crate) seed: u64,
+    /// Which half of the objects the scenes draw from (a new folder only; `suction_mesh::split`):
+    /// benchmark (models trained with `suction generate --hold-out-benchmark` never saw them),
+    /// training, or all.
+    #[arg(long, default_value = "benchmark", value_parser = parse_half)]
+    pub(crate) objects: suction_mesh::split::Half,
+    /// Keep the objects that fail the premise check (no grasp lifts them alone on the table
+    /// in some resting pose) in the scenes (a new folder only); by default they are left out
+    /// and listed in the report.
+    #[arg(long)]
+    pub(crate) no_premise: bool,
     /// Also write every candidate's label and scores (candidates.csv) and both of its patches
     /// (camera.f32: as the planner cropped it; dataset.f32: as the generator renders it), 363
     /// little-endian float32 values each in the dataset's layout, in candidates.csv's order.
@@ -153,7 +163,8 @@ pub(crate) struct PickingArgs {
     /// cnn-no-feedback, cnnb-cl, cnnb-cl-surest (CNNB-CL picking the surest seal of its top
     /// 10 first), cnnb-cl-checked (that, among the top 10 the analytic metric on the observed
     /// patch scores below 3 N), cnnb-cl-load (CNNB-CL whose top 10 are the grasps the cup can
-    /// lift the object by, from its estimated mass), oracle. With `all` and no --model the CNN
+    /// lift the object by, from its estimated mass), oracle, ceiling (the oracle's candidates
+    /// executed on the true scene, the first that succeeds: what any planner could reach). With `all` and no --model the CNN
     /// planners are left out. More planners, levels or episodes may be added to a finished
     /// --out: only the new cells and episodes run.
     #[arg(long, default_value = "all")]
@@ -173,6 +184,21 @@ pub(crate) struct PickingArgs {
     /// Seed of the scenes.
     #[arg(long, default_value_t = 1)]
     pub(crate) seed: u64,
+    /// Which half of the objects the scenes draw from (a new folder only; `suction_mesh::split`):
+    /// benchmark (models trained with `suction generate --hold-out-benchmark` never saw them),
+    /// training, or all.
+    #[arg(long, default_value = "benchmark", value_parser = parse_half)]
+    pub(crate) objects: suction_mesh::split::Half,
+    /// Keep the objects that fail the premise check (no grasp lifts them alone on the table
+    /// in some resting pose) in the scenes (a new folder only); by default they are left out
+    /// and listed in the report.
+    #[arg(long)]
+    pub(crate) no_premise: bool,
+    /// Episode settings over the defaults (a new folder only): a TOML file of `bench.toml`'s
+    /// `[episode]` table without the header, e.g. `[exec.metric]` `vacuum_force_n = 37.5`, or
+    /// `[exec]` `support_margin_m = 0.0`, for a sensitivity run of the execution model.
+    #[arg(long, value_name = "FILE")]
+    pub(crate) episode: Option<PathBuf>,
     /// Where the model runs: cpu, cuda or auto.
     #[arg(long, default_value = "cpu")]
     pub(crate) device: suction_train::config::DeviceChoice,
@@ -195,4 +221,9 @@ pub(crate) struct PickingArgs {
     /// Extra #SBATCH lines.
     #[arg(long)]
     pub(crate) extra: Vec<String>,
+}
+
+fn parse_half(s: &str) -> Result<suction_mesh::split::Half, String> {
+    suction_mesh::split::Half::parse(s)
+        .ok_or_else(|| format!("{s:?}: expected benchmark, training or all"))
 }

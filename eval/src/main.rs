@@ -1,6 +1,6 @@
 //! `suction-eval`: architecture sweeps and the noise study, locally or as a Slurm job array.
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 mod args;
 
 use args::{Cli, Command, Which};
@@ -94,11 +94,23 @@ fn run(cli: Cli) -> Result<()> {
                         per_level: a.episodes,
                         seed: a.seed,
                         typical_meshes: a.typical_meshes,
+                        objects: a.objects,
+                        premise: !a.no_premise,
                     },
                     planners: suction_eval::picking::parse_planners(&a.planners)
                         .map_err(|e| anyhow::anyhow!("--planners: {e}"))?,
                     all_planners: a.planners.trim() == "all",
                     model: a.model,
+                    episode: match &a.episode {
+                        Some(path) => {
+                            let text = std::fs::read_to_string(path)
+                                .with_context(|| format!("--episode {}", path.display()))?;
+                            Some(toml::from_str(&text).with_context(|| {
+                                format!("--episode {}: not episode settings", path.display())
+                            })?)
+                        }
+                        None => None,
+                    },
                 })
             };
             let bench = picking::bench(&a.out, new.as_ref(), &mut log)?;
@@ -134,6 +146,8 @@ fn run(cli: Cli) -> Result<()> {
                     per_level: a.scenes,
                     seed: a.seed,
                     typical_meshes: a.typical_meshes,
+                    objects: a.objects,
+                    premise: !a.no_premise,
                 },
                 model: a.model,
                 out: a.out,

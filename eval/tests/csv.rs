@@ -43,12 +43,20 @@ fn every_csv_of_training_evaluation_picking_and_ranking_reads_in_pandas() {
     let n =
         suction_train::evaluation::score_shard(&run, &shard, &scored, tch::Device::Cpu).unwrap();
 
-    let scenes = Scenes { levels: vec![1], per_level: 1, seed: 3, typical_meshes: "absent".into() };
+    let scenes = Scenes {
+        levels: vec![1],
+        per_level: 1,
+        seed: 3,
+        typical_meshes: "absent".into(),
+        objects: suction_mesh::split::Half::Benchmark,
+        premise: true,
+    };
     let new = picking::NewPicking {
         scenes: scenes.clone(),
         planners: vec![PlannerKind::PlaneFit, PlannerKind::CnnbCl],
         all_planners: false,
         model: Some(run.clone()),
+        episode: None,
     };
     let bench_dir = dir.path().join("picking");
     let bench = picking::bench(&bench_dir, Some(&new), &mut |_| {}).unwrap();
@@ -61,12 +69,16 @@ fn every_csv_of_training_evaluation_picking_and_ranking_reads_in_pandas() {
         device: DeviceChoice::Cpu,
     };
     ranking::run(&study, &mut |_| {}).unwrap();
+    // The tiny preset trains on every built-in shape, so the benchmark's objects are seen.
+    let summary = std::fs::read_to_string(bench_dir.join("summary.csv")).unwrap();
+    assert!(summary.lines().skip(1).all(|l| l.split(',').nth(2) == Some("seen")), "{summary}");
     let candidates = std::fs::read(bench_dir.join("ranking/camera.f32")).unwrap().len() / (363 * 4);
     pandas_reads(&[
         (&metrics, card.epochs as usize, &["epoch", "validation_loss", "spearman_sealed"]),
         (&predictions, ev.metrics.rows as usize, &["row", "quality", "prediction", "plane_fit"]),
         (&scored, n, &["example_id", "quality", "predicted"]),
-        (&bench_dir.join("summary.csv"), 2, &["level", "planner", "success_pct", "ci_low_pct"]),
+        (&bench_dir.join("summary.csv"), 2, &["level", "planner", "objects", "ci_low_pct"]),
+        (&bench_dir.join("premise.csv"), 6, &["object", "poses", "passes", "failing_rule"]),
         (&bench_dir.join("ranking/scenes.csv"), 3, &["scorer", "sealed_spearman", "pick_regret"]),
         (&bench_dir.join("ranking/candidates.csv"), candidates, &["label", "sealed_fraction"]),
     ]);

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use suction_grasp::math::Vec2;
 use suction_plan::score::Scorer;
-use suction_plan::{FeedbackState, Outcome, PlanConfig, Planned, plan};
+use suction_plan::{FeedbackState, Outcome, PlanConfig, Planned, Scored, plan};
 use suction_scene::physics::{Body, Physics, PhysicsConfig, collision_shape};
 use suction_scene::{Camera, LoadedScene, RenderConfig, SceneFile, render};
 
@@ -177,7 +177,7 @@ pub fn run_episode(
             .map(|(o, &k)| TrueObject::new(k, &o.model, o.pose, o.mass_kg))
             .collect();
         let field = SceneField { objects, table: loaded.table };
-        let (planned, trial) = {
+        let (planned, position, predicted, trial) = {
             let reborrow: Option<&mut dyn Scorer> = match model.as_mut() {
                 Some(m) => Some(&mut **m),
                 None => None,
@@ -201,28 +201,43 @@ pub fn run_episode(
                 Err(suction_plan::PlanError::NoCandidates { .. }) => break Stop::NoCandidates,
                 Err(e) => return Err(e.into()),
             };
+            let rotation = rotation_at(scene.seed ^ episode, a, cfg.exec.metric.rotations);
+            let support = |k: usize| physics.support_points(k);
+            // The ceiling executes the oracle's candidates in its order on the true scene and
+            // takes the first that succeeds.
+            let ceiling = (kind == PlannerKind::Ceiling)
+                .then(|| first_success(&planned.scored, &field, &support, rotation, &cfg.exec))
+                .flatten();
             // A classifier predicts a level, not newtons: it never gives up.
             let in_newtons = kind.predicts_quality() && !s.name().contains("classifier");
-            if in_newtons
+            if ceiling.is_none()
+                && in_newtons
                 && f64::from(planned.plan.selected.quality) >= cfg.give_up_share * plan_cfg.f_n
             {
                 break Stop::NothingGraspable;
             }
-            let p = planned.plan.selected.position_world;
-            let rotation = rotation_at(scene.seed ^ episode, a, cfg.exec.metric.rotations);
-            let support = |k: usize| physics.support_points(k);
-            let xy = Vec2::new(p[0], p[1]);
-            let trial = execute(&field, &support, xy, rotation, kind.feedback(), &cfg.exec);
-            (planned, trial)
+            let (position, predicted, trial) = match ceiling {
+                Some((i, trial)) => {
+                    let sc = &planned.scored;
+                    (sc.candidates[i].position.to_array(), sc.quality[i], trial)
+                }
+                None => {
+                    let sel = &planned.plan.selected;
+                    let p = sel.position_world;
+                    let xy = Vec2::new(p[0], p[1]);
+                    let trial = execute(&field, &support, xy, rotation, kind.feedback(), &cfg.exec);
+                    (p, sel.quality, trial)
+                }
+            };
+            (planned, position, predicted, trial)
         };
-        let sel = &planned.plan.selected;
         attempts.push(Attempt {
             strategy: planned.plan.strategy.name().into(),
-            position: sel.position_world,
+            position,
             object: trial.object,
             success: trial.success(),
             failure: trial.failure.clone(),
-            predicted: sel.quality,
+            predicted,
             quality_true: trial.quality_true,
             speed_scale: trial.speed_scale,
             plan_ms: planned.plan.timings_ms.total,
@@ -256,6 +271,25 @@ pub fn run_episode(
             stop,
         },
         first_plan,
+    })
+}
+
+/// The ceiling's choice: the first of `scored`'s candidates, in order of their (oracle)
+/// quality, that succeeds when executed at `rotation` with force–torque feedback, and its
+/// trial; `None` when none does.
+pub fn first_success(
+    scored: &Scored,
+    field: &SceneField<'_>,
+    support: &dyn Fn(usize) -> Vec<Vec2>,
+    rotation: u32,
+    exec: &ExecConfig,
+) -> Option<(usize, crate::Trial)> {
+    let mut order: Vec<usize> = (0..scored.candidates.len()).collect();
+    order.sort_by(|&a, &b| scored.quality[a].total_cmp(&scored.quality[b]).then(a.cmp(&b)));
+    order.into_iter().find_map(|i| {
+        let p = scored.candidates[i].position;
+        let trial = execute(field, support, Vec2::new(p.x, p.y), rotation, true, exec);
+        trial.success().then_some((i, trial))
     })
 }
 

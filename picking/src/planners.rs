@@ -48,13 +48,18 @@ pub enum PlannerKind {
     /// whose lift the cup's lip holds by an estimate of each object's mass and centre of mass
     /// from its points, where any do.
     CnnbClLoad,
-    /// The true metric on the true scene at each candidate: the ceiling.
+    /// The true label (the metric on the true scene, averaged over the cup's rotations) at
+    /// each candidate: a perfect grasp-quality network.
     Oracle,
+    /// The execution ceiling: the oracle's candidates in its order, each executed on a copy of
+    /// the true scene at the wrist's actual rotation, the first that succeeds taken. What any
+    /// planner could reach with these candidates in this simulator.
+    Ceiling,
 }
 
 impl PlannerKind {
     /// Every planner, in report order.
-    pub const ALL: [PlannerKind; 11] = [
+    pub const ALL: [PlannerKind; 12] = [
         PlannerKind::Random,
         PlannerKind::Highest,
         PlannerKind::Pickit,
@@ -66,6 +71,7 @@ impl PlannerKind {
         PlannerKind::CnnbClChecked,
         PlannerKind::CnnbClLoad,
         PlannerKind::Oracle,
+        PlannerKind::Ceiling,
     ];
 
     /// The command-line and report name.
@@ -82,6 +88,7 @@ impl PlannerKind {
             PlannerKind::CnnbClChecked => "cnnb-cl-checked",
             PlannerKind::CnnbClLoad => "cnnb-cl-load",
             PlannerKind::Oracle => "oracle",
+            PlannerKind::Ceiling => "ceiling",
         }
     }
 
@@ -116,6 +123,7 @@ impl PlannerKind {
                 | PlannerKind::CnnbClSurest
                 | PlannerKind::CnnbClChecked
                 | PlannerKind::CnnbClLoad
+                | PlannerKind::Ceiling
         )
     }
 
@@ -137,7 +145,10 @@ impl PlannerKind {
         if self == PlannerKind::CnnbClLoad && cfg.load_check.is_none() {
             cfg.load_check = Some(LoadCheck::default());
         }
-        if matches!(self, PlannerKind::Highest | PlannerKind::Pickit | PlannerKind::Oracle) {
+        if matches!(
+            self,
+            PlannerKind::Highest | PlannerKind::Pickit | PlannerKind::Oracle | PlannerKind::Ceiling
+        ) {
             cfg.smoothing_radius_mm = Some(0.0);
         }
         cfg
@@ -160,7 +171,7 @@ pub fn scorer<'a>(
         PlannerKind::Pickit => Box::new(PickitLike::new(cfg.f_n)),
         PlannerKind::PlaneFit => Box::new(PlaneFit { f_n: cfg.f_n }),
         PlannerKind::PatchMetric => Box::new(PatchMetric { metric: metric.clone() }),
-        PlannerKind::Oracle => {
+        PlannerKind::Oracle | PlannerKind::Ceiling => {
             Box::new(Oracle { field, metric: metric.clone(), at: Vec::new(), next: 0 })
         }
         PlannerKind::CnnNoFeedback

@@ -3,6 +3,7 @@
 
 use crate::episode::EpisodeRecord;
 use crate::planners::PlannerKind;
+use crate::seen::Familiarity;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -14,6 +15,8 @@ pub struct Cell {
     pub level: u8,
     /// Planner.
     pub planner: PlannerKind,
+    /// Whether the model had seen the scenes' objects.
+    pub objects: Familiarity,
     /// Episodes.
     pub episodes: usize,
     /// Attempts.
@@ -34,18 +37,22 @@ pub struct Cell {
     pub plan_ms_p95: f64,
 }
 
-/// Summarises records into cells, ordered by level then planner.
-pub fn summarize(records: &[EpisodeRecord]) -> Vec<Cell> {
-    let mut groups: BTreeMap<(u8, PlannerKind), Vec<&EpisodeRecord>> = BTreeMap::new();
+/// Summarises records into cells, ordered by level, planner and `objects` (what
+/// `familiarity` says of each record's scene).
+pub fn summarize(
+    records: &[EpisodeRecord],
+    familiarity: &dyn Fn(&EpisodeRecord) -> Familiarity,
+) -> Vec<Cell> {
+    let mut groups: BTreeMap<(u8, PlannerKind, Familiarity), Vec<&EpisodeRecord>> = BTreeMap::new();
     for r in records {
-        groups.entry((r.level, r.planner)).or_default().push(r);
+        groups.entry((r.level, r.planner, familiarity(r))).or_default().push(r);
     }
     groups
         .into_iter()
-        .map(|((level, planner), rs)| {
+        .map(|((level, planner, familiarity), rs)| {
             let attempts: usize = rs.iter().map(|r| r.attempts.len()).sum();
             let successes: usize = rs.iter().map(|r| r.picked).sum();
-            let objects: usize = rs.iter().map(|r| r.objects).sum();
+            let present: usize = rs.iter().map(|r| r.objects).sum();
             let mut ms: Vec<f64> =
                 rs.iter().flat_map(|r| r.attempts.iter().map(|a| a.plan_ms)).collect();
             ms.sort_by(f64::total_cmp);
@@ -53,6 +60,7 @@ pub fn summarize(records: &[EpisodeRecord]) -> Vec<Cell> {
             Cell {
                 level,
                 planner,
+                objects: familiarity,
                 episodes: rs.len(),
                 attempts,
                 successes,
@@ -62,10 +70,10 @@ pub fn summarize(records: &[EpisodeRecord]) -> Vec<Cell> {
                     100.0 * successes as f64 / attempts as f64
                 },
                 ci_pct: [100.0 * ci[0], 100.0 * ci[1]],
-                clearance_pct: if objects == 0 {
+                clearance_pct: if present == 0 {
                     0.0
                 } else {
-                    100.0 * successes as f64 / objects as f64
+                    100.0 * successes as f64 / present as f64
                 },
                 attempts_per_object: if successes == 0 {
                     f64::INFINITY
@@ -82,12 +90,13 @@ pub fn summarize(records: &[EpisodeRecord]) -> Vec<Cell> {
 /// The cells as CSV (written by the `csv` crate).
 pub fn csv(cells: &[Cell]) -> Vec<u8> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    let header = "level,planner,episodes,attempts,successes,success_pct,ci_low_pct,ci_high_pct,clearance_pct,attempts_per_object,plan_ms_median,plan_ms_p95";
+    let header = "level,planner,objects,episodes,attempts,successes,success_pct,ci_low_pct,ci_high_pct,clearance_pct,attempts_per_object,plan_ms_median,plan_ms_p95";
     w.write_record(header.split(',')).expect("in memory");
     for c in cells {
         w.write_record([
             c.level.to_string(),
             c.planner.name().to_string(),
+            c.objects.name().to_string(),
             c.episodes.to_string(),
             c.attempts.to_string(),
             c.successes.to_string(),
@@ -104,8 +113,41 @@ pub fn csv(cells: &[Cell]) -> Vec<u8> {
     w.into_inner().expect("in memory")
 }
 
-/// Table 4's shape in Markdown: planners down, levels across, one table per measure.
+/// Table 4's shape in Markdown: planners down, levels across, one table per measure, and
+/// each planner's gap to the ceiling; one set of tables per kind of objects (unseen first).
 pub fn markdown(cells: &[Cell]) -> String {
+    let mut kinds: Vec<Familiarity> = cells.iter().map(|c| c.objects).collect();
+    kinds.sort_by_key(|k| (*k != Familiarity::Unseen, *k));
+    kinds.dedup();
+    let mut s = String::new();
+    for k in &kinds {
+        let group: Vec<Cell> = cells.iter().filter(|c| c.objects == *k).cloned().collect();
+        let _ = writeln!(s, "## {} objects\n", capitalised(k.name()));
+        let _ = writeln!(
+            s,
+            "{}\n",
+            match k {
+                Familiarity::Unseen =>
+                    "Objects the model was not trained on (by mesh SHA-256 against its dataset's `_meshes.json`).",
+                Familiarity::Seen =>
+                    "Objects the model was trained on: these rows read higher than a user's unknown objects would.",
+                Familiarity::Mixed =>
+                    "Scenes with objects the model was trained on and objects it was not.",
+                Familiarity::Unknown =>
+                    "Whether the model saw these objects is not known (no model, or its dataset folder is not on this machine).",
+            }
+        );
+        s.push_str(&tables(&group));
+    }
+    s
+}
+
+fn capitalised(w: &str) -> String {
+    let mut c = w.chars();
+    c.next().map(|f| f.to_uppercase().collect::<String>() + c.as_str()).unwrap_or_default()
+}
+
+fn tables(cells: &[Cell]) -> String {
     let levels: Vec<u8> = {
         let mut l: Vec<u8> = cells.iter().map(|c| c.level).collect();
         l.dedup();
@@ -149,6 +191,27 @@ pub fn markdown(cells: &[Cell]) -> String {
             let _ = write!(s, "| {} |", p.name());
             for l in &levels {
                 let _ = write!(s, " {} |", find(*l, *p).map_or("–".into(), f));
+            }
+            s.push('\n');
+        }
+        s.push('\n');
+    }
+    if levels.iter().any(|&l| find(l, PlannerKind::Ceiling).is_some()) {
+        header(&mut s, "Gap to the ceiling, points: success per attempt / clearance");
+        for p in planners.iter().filter(|p| **p != PlannerKind::Ceiling) {
+            let _ = write!(s, "| {} |", p.name());
+            for l in &levels {
+                let gap = find(*l, *p).zip(find(*l, PlannerKind::Ceiling)).map_or(
+                    "–".into(),
+                    |(c, top)| {
+                        format!(
+                            "{:+.1} / {:+.1}",
+                            c.success_pct - top.success_pct,
+                            c.clearance_pct - top.clearance_pct
+                        )
+                    },
+                );
+                let _ = write!(s, " {gap} |");
             }
             s.push('\n');
         }

@@ -147,6 +147,8 @@ fn the_oracle_clears_a_hand_made_scene_and_random_fails_more_often() {
             mesh: name.into(),
             pose: Pose::new(p.rotation(), p.translation() + Vector::new(x, y, 0.0)),
             mass_kg: 0.2,
+            mass_source: None,
+            sha256: String::new(),
         }
     };
     let scene = SceneFile {

@@ -181,7 +181,7 @@ fn bending(w: &Wrench) -> f64 {
 #[serde(default, deny_unknown_fields)]
 pub struct LoadCheck {
     /// Assumed density of the objects (kg/m³); 400 is light packaging and household goods
-    /// (the simulated scenes' `DEFAULT_DENSITY`).
+    /// (about the median of the YCB objects' published mass over their mesh volume).
     pub density_kg_m3: f64,
     /// The lift's peak acceleration at full speed (m/s²).
     pub lift_accel_m_s2: f64,

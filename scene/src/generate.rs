@@ -1,7 +1,7 @@
 //! Seeded scene generation at the paper's clutter levels.
 
 use crate::physics::{Body, Physics, PhysicsConfig, collision_shape};
-use crate::{DEFAULT_DENSITY, SCENE_FORMAT, SceneError, SceneFile, SceneObject, Table, volume};
+use crate::{Masses, SCENE_FORMAT, SceneError, SceneFile, SceneObject, Table};
 use parry3d_f64::query;
 use parry3d_f64::shape::ConvexPolyhedron;
 use rand::{RngExt, SeedableRng};
@@ -88,6 +88,14 @@ pub fn in_class(level: Level, mesh: &Mesh, folder_has_paper_objects: bool) -> bo
     }
 }
 
+/// The meshes of `meshes` (`builtin` or a folder) in `level`'s class ([`in_class`]).
+pub fn class_meshes(level: Level, meshes: &str) -> Result<Vec<Mesh>, SceneError> {
+    let lib = MeshLibrary::load(&MeshSet::parse(meshes), LoadOptions::default(), &[])?;
+    let has_paper =
+        lib.meshes.iter().any(|m| suction_mesh::ycb::PAPER_OBJECTS.contains(&m.name.as_str()));
+    Ok(lib.meshes.into_iter().filter(|m| in_class(level, m, has_paper)).collect())
+}
+
 /// What [`generate`] may vary.
 #[derive(Debug, Clone)]
 pub struct GenerateConfig {
@@ -105,6 +113,12 @@ pub struct GenerateConfig {
     pub gap_m: f64,
     /// Piles and settling.
     pub physics: PhysicsConfig,
+    /// Masses the user gives (mesh name → kg), before the published ones and the density
+    /// ([`crate::masses`]).
+    pub masses: Masses,
+    /// Meshes of the level's class left out (by name): the picking benchmark's other object
+    /// half, or objects its premise check fails.
+    pub exclude: Vec<String>,
 }
 
 impl GenerateConfig {
@@ -124,6 +138,8 @@ impl GenerateConfig {
             table: Table::default(),
             gap_m: 0.01,
             physics: PhysicsConfig::default(),
+            masses: Masses::default(),
+            exclude: Vec::new(),
         }
     }
 }
@@ -156,14 +172,16 @@ pub fn generate(cfg: &GenerateConfig) -> Result<SceneFile, SceneError> {
             problem: "typical objects are the YCB meshes: pass --meshes ../shared/meshes/ycb (or run `make meshes`)".into(),
         });
     }
-    let lib = MeshLibrary::load(&MeshSet::parse(&cfg.meshes), LoadOptions::default(), &[])?;
-    let has_paper =
-        lib.meshes.iter().any(|m| suction_mesh::ycb::PAPER_OBJECTS.contains(&m.name.as_str()));
-    let class: Vec<&Mesh> = lib.meshes.iter().filter(|m| in_class(level, m, has_paper)).collect();
+    let all = class_meshes(level, &cfg.meshes)?;
+    let class: Vec<&Mesh> = all.iter().filter(|m| !cfg.exclude.contains(&m.name)).collect();
     if class.is_empty() {
         return Err(SceneError::Level {
             level: level.number(),
-            problem: format!("the mesh set {:?} has no mesh of this level's class", cfg.meshes),
+            problem: format!(
+                "the mesh set {:?} has no mesh of this level's class{}",
+                cfg.meshes,
+                if cfg.exclude.is_empty() { "" } else { " that is not excluded" }
+            ),
         });
     }
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5CE4E);
@@ -197,7 +215,14 @@ pub fn generate(cfg: &GenerateConfig) -> Result<SceneFile, SceneError> {
         .into_iter()
         .map(|(k, pose)| {
             let (m, _) = model(k);
-            SceneObject { mesh: m.mesh.name.clone(), pose, mass_kg: volume(m) * DEFAULT_DENSITY }
+            let (mass_kg, source) = cfg.masses.of(m);
+            SceneObject {
+                mesh: m.mesh.name.clone(),
+                pose,
+                mass_kg,
+                mass_source: Some(source),
+                sha256: m.mesh.sha256.clone(),
+            }
         })
         .collect();
     Ok(SceneFile {
@@ -338,7 +363,7 @@ fn drop_pile<'a>(
         .map(|(k, pose)| Body {
             shape: &shapes[k],
             pose: *pose,
-            mass_kg: volume(model(*k).0) * DEFAULT_DENSITY,
+            mass_kg: cfg.masses.of(model(*k).0).0,
         })
         .collect();
     let mut world = Physics::new(cfg.table, &bodies, &cfg.physics);

@@ -1,6 +1,8 @@
 //! Picking scenes and a virtual depth camera: the planner's inputs without a robot.
 //!
 //! - [`SceneFile`]: a scene on disk (JSON): the mesh set, each object's mesh, pose and mass.
+//! - [`masses`]: what each object weighs: a user's table, YCB's published masses, or its
+//!   volume × a density by class.
 //! - [`generate`]: a seeded scene at one of the paper's clutter levels (Table 2). Levels 1 and
 //!   4 (*independent*: stable poses, no two objects touching) are built here; the touching and
 //!   piled levels need the picking benchmark's physics and are refused with a message.
@@ -13,11 +15,13 @@
 
 mod error;
 mod generate;
+pub mod masses;
 pub mod physics;
 mod render;
 
 pub use error::SceneError;
-pub use generate::{Arrangement, GenerateConfig, Level, TOUCH_M, generate, in_class};
+pub use generate::{Arrangement, GenerateConfig, Level, TOUCH_M, class_meshes, generate, in_class};
+pub use masses::{MassSource, Masses};
 pub use render::{Camera, RenderConfig, Rendered, render, write_render};
 
 use parry3d_f64::shape::TriMesh;
@@ -28,9 +32,6 @@ use suction_mesh::{LoadOptions, MeshLibrary, MeshSet};
 
 /// The scene file's format tag.
 pub const SCENE_FORMAT: &str = "suction-scene/1";
-
-/// Density used for masses when a mesh has none (kg/m³): light packaging and household goods.
-pub const DEFAULT_DENSITY: f64 = 400.0;
 
 /// Where the table is: a rectangle centred on the world origin at z = 0.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -52,8 +53,15 @@ pub struct SceneObject {
     pub mesh: String,
     /// Its placement (world frame, table at z = 0).
     pub pose: Pose,
-    /// Its mass (kg): volume × [`DEFAULT_DENSITY`] unless given.
+    /// Its mass (kg), by [`Masses::of`].
     pub mass_kg: f64,
+    /// Where the mass came from (absent in scene files written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass_source: Option<MassSource>,
+    /// The mesh's SHA-256 (what tells the picking benchmark whether a model has seen the
+    /// object; absent in scene files written before it was recorded).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub sha256: String,
 }
 
 /// A scene on disk.

@@ -24,6 +24,10 @@ pub struct Scenes {
     pub seed: u64,
     /// The YCB mesh folder of Levels 4–6.
     pub typical_meshes: PathBuf,
+    /// Which half of the objects the scenes draw from.
+    pub objects: suction_mesh::split::Half,
+    /// Whether objects failing the premise check are left out.
+    pub premise: bool,
 }
 
 impl Scenes {
@@ -42,6 +46,8 @@ impl Scenes {
         }
         let mut cfg = BenchConfig::new(self.levels.clone(), planners, self.per_level);
         cfg.seed = self.seed;
+        cfg.objects = self.objects;
+        cfg.premise = self.premise;
         cfg.typical_meshes = absolute(&self.typical_meshes).display().to_string();
         Ok(cfg)
     }
@@ -50,6 +56,17 @@ impl Scenes {
 /// `path` made absolute, or as given when it does not exist.
 fn absolute(path: &Path) -> PathBuf {
     std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf())
+}
+
+/// The meshes the model was trained on, from its dataset's `_meshes.json`, or why not.
+pub fn trained_meshes(m: &Scorer) -> Result<suction_picking::seen::TrainedMeshes, String> {
+    let dir = Path::new(&m.card.dataset);
+    suction_picking::seen::TrainedMeshes::read(dir).map_err(|e| {
+        format!(
+            "whether the model saw the objects is unknown: its dataset {} cannot be read ({e})",
+            dir.display()
+        )
+    })
 }
 
 /// Loads the model in `run` with `load` (the network alone, or with its trees), naming the run

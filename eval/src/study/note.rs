@@ -7,9 +7,12 @@ use std::path::Path;
 pub fn model_note(
     cfg: &suction_picking::BenchConfig,
     model: Option<&suction_train::Scorer>,
+    objects_known: bool,
 ) -> String {
     match (&cfg.model, model) {
-        (Some(run), Some(m)) => run_note(run, m),
+        (Some(run), Some(m)) => {
+            run_note(run, m) + " " + if objects_known { SEEN_OBJECTS } else { OBJECTS_UNKNOWN }
+        }
         _ => "The CNN planners did not run (no --model): train one with `make train` and pass MODEL=runs/default.".into(),
     }
 }
@@ -23,14 +26,19 @@ pub fn run_note(run: &str, m: &suction_train::Scorer) -> String {
         m.symmetries(),
         m.trees_weight(),
     );
-    model_text(run, &m.card, m.trees_weight(), fresh.first()) + " " + SEEN_OBJECTS
+    model_text(run, &m.card, m.trees_weight(), fresh.first())
 }
 
-/// Said under every CNN row: the benchmark does not yet tell seen objects from unseen ones.
-pub const SEEN_OBJECTS: &str = "**Seen objects.** The benchmark does not check which objects \
-    the model was trained on. The `default` dataset preset is made of the built-in shapes of \
-    Levels 1–3 and the `paper` dataset preset of the YCB objects of Levels 4–6, so with a model \
-    trained on either these rows measure objects it has seen, not the paper's unknown objects.";
+/// How the tables tell seen objects from unseen ones.
+pub const SEEN_OBJECTS: &str = "**Seen and unseen objects.** Each scene's objects are marked \
+    *seen* or *unseen* by their mesh SHA-256 against the model's dataset (`_meshes.json`); the \
+    paper picks unknown objects, so the unseen rows are the headline. A model that has not seen \
+    the benchmark's half of the objects: `make dataset HOLDOUT=1` (`suction generate \
+    --hold-out-benchmark`), then `make train`.";
+
+/// Said when the model's dataset is not on this machine.
+pub const OBJECTS_UNKNOWN: &str = "**Objects seen or not: unknown.** The model's dataset folder \
+    is not on this machine, so the tables cannot say whether it was trained on these objects.";
 
 /// The training's ranking target: top-10-of-2,000 precision on a dataset the model never
 /// saw (`train/README.md`, "Results": the column heads).

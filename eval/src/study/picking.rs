@@ -19,6 +19,8 @@ pub struct NewPicking {
     pub all_planners: bool,
     /// The trained model's run folder, for the CNN planners.
     pub model: Option<PathBuf>,
+    /// Episode settings (execution model, planner, camera) instead of the defaults.
+    pub episode: Option<suction_picking::EpisodeConfig>,
 }
 
 /// What a call of [`run`] does with the folder's benchmark.
@@ -56,6 +58,9 @@ pub fn bench(
         planners.retain(|p| !p.needs_model());
     }
     let mut cfg = new.scenes.config(planners)?;
+    if let Some(e) = &new.episode {
+        cfg.episode = e.clone();
+    }
     cfg.model = match &new.model {
         Some(m) if !m.exists() => {
             return Err(EvalError::Usage(format!("--model {}: no such run folder", m.display())));
@@ -99,9 +104,17 @@ pub fn run(
             return Ok(None);
         }
     }
-    let note = super::note::model_note(&bench.config, model.as_ref());
-    let summary = suction_picking::report::summarize(&bench.records());
+    let trained = match model.as_ref().map(super::trained_meshes) {
+        Some(Ok(t)) => Some(t),
+        Some(Err(why)) => {
+            log(&why);
+            None
+        }
+        None => None,
+    };
+    let note = super::note::model_note(&bench.config, model.as_ref(), trained.is_some());
+    let summary = bench.summary(trained.as_ref());
     crate::picking::write_chart(&bench.dir.join("success.png"), &summary)?;
-    let (path, _) = bench.write_report(Some("success.png"), Some(&note))?;
+    let (path, _) = bench.write_report(Some("success.png"), Some(&note), trained.as_ref())?;
     Ok(Some(path))
 }

@@ -4,6 +4,8 @@
 use crate::episode::EpisodeConfig;
 use crate::planners::PlannerKind;
 use serde::{Deserialize, Serialize};
+use suction_mesh::split::Half;
+use suction_scene::Masses;
 
 /// The config file inside a benchmark folder.
 pub const CONFIG_FILE: &str = "bench.toml";
@@ -41,15 +43,37 @@ pub struct BenchConfig {
     /// [`PLANNER_RULES`] of the build that ran it (0: before the field existed).
     #[serde(default)]
     pub planner_rules: u32,
+    /// Which half of the objects the scenes draw from (`suction_mesh::split`): `benchmark`
+    /// (the default; a model trained with `--hold-out-benchmark` has never seen them),
+    /// `training` or `all`.
+    #[serde(default)]
+    pub objects: Half,
+    /// Whether objects that fail the premise check (no grasp lifts them alone on the table in
+    /// some resting pose; [`crate::premise`]) are kept out of the scenes.
+    #[serde(default = "yes")]
+    pub premise: bool,
+    /// Every object's mass (kg by mesh name), recorded when the folder is made
+    /// ([`suction_scene::masses`]: published YCB masses, else volume × a density by class);
+    /// the scenes use exactly these.
+    #[serde(default)]
+    pub masses: Masses,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl BenchConfig {
     /// This config with `other`'s levels, planners and episode count: what a benchmark may
     /// change and still resume, since those settings only say how many cells and episodes run.
+    /// Masses may be added (the objects of a new level's class) but not changed.
     pub(super) fn with_extent_of(mut self, other: &BenchConfig) -> BenchConfig {
         self.levels.clone_from(&other.levels);
         self.planners.clone_from(&other.planners);
         self.episodes = other.episodes;
+        if self.masses.0.iter().all(|(k, v)| other.masses.0.get(k) == Some(v)) {
+            self.masses.clone_from(&other.masses);
+        }
         self
     }
 
@@ -61,10 +85,17 @@ impl BenchConfig {
             episodes,
             seed: 1,
             basic_meshes: "builtin".into(),
-            typical_meshes: "../shared/meshes/ycb".into(),
+            typical_meshes: if std::path::Path::new("meshes/ycb").is_dir() {
+                "meshes/ycb".into()
+            } else {
+                "../shared/meshes/ycb".into()
+            },
             model: None,
             episode: EpisodeConfig::default(),
             planner_rules: PLANNER_RULES,
+            objects: Half::Benchmark,
+            premise: true,
+            masses: Masses::default(),
         }
     }
 }

@@ -4,7 +4,9 @@
 //! of a level plays the same scenes, so the comparison is paired.
 //!
 //! ```text
-//! OUT/bench.toml                                  the exact config (refused if it changes)
+//! OUT/bench.toml                                  the exact config (refused if it changes),
+//!                                                 with every object's mass
+//! OUT/premise.json, OUT/premise.csv               the premise check of every object
 //! OUT/scenes/level-3/scene-002.json               scene of level 3, episode 2
 //! OUT/episodes/level-3/cnnb-cl/episode-002.json   an EpisodeRecord
 //! OUT/level-3.png                                 a scene of the level with the chosen grasps
@@ -16,18 +18,22 @@ mod verdicts;
 
 pub use config::{BenchConfig, CONFIG_FILE, PLANNER_RULES};
 pub use verdicts::{
-    checked_verdict, feedback_verdict, load_verdict, paired_gain, strategy_table, surest_verdict,
+    Measure, checked_verdict, feedback_verdict, load_verdict, paired_gain, paired_gain_by,
+    paired_table, strategy_table, surest_verdict,
 };
 use verdicts::{failure_table, paired_line};
 
 use crate::episode::{EpisodeRecord, ShapeCache, run_episode};
 use crate::error::BenchError;
 use crate::planners::PlannerKind;
+use crate::premise::{PremiseRow, check_object};
 use crate::report::{Cell, csv, markdown, summarize};
+use crate::seen::{Familiarity, TrainedMeshes};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use suction_grasp::MeshModel;
 use suction_plan::score::Scorer;
-use suction_scene::{GenerateConfig, Level, SceneFile, generate};
+use suction_scene::{GenerateConfig, Level, SceneFile, class_meshes, generate};
 use suction_schema::FileError;
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> BenchError + '_ {
@@ -41,6 +47,82 @@ fn write(path: &Path, bytes: &[u8]) -> Result<(), BenchError> {
     suction_schema::write_atomic(path, bytes).map_err(io(path))
 }
 
+/// The report's premise section: which objects fail the check and why, and whether the scenes
+/// leave them out.
+fn premise_section(rows: &[PremiseRow], applied: bool, half: suction_mesh::split::Half) -> String {
+    use crate::premise::{COVERED_SHARE, GRID_M, MAX_POSES, PASSING_SHARE};
+    let failing = rows.iter().filter(|r| !r.passes).count();
+    let mut s = format!(
+        "Each of the {} objects of the benchmark's half (`{}`) was put alone on the table in its \
+         resting poses (most likely first, until they cover {:.0} % of the resting probability, at \
+         most {MAX_POSES}), and grasps on a {:.0} mm grid over its top view were executed at every \
+         wrist rotation (seal, tool clearance, support, the lift at its mass and full speed; \
+         `premise.csv`). An object passes when its passing poses hold at least {:.0} % of that \
+         probability. {failing} fail{}{}\n\n",
+        rows.len(),
+        half.name(),
+        100.0 * COVERED_SHARE,
+        GRID_M * 1000.0,
+        100.0 * PASSING_SHARE,
+        if failing == 1 { "s" } else { "" },
+        match (failing == 0, applied) {
+            (true, _) => ".",
+            (false, true) => ", and the scenes leave them out (`premise = true`).",
+            (false, false) =>
+                ", and the scenes keep them (`premise = false`): every planner's rate includes attempts no planner could win.",
+        }
+    );
+    let listed: Vec<&PremiseRow> = rows.iter().filter(|r| r.poses_passing < r.poses).collect();
+    if !listed.is_empty() {
+        s.push_str(
+            "Objects with a pose no grasp wins (a scene that holds one in such a pose caps every \
+             planner, the ceiling included):\n\n| object | mass, kg | poses passing | their share | \
+             rule of the likeliest failing pose | in the scenes |\n|---|---:|---:|---:|---|---|\n",
+        );
+        for r in listed {
+            let _ = writeln!(
+                s,
+                "| {} | {:.3} | {} of {} | {:.0} % | {} | {} |",
+                r.object,
+                r.mass_kg,
+                r.poses_passing,
+                r.poses,
+                100.0 * r.passing_share,
+                r.failing_rule.as_deref().unwrap_or("–"),
+                if r.passes || !applied { "yes" } else { "no" }
+            );
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// The mass of every object of both classes the config's levels use (kg by mesh name), by
+/// [`suction_scene::Masses::of`] with the config's own masses given first.
+fn record_masses(config: &BenchConfig) -> Result<suction_scene::Masses, BenchError> {
+    let mut out = config.masses.clone();
+    let mut sets = Vec::new();
+    if config.levels.iter().any(|&l| l <= 3) {
+        sets.push((Level::BasicIndependent, &config.basic_meshes));
+    }
+    if config.levels.iter().any(|&l| l >= 4) {
+        sets.push((Level::TypicalIndependent, &config.typical_meshes));
+    }
+    for (lv, meshes) in sets {
+        let class = class_meshes(lv, meshes)
+            .map_err(|e| BenchError::File(FileError::format(meshes, e.to_string())))?;
+        for mesh in class {
+            let name = mesh.name.clone();
+            let model = MeshModel::new(mesh)
+                .map_err(|e| BenchError::File(FileError::format(name.clone(), e.to_string())))?;
+            // To the milligram: bench.toml stays readable, and the scenes use what it says.
+            let kg = (config.masses.of(&model).0 * 1e6).round() / 1e6;
+            out.0.insert(name, kg);
+        }
+    }
+    Ok(out)
+}
+
 /// An open benchmark folder.
 pub struct Bench {
     /// The folder.
@@ -52,7 +134,8 @@ pub struct Bench {
 impl Bench {
     /// Creates the folder with `config`, or opens it when it already holds the same config;
     /// a different config is refused (results of two configs never mix).
-    pub fn create(dir: &Path, config: BenchConfig) -> Result<Self, BenchError> {
+    pub fn create(dir: &Path, mut config: BenchConfig) -> Result<Self, BenchError> {
+        config.masses = record_masses(&config)?;
         for &l in &config.levels {
             if Level::from_number(l).is_none() {
                 return Err(BenchError::File(FileError::format(
@@ -132,12 +215,68 @@ impl Bench {
         let meshes =
             if lv.typical() { &self.config.typical_meshes } else { &self.config.basic_meshes };
         let seed = self.config.seed.wrapping_mul(1_000_003) ^ ((level as u64) << 40) ^ episode;
-        let scene = generate(&GenerateConfig::new(lv, seed, meshes))
-            .map_err(|e| BenchError::File(FileError::format(path.clone(), e.to_string())))?;
+        let mut cfg = GenerateConfig::new(lv, seed, meshes);
+        cfg.masses = self.config.masses.clone();
+        let scene_error = |e: suction_scene::SceneError| {
+            BenchError::File(FileError::format(path.clone(), e.to_string()))
+        };
+        let class = class_meshes(lv, meshes).map_err(scene_error)?;
+        let failing: Vec<String> = if self.config.premise {
+            self.premise()?.into_iter().filter(|r| !r.passes).map(|r| r.object).collect()
+        } else {
+            Vec::new()
+        };
+        cfg.exclude = class
+            .iter()
+            .map(|m| m.name.clone())
+            .filter(|n| !self.config.objects.contains(n) || failing.contains(n))
+            .collect();
+        let scene = generate(&cfg).map_err(scene_error)?;
         scene
             .write(&path)
             .map_err(|e| BenchError::File(FileError::format(path.clone(), e.to_string())))?;
         Ok(scene)
+    }
+
+    /// The premise check ([`crate::premise`]) of every object the benchmark may draw (both
+    /// classes of its levels, in its object half), computed once and kept in `premise.json`.
+    pub fn premise(&self) -> Result<Vec<PremiseRow>, BenchError> {
+        let path = self.dir.join("premise.json");
+        if let Ok(bytes) = std::fs::read(&path)
+            && let Ok(rows) = serde_json::from_slice::<Vec<PremiseRow>>(&bytes)
+        {
+            return Ok(rows);
+        }
+        let mut rows = Vec::new();
+        for (lv, meshes) in self.classes() {
+            let class = class_meshes(lv, meshes)
+                .map_err(|e| BenchError::File(FileError::format(meshes, e.to_string())))?;
+            for mesh in class.into_iter().filter(|m| self.config.objects.contains(&m.name)) {
+                let name = mesh.name.clone();
+                let model = MeshModel::new(mesh).map_err(|e| {
+                    BenchError::File(FileError::format(name.clone(), e.to_string()))
+                })?;
+                let kg = self.config.masses.of(&model).0;
+                rows.push(check_object(&model, kg, &self.config.episode.exec));
+            }
+        }
+        let json = serde_json::to_string_pretty(&rows).expect("serializable") + "\n";
+        write(&path, json.as_bytes())?;
+        write(&self.dir.join("premise.csv"), &crate::premise::csv(&rows))?;
+        Ok(rows)
+    }
+
+    /// One level of each object class the benchmark's levels use, with its mesh set.
+    fn classes(&self) -> Vec<(Level, &str)> {
+        let c = &self.config;
+        let mut out = Vec::new();
+        if c.levels.iter().any(|&l| l <= 3) {
+            out.push((Level::BasicIndependent, c.basic_meshes.as_str()));
+        }
+        if c.levels.iter().any(|&l| l >= 4) {
+            out.push((Level::TypicalIndependent, c.typical_meshes.as_str()));
+        }
+        out
     }
 
     /// A finished episode's record, if it is on disk and reads back.
@@ -231,16 +370,32 @@ impl Bench {
         out
     }
 
-    /// Writes `summary.csv` and `index.md` from the finished episodes; `chart` is the PNG the
-    /// caller drew (linked when given), `model_note` what the report says about the model.
+    /// The cells of the finished episodes, each scene's objects marked seen or unseen by
+    /// `trained` (the model's training meshes; unknown without).
+    pub fn summary(&self, trained: Option<&TrainedMeshes>) -> Vec<Cell> {
+        let records = self.records();
+        let familiarity = |r: &EpisodeRecord| match trained {
+            Some(t) => self
+                .scene(r.level, r.episode)
+                .map_or(Familiarity::Unknown, |scene| t.familiarity(&scene)),
+            None => Familiarity::Unknown,
+        };
+        summarize(&records, &familiarity)
+    }
+
+    /// Writes `summary.csv`, `premise.csv` and `index.md` from the finished episodes; `chart`
+    /// is the PNG the caller drew (linked when given), `model_note` what the report says about
+    /// the model, `trained` the model's training meshes (seen or unseen objects).
     pub fn write_report(
         &self,
         chart: Option<&str>,
         model_note: Option<&str>,
+        trained: Option<&TrainedMeshes>,
     ) -> Result<(PathBuf, Vec<Cell>), BenchError> {
         let records = self.records();
-        let cells = summarize(&records);
+        let cells = self.summary(trained);
         write(&self.dir.join("summary.csv"), &csv(&cells))?;
+        let premise = self.premise()?;
         let c = &self.config;
         let expected = self.cells().len() as u64 * c.episodes;
         let mut s = String::new();
@@ -271,9 +426,15 @@ impl Bench {
             s,
             "Reading the table: *oracle* ranks candidates by the true label (the metric's seal and QP on \
              the true scene, averaged over the cup's rotations); it knows nothing of the rotation the wrist \
-             happens to have, the object's support or the lift's load, so it bounds what a perfect \
-             grasp-quality network could do, not what any planner could.\n"
+             happens to have, the object's support or the lift's load, so it is what a perfect \
+             grasp-quality network would do. *ceiling* executes the oracle's candidates in its order on a \
+             copy of the true scene and takes the first that succeeds: what any planner could reach with \
+             these candidates in this simulator.\n"
         );
+        let _ = writeln!(s, "## Paired differences per level\n");
+        s.push_str(&paired_table(&records));
+        let _ = writeln!(s, "## The premise: objects the cup can lift\n");
+        s.push_str(&premise_section(&premise, c.premise, c.objects));
         let _ = writeln!(s, "## Does feedback help most at Levels 3 and 6?\n");
         s.push_str(&feedback_verdict(&cells));
         s.push_str(&paired_line(&records, PlannerKind::CnnbCl, PlannerKind::CnnNoFeedback));
@@ -316,6 +477,7 @@ mod tests {
             episodes: 1,
             attempts,
             successes,
+            objects: Familiarity::Unknown,
             success_pct: 100.0 * successes as f64 / attempts as f64,
             ci_pct: [100.0 * ci[0], 100.0 * ci[1]],
             clearance_pct: 0.0,
@@ -393,6 +555,9 @@ mod tests {
             ..config.clone()
         };
         let bench = Bench::create(dir.path(), more.clone()).unwrap();
+        // The folder records every object's mass.
+        assert_eq!(bench.config.masses.0.len(), 12, "{:?}", bench.config.masses);
+        let more = BenchConfig { masses: bench.config.masses.clone(), ..more };
         assert_eq!(bench.config, more);
         let written = std::fs::read_to_string(dir.path().join(CONFIG_FILE)).unwrap();
         assert_eq!(toml::from_str::<BenchConfig>(&written).unwrap(), more);
@@ -440,8 +605,8 @@ mod tests {
         assert!(e.to_string().contains("rule version 0"), "{e}");
         // The same build's folder resumes.
         let fresh = tempfile::tempdir().unwrap();
-        Bench::create(fresh.path(), config.clone()).unwrap();
-        assert_eq!(Bench::create(fresh.path(), config.clone()).unwrap().config, config);
+        let first = Bench::create(fresh.path(), config.clone()).unwrap().config;
+        assert_eq!(Bench::create(fresh.path(), config.clone()).unwrap().config, first);
     }
 
     #[test]
@@ -469,5 +634,26 @@ mod tests {
             checked_verdict(&checked).lines().next(),
             Some("- Level 1: checked − unchecked (both surest first) = -20.0 points")
         );
+    }
+
+    #[test]
+    fn the_paired_table_compares_cnnb_cl_per_level_and_sizes_the_run() {
+        assert!(paired_table(&[]).starts_with("Not measured"));
+        let mut rs = Vec::new();
+        for e in 0..20 {
+            // Level 1: the ceiling picks 4 of 4 and CNNB-CL 3 of 4, on every scene.
+            rs.push(record(1, PlannerKind::Ceiling, e, &[true, true, true, true]));
+            rs.push(record(1, PlannerKind::CnnbCl, e, &[true, true, true, false]));
+            // Level 2: CNNB-CL and the patch metric each win half the scenes.
+            let (x, y) = if e % 2 == 0 { (true, false) } else { (false, true) };
+            rs.push(record(2, PlannerKind::CnnbCl, e, &[x, true]));
+            rs.push(record(2, PlannerKind::PatchMetric, e, &[y, true]));
+        }
+        let t = paired_table(&rs);
+        assert!(t.contains("| cnnb-cl − ceiling | -25.0 [-25.0, -25.0] | – |"), "{t}");
+        assert!(t.contains("| cnnb-cl − patch-metric | – | +0.0 ["), "{t}");
+        assert!(!t.contains("cnn-no-feedback"), "a pair that never ran is left out: {t}");
+        assert!(t.contains("Paired on the same scenes, clearance"), "{t}");
+        assert!(t.contains("with 20 episodes per level; ±3 points takes about"), "{t}");
     }
 }

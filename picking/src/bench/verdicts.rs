@@ -56,10 +56,32 @@ pub fn paired_gain(
     a: PlannerKind,
     b: PlannerKind,
 ) -> Option<(f64, [f64; 2])> {
+    paired_gain_by(records, a, b, Measure::SuccessPerAttempt)
+}
+
+/// What a paired difference compares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Measure {
+    /// Successes over attempts.
+    SuccessPerAttempt,
+    /// Objects picked over objects present.
+    Clearance,
+}
+
+/// [`paired_gain`] of either measure.
+pub fn paired_gain_by(
+    records: &[EpisodeRecord],
+    a: PlannerKind,
+    b: PlannerKind,
+    measure: Measure,
+) -> Option<(f64, [f64; 2])> {
     use rand::{RngExt, SeedableRng};
     use std::collections::BTreeMap;
-    let tally = |r: &EpisodeRecord| {
-        (r.attempts.iter().filter(|t| t.success).count() as f64, r.attempts.len() as f64)
+    let tally = |r: &EpisodeRecord| match measure {
+        Measure::SuccessPerAttempt => {
+            (r.attempts.iter().filter(|t| t.success).count() as f64, r.attempts.len() as f64)
+        }
+        Measure::Clearance => (r.picked as f64, r.objects as f64),
     };
     let mut by_level: BTreeMap<u8, BTreeMap<u64, [Option<Tally>; 2]>> = BTreeMap::new();
     for r in records {
@@ -255,4 +277,83 @@ pub(super) fn failure_table(records: &[EpisodeRecord]) -> String {
             writeln!(s, "| {} | {} | {} | {} |", key.0, key.1, join(Some(m)), join(stops.get(key)));
     }
     s
+}
+
+/// The comparisons the paper's questions and the targets need, per level: CNNB-CL against
+/// the CNN without feedback, the patch metric, the plane fit and the ceiling, in success per
+/// attempt and in clearance, each a paired difference with its 95 % bootstrap interval; and
+/// how many episodes per level would bring the widest interval to ±3 points.
+pub fn paired_table(records: &[EpisodeRecord]) -> String {
+    let a = PlannerKind::CnnbCl;
+    let others = [
+        PlannerKind::CnnNoFeedback,
+        PlannerKind::PatchMetric,
+        PlannerKind::PlaneFit,
+        PlannerKind::Ceiling,
+    ];
+    let mut levels: Vec<u8> = records.iter().map(|r| r.level).collect();
+    levels.sort();
+    levels.dedup();
+    let mut s = String::new();
+    let mut widest: Option<(f64, usize)> = None;
+    for (measure, title) in
+        [(Measure::SuccessPerAttempt, "success per attempt"), (Measure::Clearance, "clearance")]
+    {
+        let mut rows = String::new();
+        for b in others {
+            let mut row = format!("| {} − {} |", a.name(), b.name());
+            let mut any = false;
+            for &l in &levels {
+                let at: Vec<EpisodeRecord> =
+                    records.iter().filter(|r| r.level == l).cloned().collect();
+                match paired_gain_by(&at, a, b, measure) {
+                    Some((g, [lo, hi])) => {
+                        any = true;
+                        let _ = write!(row, " {g:+.1} [{lo:+.1}, {hi:+.1}] |");
+                        let n = at.iter().filter(|r| r.planner == a).count();
+                        let half = (hi - lo) / 2.0;
+                        if widest.is_none_or(|(w, _)| half > w) {
+                            widest = Some((half, n));
+                        }
+                    }
+                    None => row.push_str(" – |"),
+                }
+            }
+            if any {
+                rows += &row;
+                rows.push('\n');
+            }
+        }
+        if rows.is_empty() {
+            continue;
+        }
+        let _ = writeln!(s, "Paired on the same scenes, {title}, points [95 % interval]:\n");
+        let _ = write!(s, "| difference |");
+        for l in &levels {
+            let _ = write!(s, " Level {l} |");
+        }
+        let _ = write!(s, "\n|---|");
+        for _ in &levels {
+            let _ = write!(s, "---:|");
+        }
+        s.push('\n');
+        s += &rows;
+        s.push('\n');
+    }
+    match widest {
+        None => {
+            "Not measured: CNNB-CL and the planners it is compared with did not all run.\n".into()
+        }
+        Some((half, n)) => {
+            // An interval's half-width shrinks with the square root of the episodes.
+            let needed = (n as f64 * (half / 3.0).powi(2)).ceil() as u64;
+            let _ = writeln!(
+                s,
+                "The widest interval is ±{half:.1} points with {n} episodes per level; ±3 points \
+                 takes about {} episodes per level at this spread.\n",
+                needed.max(n as u64)
+            );
+            s
+        }
+    }
 }

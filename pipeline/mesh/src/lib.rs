@@ -10,12 +10,15 @@
 //! - [`procedural`]: the offline default set (boxes, cylinders, spheres, … and bumpy or dented
 //!   variants).
 //! - [`library`]: a set of meshes from a folder, a YCB download folder or the built-in set.
+//! - [`split`]: the fixed split of the objects into the picking benchmark's half and the
+//!   training half (unseen objects).
 //! - [`ycb`]: downloading and unpacking the official YCB `google_16k` archives.
 
 mod error;
 pub mod library;
 pub mod load;
 pub mod procedural;
+pub mod split;
 pub mod validate;
 pub mod ycb;
 
