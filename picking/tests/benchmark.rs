@@ -117,7 +117,7 @@ fn an_object_no_grasp_can_lift_is_excluded_under_the_premise_and_counted_without
                     "{} is not in the benchmark half",
                     o.mesh
                 );
-                assert!(premise == false || !failing.contains(&o.mesh.as_str()), "{}", o.mesh);
+                assert!(!premise || !failing.contains(&o.mesh.as_str()), "{}", o.mesh);
             }
             any |= scene.objects.iter().any(|o| o.mesh == "box_120x80x30");
         }
@@ -172,4 +172,35 @@ fn each_row_says_whether_the_model_saw_its_objects() {
     assert!(csv.contains("1,ceiling,seen,1,"), "{csv}");
     let md = std::fs::read_to_string(index).unwrap();
     assert!(md.contains("## Seen objects") && md.contains("Gap to the ceiling"), "{md}");
+}
+
+/// Prints the premise check of every paper object at its published mass; run with
+/// `cargo test -p suction-picking --release --test benchmark -- --ignored --nocapture` where
+/// `../shared/meshes/ycb` exists.
+#[test]
+#[ignore]
+fn premise_of_the_paper_objects() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/meshes/ycb");
+    let class =
+        suction_scene::class_meshes(suction_scene::Level::TypicalIndependent, &dir.display().to_string())
+            .unwrap();
+    let basic = suction_scene::class_meshes(suction_scene::Level::BasicIndependent, "builtin").unwrap();
+    let masses = suction_scene::Masses::default();
+    for mesh in class.into_iter().chain(basic) {
+        let model = MeshModel::new(mesh).unwrap();
+        let t = std::time::Instant::now();
+        let row = check_object(&model, masses.of(&model).0, &ExecConfig::default());
+        eprintln!(
+            "{:<28} {:>7.3} kg {:>2}/{:<2} poses {:>5.1} % {:<5} {:<28} {:>6.1} s {}",
+            row.object,
+            row.mass_kg,
+            row.poses_passing,
+            row.poses,
+            100.0 * row.passing_share,
+            row.passes,
+            row.failing_rule.unwrap_or_default(),
+            t.elapsed().as_secs_f64(),
+            if Half::Benchmark.contains(&row.object) { "benchmark half" } else { "" }
+        );
+    }
 }

@@ -153,7 +153,7 @@ mod tests {
     }
 
     /// Prints the published mass over the mesh volume of each YCB object (the densities'
-    /// source); run with `--ignored --nocapture` where `../shared/meshes/ycb` exists.
+    /// source); run with `--ignored --nocapture` (stderr) where `../shared/meshes/ycb` exists.
     #[test]
     #[ignore]
     fn effective_densities_of_the_ycb_objects() {
@@ -164,7 +164,7 @@ mod tests {
             let Some(kg) = published_kg(&m.name) else { continue };
             let model = MeshModel::new(m).unwrap();
             let v = crate::volume(&model);
-            println!(
+            eprintln!(
                 "{:<24} {:>7.1} g {:>9.1} cm³ {:>7.0} kg/m³",
                 model.mesh.name,
                 kg * 1e3,
@@ -174,6 +174,6 @@ mod tests {
             ratios.push(kg / v);
         }
         ratios.sort_by(f64::total_cmp);
-        println!("median {:.0} kg/m³ over {}", ratios[ratios.len() / 2], ratios.len());
+        eprintln!("median {:.0} kg/m³ over {}", ratios[ratios.len() / 2], ratios.len());
     }
 }

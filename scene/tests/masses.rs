@@ -59,8 +59,24 @@ fn typical_scenes_weigh_the_published_masses_unless_told_otherwise() {
     for o in scene.objects.iter().filter(|o| &o.mesh == mesh) {
         assert_eq!((o.mass_kg, o.mass_source), (2.0, Some(MassSource::Given)));
     }
-    // A mesh folder that is not YCB gets the hollow density.
-    assert!(HOLLOW_DENSITY > 0.0 && HOLLOW_DENSITY != SOLID_DENSITY);
+}
+
+#[test]
+fn a_users_mesh_without_a_mass_weighs_its_volume_at_the_household_density() {
+    let dir = tempfile::tempdir().unwrap();
+    let cube = suction_mesh::procedural::cuboid(suction_mesh::Point::new(0.03, 0.02, 0.01), 2)
+        .into_mesh("part");
+    std::fs::write(dir.path().join("part.obj"), cube.to_obj()).unwrap();
+    let folder = dir.path().display().to_string();
+    let mut cfg = GenerateConfig::new(Level::TypicalIndependent, 2, &folder);
+    cfg.objects = [2, 2];
+    let scene = generate(&cfg).unwrap();
+    assert_eq!(scene.objects.len(), 2);
+    for o in &scene.objects {
+        assert_eq!(o.mass_source, Some(MassSource::Density { kg_m3: HOLLOW_DENSITY }));
+        // 60 × 40 × 20 mm.
+        assert!((o.mass_kg - 48e-6 * HOLLOW_DENSITY).abs() < 1e-9, "{}", o.mass_kg);
+    }
 }
 
 #[test]
