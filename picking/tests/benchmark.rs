@@ -181,10 +181,13 @@ fn each_row_says_whether_the_model_saw_its_objects() {
 #[ignore]
 fn premise_of_the_paper_objects() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/meshes/ycb");
-    let class =
-        suction_scene::class_meshes(suction_scene::Level::TypicalIndependent, &dir.display().to_string())
-            .unwrap();
-    let basic = suction_scene::class_meshes(suction_scene::Level::BasicIndependent, "builtin").unwrap();
+    let class = suction_scene::class_meshes(
+        suction_scene::Level::TypicalIndependent,
+        &dir.display().to_string(),
+    )
+    .unwrap();
+    let basic =
+        suction_scene::class_meshes(suction_scene::Level::BasicIndependent, "builtin").unwrap();
     let masses = suction_scene::Masses::default();
     for mesh in class.into_iter().chain(basic) {
         let model = MeshModel::new(mesh).unwrap();

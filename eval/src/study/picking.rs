@@ -80,8 +80,13 @@ pub fn run(
     log: &mut dyn FnMut(&str),
 ) -> Result<Option<PathBuf>, EvalError> {
     let cells = bench.cells();
+    // A Slurm task of a baseline's cell needs no model (nor torch's start-up).
+    let needs_model = match work {
+        Work::Cell(c) => cells.get(c).is_some_and(|(_, p)| p.needs_model()),
+        _ => bench.config.planners.iter().any(|p| p.needs_model()),
+    };
     let mut model = match &bench.config.model {
-        Some(run) if bench.config.planners.iter().any(|p| p.needs_model()) => {
+        Some(run) if needs_model => {
             let dev = suction_train::infer::device(device)?;
             Some(load_model(Path::new(run), dev, suction_train::Scorer::load)?)
         }
