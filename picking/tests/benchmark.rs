@@ -172,6 +172,7 @@ fn each_row_says_whether_the_model_saw_its_objects() {
     assert!(csv.contains("1,ceiling,seen,1,"), "{csv}");
     let md = std::fs::read_to_string(index).unwrap();
     assert!(md.contains("## Seen objects") && md.contains("Gap to the ceiling"), "{md}");
+    assert!(md.contains("## What caps the ceiling\n\n- Level 1: "), "{md}");
 }
 
 /// Prints the premise check of every paper object at its published mass; run with

@@ -266,6 +266,56 @@ impl Bench {
         Ok(rows)
     }
 
+    /// Per level, the objects the ceiling left on the table (every grasp of them fails, or the
+    /// planner saw no candidate on them), by mesh, with the rule the premise check found for
+    /// each: what keeps the ceiling's clearance below 100 %.
+    fn ceiling_caps(&self, records: &[EpisodeRecord], premise: &[PremiseRow]) -> String {
+        use std::collections::BTreeMap;
+        let mut left: BTreeMap<u8, (usize, usize, BTreeMap<String, usize>)> = BTreeMap::new();
+        for r in records.iter().filter(|r| r.planner == PlannerKind::Ceiling) {
+            let Ok(scene) = self.scene(r.level, r.episode) else { continue };
+            let picked: Vec<usize> =
+                r.attempts.iter().filter(|a| a.success).filter_map(|a| a.object).collect();
+            let entry = left.entry(r.level).or_default();
+            entry.0 += 1;
+            for (_, o) in scene.objects.iter().enumerate().filter(|(i, _)| !picked.contains(i)) {
+                entry.1 += 1;
+                *entry.2.entry(o.mesh.clone()).or_default() += 1;
+            }
+        }
+        if left.is_empty() {
+            return "Not measured: the ceiling did not run.\n\n".into();
+        }
+        let mut s = String::new();
+        for (level, (episodes, n, meshes)) in left {
+            let mut by: Vec<(String, usize)> = meshes.into_iter().collect();
+            by.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+            let list: Vec<String> = by
+                .iter()
+                .map(|(m, k)| {
+                    let rule = premise
+                        .iter()
+                        .find(|r| &r.object == m)
+                        .and_then(|r| r.failing_rule.clone())
+                        .unwrap_or_else(|| "every pose has a grasp alone on the table".into());
+                    format!("{m} ×{k} ({rule})")
+                })
+                .collect();
+            let _ = writeln!(
+                s,
+                "- Level {level}: {n} object{} left in {episodes} episodes{}{}",
+                if n == 1 { "" } else { "s" },
+                if list.is_empty() { "." } else { ": " },
+                list.join(", ")
+            );
+        }
+        s.push_str(
+            "\nIn brackets, the rule that fails the object's likeliest failing resting pose alone on \
+             the table (`premise.csv`); an object left in such a pose caps every planner.\n\n",
+        );
+        s
+    }
+
     /// One level of each object class the benchmark's levels use, with its mesh set.
     fn classes(&self) -> Vec<(Level, &str)> {
         let c = &self.config;
@@ -431,6 +481,8 @@ impl Bench {
              copy of the true scene and takes the first that succeeds: what any planner could reach with \
              these candidates in this simulator.\n"
         );
+        let _ = writeln!(s, "## What caps the ceiling\n");
+        s.push_str(&self.ceiling_caps(&records, &premise));
         let _ = writeln!(s, "## Paired differences per level\n");
         s.push_str(&paired_table(&records));
         let _ = writeln!(s, "## The premise: objects the cup can lift\n");
