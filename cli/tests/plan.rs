@@ -166,6 +166,15 @@ fn a_level_6_pile_generates_renders_and_plans_as_the_issue_asks() {
     for f in ["depth.png", "intrinsics.json", "cloud.ply"] {
         assert!(d.join("s").join(f).is_file(), "{f}");
     }
-    let out = ok(&["plan", "--cloud", &p(d, "s/cloud.ply"), "--out", &p(d, "plan.json")]);
+    // A pile may hide most of the table from RANSAC; the render's camera pose locates it.
+    let out = ok(&[
+        "plan",
+        "--cloud",
+        &p(d, "s/cloud.ply"),
+        "--extrinsics",
+        &p(d, "s/extrinsics.json"),
+        "--out",
+        &p(d, "plan.json"),
+    ]);
     assert!(out.contains("selected #"), "{out}");
 }
