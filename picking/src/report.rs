@@ -142,6 +142,22 @@ pub fn markdown(cells: &[Cell]) -> String {
     s
 }
 
+/// A Markdown table's header: the text columns `first`, then one right-aligned column per level.
+pub(crate) fn levels_header(first: &[&str], levels: &[u8]) -> String {
+    let mut s = String::from("|");
+    for f in first {
+        let _ = write!(s, " {f} |");
+    }
+    for l in levels {
+        let _ = write!(s, " Level {l} |");
+    }
+    s.push_str("\n|");
+    s.push_str(&"---|".repeat(first.len()));
+    s.push_str(&"---:|".repeat(levels.len()));
+    s.push('\n');
+    s
+}
+
 fn capitalised(w: &str) -> String {
     let mut c = w.chars();
     c.next().map(|f| f.to_uppercase().collect::<String>() + c.as_str()).unwrap_or_default()
@@ -161,15 +177,7 @@ fn tables(cells: &[Cell]) -> String {
     let mut s = String::new();
     let header = |s: &mut String, title: &str| {
         let _ = writeln!(s, "### {title}\n");
-        let _ = write!(s, "| planner |");
-        for l in &levels {
-            let _ = write!(s, " Level {l} |");
-        }
-        let _ = write!(s, "\n|---|");
-        for _ in &levels {
-            let _ = write!(s, "---:|");
-        }
-        s.push('\n');
+        s.push_str(&levels_header(&["planner"], &levels));
     };
     type Fmt = fn(&Cell) -> String;
     let tables: [(&str, Fmt); 4] = [

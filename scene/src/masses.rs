@@ -87,6 +87,18 @@ pub fn published_kg(name: &str) -> Option<f64> {
     PUBLISHED_YCB_G.iter().find(|(n, _)| *n == name).map(|(_, g)| g / 1000.0)
 }
 
+/// Whether a mesh with this hash is one of the built-in shapes (by content, so a user's file
+/// that happens to share a built-in's name is not one). The set is built once per process.
+fn is_builtin(sha256: &str) -> bool {
+    static HASHES: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
+    HASHES
+        .get_or_init(|| {
+            suction_mesh::procedural::builtin_set().into_iter().map(|m| m.sha256).collect()
+        })
+        .iter()
+        .any(|h| h == sha256)
+}
+
 /// A user's masses (mesh name → kg), consulted before the published table.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(transparent)]
@@ -126,13 +138,7 @@ impl Masses {
         if let Some(kg) = published_kg(name) {
             return (kg, MassSource::Published);
         }
-        let kg_m3 = if suction_mesh::procedural::builtin(name)
-            .is_some_and(|b| b.sha256 == model.mesh.sha256)
-        {
-            SOLID_DENSITY
-        } else {
-            HOLLOW_DENSITY
-        };
+        let kg_m3 = if is_builtin(&model.mesh.sha256) { SOLID_DENSITY } else { HOLLOW_DENSITY };
         (crate::volume(model) * kg_m3, MassSource::Density { kg_m3 })
     }
 }

@@ -31,6 +31,8 @@ pub struct RankingStudy {
 pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, EvalError> {
     let dev = suction_train::infer::device(study.device)?;
     let mut network = load_model(&study.model, dev, suction_train::Scorer::load_network)?;
+    let trained = super::trained_meshes(&network);
+    let mut kinds: std::collections::BTreeMap<&'static str, usize> = Default::default();
     let mut trees = suction_train::trees::Trees::load_from_run(&study.model)?;
     let mut mixed = match trees {
         Some(_) => Some(load_model(&study.model, dev, suction_train::Scorer::load)?),
@@ -58,6 +60,9 @@ pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, Ev
     for &level in &study.scenes.levels {
         for e in 0..per_level {
             let scene = bench.scene(level, e)?;
+            if let Ok(t) = &trained {
+                *kinds.entry(t.familiarity(&scene).name()).or_default() += 1;
+            }
             let (c, views) = rank_scene(&scene, e, &mut scorers, &mut shapes, &cfg)
                 .map_err(|err| EvalError::Scene { level, scene: e, source: Box::new(err) })?;
             let rows: Vec<SceneScore> =
@@ -81,10 +86,19 @@ pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, Ev
         }
     }
     let table = markdown(&summarize(&scores));
+    let objects = match &trained {
+        Ok(_) => format!(
+            "**Objects.** By mesh SHA-256 against the model's dataset (`_meshes.json`), the scenes' \
+             objects are: {}. Rows on seen objects read higher than a user's unknown objects would.",
+            kinds.iter().map(|(k, n)| format!("{k} in {n} scenes")).collect::<Vec<_>>().join(", ")
+        ),
+        Err(why) => format!("**Objects seen or not: unknown** ({why})."),
+    };
     let note = super::note::run_note(
         &study.model.display().to_string(),
         mixed.as_ref().unwrap_or(&network),
-    );
+    ) + " "
+        + &objects;
     let text = format!(
         "# Ranking the planner's candidates\n\nModel `{}`; scenes of `{}` (the first view of each, as a picking episode's first attempt sees it: {per_level} per level); candidates drawn and cropped by CNNB-CL's planner, each labelled by the metric on the true scene (neighbours and table included). Mean over scenes; `top-10` tie-aware; `regret@1` the label of the best-scored candidate minus the scene's best; `pick` the grasp the planner selects (smoothed scores, first strategy); confident leak: predicted < 1 N, labelled > 5 N. The *dataset-style* columns score the same candidates, with the same labels, on patches rendered as the dataset generator renders them (Algorithm 1 on the true scene, the generator's noise): the difference to the first columns is what the camera costs the scorer. *First attempt lifts*: the selected grasp executed as the episode's first attempt would be (same wrist rotation, support and lift rules, `docs/picking.md`); it depends on more than the label (support, the lift's load at the object's centre of mass), so a better ranking of the label need not raise it.\n\n{note}\n\n{table}",
         study.model.display(),

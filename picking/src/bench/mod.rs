@@ -97,28 +97,46 @@ fn premise_section(rows: &[PremiseRow], applied: bool, half: suction_mesh::split
     s
 }
 
+/// One level of each object class `config`'s levels use, with its mesh set.
+fn classes(config: &BenchConfig) -> Vec<(Level, &str)> {
+    let mut out = Vec::new();
+    if config.levels.iter().any(|&l| l <= 3) {
+        out.push((Level::BasicIndependent, config.basic_meshes.as_str()));
+    }
+    if config.levels.iter().any(|&l| l >= 4) {
+        out.push((Level::TypicalIndependent, config.typical_meshes.as_str()));
+    }
+    out
+}
+
+/// The prepared meshes of every class `config`'s levels use whose names `keep` accepts.
+fn class_models(
+    config: &BenchConfig,
+    keep: impl Fn(&str) -> bool,
+) -> Result<Vec<MeshModel>, BenchError> {
+    let mut out = Vec::new();
+    for (lv, meshes) in classes(config) {
+        let class = class_meshes(lv, meshes)
+            .map_err(|e| BenchError::File(FileError::format(meshes, e.to_string())))?;
+        for mesh in class.into_iter().filter(|m| keep(&m.name)) {
+            let name = mesh.name.clone();
+            out.push(
+                MeshModel::new(mesh)
+                    .map_err(|e| BenchError::File(FileError::format(name, e.to_string())))?,
+            );
+        }
+    }
+    Ok(out)
+}
+
 /// The mass of every object of both classes the config's levels use (kg by mesh name), by
 /// [`suction_scene::Masses::of`] with the config's own masses given first.
 fn record_masses(config: &BenchConfig) -> Result<suction_scene::Masses, BenchError> {
     let mut out = config.masses.clone();
-    let mut sets = Vec::new();
-    if config.levels.iter().any(|&l| l <= 3) {
-        sets.push((Level::BasicIndependent, &config.basic_meshes));
-    }
-    if config.levels.iter().any(|&l| l >= 4) {
-        sets.push((Level::TypicalIndependent, &config.typical_meshes));
-    }
-    for (lv, meshes) in sets {
-        let class = class_meshes(lv, meshes)
-            .map_err(|e| BenchError::File(FileError::format(meshes, e.to_string())))?;
-        for mesh in class {
-            let name = mesh.name.clone();
-            let model = MeshModel::new(mesh)
-                .map_err(|e| BenchError::File(FileError::format(name.clone(), e.to_string())))?;
-            // To the milligram: bench.toml stays readable, and the scenes use what it says.
-            let kg = (config.masses.of(&model).0 * 1e6).round() / 1e6;
-            out.0.insert(name, kg);
-        }
+    for model in class_models(config, |_| true)? {
+        // To the milligram: bench.toml stays readable, and the scenes use what it says.
+        let kg = (config.masses.of(&model).0 * 1e6).round() / 1e6;
+        out.0.insert(model.mesh.name.clone(), kg);
     }
     Ok(out)
 }
@@ -247,19 +265,14 @@ impl Bench {
         {
             return Ok(rows);
         }
-        let mut rows = Vec::new();
-        for (lv, meshes) in self.classes() {
-            let class = class_meshes(lv, meshes)
-                .map_err(|e| BenchError::File(FileError::format(meshes, e.to_string())))?;
-            for mesh in class.into_iter().filter(|m| self.config.objects.contains(&m.name)) {
-                let name = mesh.name.clone();
-                let model = MeshModel::new(mesh).map_err(|e| {
-                    BenchError::File(FileError::format(name.clone(), e.to_string()))
-                })?;
-                let kg = self.config.masses.of(&model).0;
-                rows.push(check_object(&model, kg, &self.config.episode.exec));
-            }
-        }
+        let rows: Vec<PremiseRow> =
+            class_models(&self.config, |n| self.config.objects.contains(n))?
+                .iter()
+                .map(|model| {
+                    let kg = self.config.masses.of(model).0;
+                    check_object(model, kg, &self.config.episode.exec)
+                })
+                .collect();
         let json = serde_json::to_string_pretty(&rows).expect("serializable") + "\n";
         write(&path, json.as_bytes())?;
         write(&self.dir.join("premise.csv"), &crate::premise::csv(&rows))?;
@@ -314,19 +327,6 @@ impl Bench {
              the table (`premise.csv`); an object left in such a pose caps every planner.\n\n",
         );
         s
-    }
-
-    /// One level of each object class the benchmark's levels use, with its mesh set.
-    fn classes(&self) -> Vec<(Level, &str)> {
-        let c = &self.config;
-        let mut out = Vec::new();
-        if c.levels.iter().any(|&l| l <= 3) {
-            out.push((Level::BasicIndependent, c.basic_meshes.as_str()));
-        }
-        if c.levels.iter().any(|&l| l >= 4) {
-            out.push((Level::TypicalIndependent, c.typical_meshes.as_str()));
-        }
-        out
     }
 
     /// A finished episode's record, if it is on disk and reads back.
@@ -424,11 +424,18 @@ impl Bench {
     /// `trained` (the model's training meshes; unknown without).
     pub fn summary(&self, trained: Option<&TrainedMeshes>) -> Vec<Cell> {
         let records = self.records();
-        let familiarity = |r: &EpisodeRecord| match trained {
-            Some(t) => self
-                .scene(r.level, r.episode)
-                .map_or(Familiarity::Unknown, |scene| t.familiarity(&scene)),
-            None => Familiarity::Unknown,
+        // Every planner of a level plays the same scene: read each scene file once.
+        let mut by_scene = std::collections::HashMap::new();
+        if let Some(t) = trained {
+            for r in &records {
+                by_scene.entry((r.level, r.episode)).or_insert_with(|| {
+                    self.scene(r.level, r.episode)
+                        .map_or(Familiarity::Unknown, |scene| t.familiarity(&scene))
+                });
+            }
+        }
+        let familiarity = |r: &EpisodeRecord| {
+            by_scene.get(&(r.level, r.episode)).copied().unwrap_or(Familiarity::Unknown)
         };
         summarize(&records, &familiarity)
     }

@@ -4,7 +4,7 @@
 
 use crate::episode::EpisodeRecord;
 use crate::planners::PlannerKind;
-use crate::report::Cell;
+use crate::report::{Cell, levels_header};
 use std::fmt::Write as _;
 
 /// What the data say about the paper's claim that feedback (CNNB-CL over the CNN without
@@ -221,14 +221,9 @@ pub fn strategy_table(records: &[EpisodeRecord]) -> String {
     }
     s.push_str(
         "Success per attempt, % (attempts), and the share dropped on the elastic torque limit, \
-         by the strategy that chose the grasp (planners that switch strategies only):\n\n| planner | strategy |",
+         by the strategy that chose the grasp (planners that switch strategies only):\n\n",
     );
-    for l in &levels {
-        let _ = write!(s, " Level {l} |");
-    }
-    s.push_str("\n|---|---|");
-    s.push_str(&"---:|".repeat(levels.len()));
-    s.push('\n');
+    s += &levels_header(&["planner", "strategy"], &levels.iter().copied().collect::<Vec<_>>());
     for key in multi {
         let _ = write!(s, "| {} | {} |", key.0, key.1);
         for l in &levels {
@@ -328,15 +323,7 @@ pub fn paired_table(records: &[EpisodeRecord]) -> String {
             continue;
         }
         let _ = writeln!(s, "Paired on the same scenes, {title}, points [95 % interval]:\n");
-        let _ = write!(s, "| difference |");
-        for l in &levels {
-            let _ = write!(s, " Level {l} |");
-        }
-        let _ = write!(s, "\n|---|");
-        for _ in &levels {
-            let _ = write!(s, "---:|");
-        }
-        s.push('\n');
+        s += &levels_header(&["difference"], &levels);
         s += &rows;
         s.push('\n');
     }
