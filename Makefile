@@ -154,7 +154,7 @@ meshes: build
 	$(SUCTION) meshes export meshes/procedural
 
 # The project's Python: torch (libtorch for tch), pyarrow (integration tests read the shards
-# with it), numpy, pandas. About 5 GB, 1.5 minutes.
+# with it), numpy, pandas. About 5 GB, 2 minutes; torch's part one package at a time (.ci/pip-staged.py).
 # Two steps, so the torch-free tests need only the small half (pyarrow, pandas).
 $(VENV)/.data-installed: requirements-data.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -163,7 +163,7 @@ $(VENV)/.data-installed: requirements-data.txt
 	touch $@
 
 $(VENV)/.installed: requirements.txt $(VENV)/.data-installed
-	$(PY) -m pip install --quiet -r requirements.txt
+	$(PYTHON) .ci/pip-staged.py $(PY) requirements.txt
 	touch $@
 
 venv-data: $(VENV)/.data-installed
