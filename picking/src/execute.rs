@@ -248,9 +248,7 @@ pub fn tips(
 /// `contact`, accelerating upward at `accel`: the force (downward) and its torque about the
 /// contact, as the wrist's F/T sensor reads them (gripper frame = world axes, cup vertical).
 pub fn load(m: f64, com: Vector, contact: Vector, accel: f64) -> Wrench {
-    let force = Vector::new(0.0, 0.0, -m * (G + accel));
-    let torque = (com - contact).cross(force);
-    Wrench { force: force.to_array(), torque: torque.to_array() }
+    suction_plan::load::lift_load(m, com, contact, accel)
 }
 
 /// The limit [`holds`] names when the bending torque exceeds the cup's elastic limit (the

@@ -16,7 +16,7 @@ pub mod bench;
 pub mod episode;
 mod error;
 pub mod execute;
-pub mod field;
+pub use suction_scene::field;
 pub mod planners;
 pub mod premise;
 pub mod ranking;

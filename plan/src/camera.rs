@@ -43,6 +43,11 @@ impl Intrinsics {
     pub const KINECT_V2: Self =
         Self { fx: 365.0, fy: 365.0, cx: 255.5, cy: 211.5, width: 512, height: 424 };
 
+    /// An Intel RealSense D435's depth stream at 640 × 480 (about 80° × 64°; its factory
+    /// calibration is within a few pixels of these).
+    pub const REALSENSE_D435: Self =
+        Self { fx: 385.0, fy: 385.0, cx: 319.5, cy: 239.5, width: 640, height: 480 };
+
     /// Reads intrinsics JSON and checks the values.
     pub fn read(path: &Path) -> Result<Self, PlanError> {
         let text = std::fs::read(path).map_err(|e| PlanError::io(path, e))?;
@@ -232,8 +237,17 @@ impl DepthImage {
 
     /// Rounds every depth to whole millimetres, as the PNG stores it.
     pub fn quantize_mm(&mut self) {
+        self.quantize(1);
+    }
+
+    /// Rounds every depth to a multiple of `step_mm` whole millimetres (a coarser sensor's
+    /// depth unit; still exactly what the 16-bit PNG stores).
+    pub fn quantize(&mut self, step_mm: u16) {
+        let step = u32::from(step_mm.max(1));
         for m in &mut self.metres {
-            *m = (whole_mm(*m) as f64 / 1000.0) as f32;
+            let mm = u32::from(whole_mm(*m));
+            let q = ((mm + step / 2) / step * step).min(65535);
+            *m = (q as f64 / 1000.0) as f32;
         }
     }
 }

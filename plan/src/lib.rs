@@ -43,7 +43,7 @@ pub use cloud::PointCloud;
 pub use config::{Overrides, PlanConfig, Strategy};
 pub use error::PlanError;
 pub use input::Input;
-pub use planner::{Plan, Planned, Scored, plan};
+pub use planner::{Cropped, Plan, Planned, Scored, crop_candidates, plan};
 pub use select::{FeedbackState, Outcome};
 
 /// Writes a file atomically (temporary file, then rename), naming it on failure.

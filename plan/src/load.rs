@@ -160,7 +160,50 @@ impl SealLimits {
         }
         Ok(())
     }
+
+    /// The load's share of the cup's capacity: the largest of the four demands of
+    /// [`check`](Self::check) over its limit (pull over the derated vacuum force, the force
+    /// across the lip over friction, bending over the elastic limit, twist over torsional
+    /// friction). At most 1 exactly when `check` passes; [`LIFT_SHARE_CAP`] when nothing is
+    /// left to hold the load (no seal: `q = F_N`).
+    pub fn share(&self, wrench: &Wrench, normal: DVec3, q: f64) -> f64 {
+        let (f, t, n) = (DVec3::from_array(wrench.force), DVec3::from_array(wrench.torque), normal);
+        let capacity = self.vacuum_force_n * (1.0 - q / self.normal_force_n).clamp(0.0, 1.0);
+        let pull = -f.dot(n);
+        let pressed = capacity - pull;
+        let ratio = |demand: f64, limit: f64| {
+            if demand <= 0.0 {
+                0.0
+            } else if limit <= 0.0 {
+                LIFT_SHARE_CAP
+            } else {
+                (demand / limit).min(LIFT_SHARE_CAP)
+            }
+        };
+        let vacuum = ratio(pull, capacity);
+        if vacuum > 1.0 {
+            return vacuum;
+        }
+        let friction = ratio((f - n * f.dot(n)).length(), self.friction * pressed);
+        let bending = ratio((t - n * t.dot(n)).length(), self.elastic_limit_nm());
+        let torsion = ratio(t.dot(n).abs(), self.friction * self.radius.m() * pressed);
+        vacuum.max(friction).max(bending).max(torsion)
+    }
 }
+
+/// The load on the cup when it holds a mass `m` (kg) with centre of mass `com` at the contact
+/// `contact`, accelerating upward at `accel` (m/s²): the force (downward) and its torque about
+/// the contact, as the wrist's F/T sensor reads them (gripper frame = world axes, cup
+/// vertical). The picking benchmark's execution model and the scene source's labels share it.
+pub fn lift_load(m: f64, com: DVec3, contact: DVec3, accel: f64) -> Wrench {
+    let force = DVec3::new(0.0, 0.0, -m * (G + accel));
+    let torque = (com - contact).cross(force);
+    Wrench { force: force.to_array(), torque: torque.to_array() }
+}
+
+/// The largest [`SealLimits::share`] reported: a load this many times the capacity, or a cup
+/// with no capacity left, counts the same (a label for training, not a force).
+pub const LIFT_SHARE_CAP: f64 = 10.0;
 
 /// What the load check predicts for one lift ([`LoadCheck::lift`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -373,6 +416,38 @@ mod tests {
         let twisted = Wrench { force: [0.0, 0.0, -5.0], torque: [0.0, 0.0, 0.3] };
         assert_eq!(limits.check(&twisted, DVec3::Z, 0.0), Err(Limit::Torsion));
         assert_eq!(Limit::ElasticTorque.to_string(), "elastic torque");
+    }
+
+    #[test]
+    fn the_share_is_at_most_one_exactly_when_the_check_passes() {
+        let limits = SealLimits::of(&MetricConfig::default(), Radius::from_mm(20.0));
+        let mut checked = [0usize; 2];
+        for kg in [0.05, 0.3, 0.8, 1.5, 3.0] {
+            for lever_mm in [0.0, 5.0, 20.0, 60.0] {
+                for deg in [0.0, 15.0, 35.0] {
+                    for q in [0.0, 5.0, 20.0, 35.0] {
+                        let w = Wrench {
+                            force: [0.0, 0.0, -kg * 20.0],
+                            torque: [0.0, kg * 20.0 * lever_mm / 1000.0, 0.0],
+                        };
+                        let (share, ok) =
+                            (limits.share(&w, tilted(deg), q), limits.check(&w, tilted(deg), q));
+                        assert_eq!(
+                            share <= 1.0,
+                            ok.is_ok(),
+                            "{kg} kg {lever_mm} mm {deg}° q {q}: {share} {ok:?}"
+                        );
+                        assert!((0.0..=LIFT_SHARE_CAP).contains(&share));
+                        checked[usize::from(ok.is_ok())] += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked[0] > 20 && checked[1] > 20, "{checked:?}");
+        // No seal, no capacity: the cap.
+        let light = Wrench { force: [0.0, 0.0, -1.0], torque: [0.0; 3] };
+        assert_eq!(limits.share(&light, DVec3::Z, 35.0), LIFT_SHARE_CAP);
+        assert!((limits.share(&light, DVec3::Z, 0.0) - 1.0 / 25.0).abs() < 1e-12);
     }
 
     #[test]

@@ -241,26 +241,47 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1000.0
 }
 
-/// Runs Algorithm 2 on a camera-frame cloud. `extrinsics` (camera to world) replaces the
-/// table fit; `state` gives the strategy and attempt number (the caller saves it).
-pub fn plan(
+/// Steps 2.1–2.4 of one plan: the candidates and the patches the scorer is given, exactly as
+/// [`plan`] makes them. The dataset's scene source crops its training patches with this
+/// function, so a training patch is the patch the planner scores.
+#[derive(Debug, Clone)]
+pub struct Cropped {
+    /// Step 2.1's output (world-frame scene, clusters).
+    pub pre: Preprocessed,
+    /// The valid candidates (leaky ones excluded), in the order they were drawn.
+    pub candidates: Vec<Candidate>,
+    /// Their patches, [`PATCH_LEN`] values each.
+    pub patches: Vec<f32>,
+    /// The table's height relative to each candidate's centre (mm).
+    pub table_mm: Vec<f32>,
+    /// Every drawn candidate's (possibly re-centred) position, leaky ones included.
+    pub drawn_positions: Vec<DVec3>,
+    /// Whether each drawn candidate is valid (not leaky).
+    pub valid: Vec<bool>,
+    /// Drawn candidates that were leaky.
+    pub leaky: usize,
+    /// The objects' points (downsampled) candidates could be drawn from.
+    pub points: usize,
+    /// The seed this attempt's draws derive from.
+    pub seed: u64,
+    /// Milliseconds of steps 2.1, 2.2 and 2.4.
+    pub ms: [f64; 3],
+}
+
+/// Runs steps 2.1 (preprocessing), 2.2 (sampling) and 2.4 (cropping, leaky candidates
+/// excluded) for attempt `attempt` of `cfg`: see [`Cropped`].
+pub fn crop_candidates(
     cloud: &PointCloud,
     extrinsics: Option<&Rigid>,
-    scorer: &mut dyn Scorer,
-    state: &mut FeedbackState,
+    attempt: u64,
     cfg: &PlanConfig,
-) -> Result<Planned, PlanError> {
+) -> Result<Cropped, PlanError> {
     cfg.validate()?;
-    let start = Instant::now();
-    let mut t = Timings::default();
-    let mut warnings = Vec::new();
-
     let step = Instant::now();
     let pre = preprocess(cloud, extrinsics, cfg)?;
-    t.preprocess = ms(step);
+    let t_pre = ms(step);
 
     let step = Instant::now();
-    let attempt = state.attempts;
     // One plan's draws derive from (seed, attempt): a retry on the same cloud samples anew.
     let seed = cfg.seed.wrapping_add(attempt.wrapping_mul(0x9E37_79B9_7F4A_7C15));
     // Leaky candidates are skipped, so draw a pool of up to POOL × N (never more than the
@@ -269,7 +290,7 @@ pub fn plan(
     let points: usize = pre.clusters.iter().map(|c| c.points.len()).sum();
     let pool =
         sample_candidates(&pre, (cfg.candidates * POOL).min(points).max(cfg.candidates), seed);
-    t.sample = ms(step);
+    let t_sample = ms(step);
 
     let step = Instant::now();
     let radius = Radius::from_mm(cfg.radius_mm);
@@ -280,12 +301,10 @@ pub fn plan(
     let mut leaky = 0;
     let mut valid = Vec::with_capacity(pool.len());
     let mut drawn_positions = Vec::with_capacity(pool.len());
-    let mut drawn = 0;
     for c in &pool {
         if candidates.len() == cfg.candidates {
             break;
         }
-        drawn += 1;
         let (patch, centre) = if cfg.centre_on_surface {
             cropper.crop_on_surface(c.position)
         } else {
@@ -303,10 +322,52 @@ pub fn plan(
         patches.extend_from_slice(&patch);
         table_mm.push((-c.position.z * 1000.0) as f32);
     }
-    let sampled = &pool[..drawn];
-    t.crop = ms(step);
+    let t_crop = ms(step);
+    Ok(Cropped {
+        pre,
+        candidates,
+        patches,
+        table_mm,
+        drawn_positions,
+        valid,
+        leaky,
+        points,
+        seed,
+        ms: [t_pre, t_sample, t_crop],
+    })
+}
+
+/// Runs Algorithm 2 on a camera-frame cloud. `extrinsics` (camera to world) replaces the
+/// table fit; `state` gives the strategy and attempt number (the caller saves it).
+pub fn plan(
+    cloud: &PointCloud,
+    extrinsics: Option<&Rigid>,
+    scorer: &mut dyn Scorer,
+    state: &mut FeedbackState,
+    cfg: &PlanConfig,
+) -> Result<Planned, PlanError> {
+    cfg.validate()?;
+    let start = Instant::now();
+    let mut t = Timings::default();
+    let mut warnings = Vec::new();
+    let attempt = state.attempts;
+    let Cropped {
+        pre,
+        candidates,
+        patches,
+        table_mm,
+        drawn_positions,
+        valid,
+        leaky,
+        points,
+        seed,
+        ms: [t_pre, t_sample, t_crop],
+    } = crop_candidates(cloud, extrinsics, attempt, cfg)?;
+    [t.preprocess, t.sample, t.crop] = [t_pre, t_sample, t_crop];
+    let radius = Radius::from_mm(cfg.radius_mm);
+    let drawn = drawn_positions.len();
     if candidates.is_empty() {
-        return Err(PlanError::NoCandidates { sampled: sampled.len(), leaky });
+        return Err(PlanError::NoCandidates { sampled: drawn, leaky });
     }
     if candidates.len() < cfg.candidates {
         warnings.push(format!(
@@ -345,7 +406,7 @@ pub fn plan(
     // Leaky candidates take part in the smoothing with the worst quality, F_N (what the label
     // gives a hole): a spot next to a hole is a worse bet than one in the middle of a face.
     let all_positions = drawn_positions;
-    let mut all_quality = Vec::with_capacity(sampled.len());
+    let mut all_quality = Vec::with_capacity(drawn);
     let mut next = quality.iter();
     for &ok in &valid {
         all_quality.push(if ok {
@@ -472,7 +533,7 @@ pub fn plan(
         scorer: scorer.name(),
         counts: Counts {
             requested: cfg.candidates,
-            sampled: sampled.len(),
+            sampled: drawn,
             leaky,
             scored: candidates.len(),
             clusters: pre.clusters.len(),

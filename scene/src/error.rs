@@ -21,6 +21,9 @@ pub enum SceneError {
         /// Why not.
         problem: String,
     },
+    /// The scene source's settings or meshes cannot make examples.
+    #[error("scene source: {0}")]
+    Source(String),
     /// The planner's sensor code failed (writing the depth image or cloud).
     #[error(transparent)]
     Sensor(#[from] suction_plan::PlanError),

@@ -187,29 +187,74 @@ pub fn generate(cfg: &GenerateConfig) -> Result<SceneFile, SceneError> {
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5CE4E);
     let n = rng.random_range(cfg.objects[0]..=cfg.objects[1].max(cfg.objects[0]));
     let picks: Vec<usize> = (0..n).map(|_| rng.random_range(0..class.len())).collect();
-    let mut models: Vec<Option<(MeshModel, ConvexPolyhedron)>> =
-        class.iter().map(|_| None).collect();
+    // Only the meshes drawn are prepared (a YCB folder holds large meshes).
+    let mut models: Vec<Option<Prepared>> = class.iter().map(|_| None).collect();
     for &k in &picks {
         if models[k].is_none() {
-            let model = MeshModel::new(class[k].clone())?;
-            let hull =
-                ConvexPolyhedron::from_convex_hull(&model.hull_vertices).ok_or_else(|| {
-                    SceneError::File(suction_schema::FileError::format(
-                        class[k].name.clone(),
-                        "degenerate convex hull",
-                    ))
-                })?;
-            models[k] = Some((model, hull));
+            models[k] = Some(Prepared::new(class[k].clone())?);
         }
     }
     let model = |k: usize| {
-        let (m, h) = models[k].as_ref().expect("built above");
-        (m, h)
+        let p = models[k].as_ref().expect("built above");
+        (&*p.model, &p.hull)
     };
+    Ok(arrange(cfg, &picks, &model, &mut rng))
+}
+
+/// A mesh prepared once for many scenes: its model (BVH, mass properties, resting facets)
+/// and convex hull.
+pub struct Prepared {
+    /// The model.
+    pub model: std::sync::Arc<MeshModel>,
+    hull: ConvexPolyhedron,
+}
+
+impl Prepared {
+    /// Prepares `mesh`.
+    pub fn new(mesh: Mesh) -> Result<Self, SceneError> {
+        Self::from_model(MeshModel::new(mesh)?.into())
+    }
+
+    /// A model already prepared, with its hull.
+    pub fn from_model(model: std::sync::Arc<MeshModel>) -> Result<Self, SceneError> {
+        let hull = ConvexPolyhedron::from_convex_hull(&model.hull_vertices).ok_or_else(|| {
+            SceneError::File(suction_schema::FileError::format(
+                model.mesh.name.clone(),
+                "degenerate convex hull",
+            ))
+        })?;
+        Ok(Self { model, hull })
+    }
+}
+
+/// [`generate`] among meshes prepared once (`class`: the level's class, exclusions already
+/// left out; `cfg.meshes` only names the set in the scene file): the same scene `generate`
+/// makes from the same class, without loading or preparing a mesh.
+pub fn generate_among(cfg: &GenerateConfig, class: &[&Prepared]) -> Result<SceneFile, SceneError> {
+    if class.is_empty() {
+        return Err(SceneError::Level {
+            level: cfg.level.number(),
+            problem: format!("the mesh set {:?} has no mesh of this level's class", cfg.meshes),
+        });
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5CE4E);
+    let n = rng.random_range(cfg.objects[0]..=cfg.objects[1].max(cfg.objects[0]));
+    let picks: Vec<usize> = (0..n).map(|_| rng.random_range(0..class.len())).collect();
+    let model = |k: usize| (&*class[k].model, &class[k].hull);
+    Ok(arrange(cfg, &picks, &model, &mut rng))
+}
+
+fn arrange<'a>(
+    cfg: &GenerateConfig,
+    picks: &[usize],
+    model: &dyn Fn(usize) -> (&'a MeshModel, &'a ConvexPolyhedron),
+    rng: &mut ChaCha8Rng,
+) -> SceneFile {
+    let level = cfg.level;
     let placed: Vec<(usize, Pose)> = match level.arrangement() {
-        Arrangement::Independent => place_apart(cfg, &picks, &model, &mut rng),
-        Arrangement::SingleLayer => place_touching(cfg, &picks, &model, &mut rng),
-        Arrangement::MultiLayer => drop_pile(cfg, &picks, &model, &mut rng),
+        Arrangement::Independent => place_apart(cfg, picks, model, rng),
+        Arrangement::SingleLayer => place_touching(cfg, picks, model, rng),
+        Arrangement::MultiLayer => drop_pile(cfg, picks, model, rng),
     };
     let objects = placed
         .into_iter()
@@ -225,14 +270,14 @@ pub fn generate(cfg: &GenerateConfig) -> Result<SceneFile, SceneError> {
             }
         })
         .collect();
-    Ok(SceneFile {
+    SceneFile {
         format: SCENE_FORMAT.into(),
         level: level.number(),
         seed: cfg.seed,
         meshes: cfg.meshes.clone(),
         table: cfg.table,
         objects,
-    })
+    }
 }
 
 fn stable_pose(model: &MeshModel, rng: &mut ChaCha8Rng) -> Candidate {

@@ -10,17 +10,27 @@
 //!   image with the sensor's noise (Gaussian, 1.5 mm at 1 m growing with the square of the
 //!   distance) and dropouts at grazing angles; [`write_render`] writes `depth.png`,
 //!   `intrinsics.json`, `extrinsics.json` and the matching `cloud.ply`.
+//! - [`field`]: the true scene seen from above as the metric's height field (what labels and
+//!   the picking benchmark's execution model probe).
+//! - [`examples`]: the dataset's scene source: a seeded scene, rendered by a camera drawn from
+//!   configured ranges, the planner's own candidates and patches, each labelled on the true
+//!   scene with the metric and the lift at the object's mass.
 //!
 //! Every draw derives from the scene's seed, so the same seed gives the same bytes.
 
 mod error;
+pub mod examples;
+pub mod field;
 mod generate;
 pub mod masses;
 pub mod physics;
 mod render;
 
 pub use error::SceneError;
-pub use generate::{Arrangement, GenerateConfig, Level, TOUCH_M, class_meshes, generate, in_class};
+pub use generate::{
+    Arrangement, GenerateConfig, Level, Prepared, TOUCH_M, class_meshes, generate, generate_among,
+    in_class,
+};
 pub use masses::{MassSource, Masses};
 pub use render::{Camera, RenderConfig, Rendered, render, write_render};
 
@@ -129,7 +139,7 @@ impl SceneFile {
                 ))
             })?;
             objects.push(PlacedObject {
-                model: MeshModel::new(mesh.clone())?,
+                model: std::sync::Arc::new(MeshModel::new(mesh.clone())?),
                 pose: o.pose,
                 mass_kg: o.mass_kg,
             });
@@ -140,8 +150,8 @@ impl SceneFile {
 
 /// An object with its prepared mesh.
 pub struct PlacedObject {
-    /// The mesh, its BVH and mass properties.
-    pub model: MeshModel,
+    /// The mesh, its BVH and mass properties (shared: many scenes place the same mesh).
+    pub model: std::sync::Arc<MeshModel>,
     /// Its placement.
     pub pose: Pose,
     /// Its mass (kg).

@@ -24,11 +24,18 @@ impl Camera {
     /// A Kinect v2 looking straight down from `height` metres above the table's centre
     /// (image x along world x, image y along world −y).
     pub fn overhead(height: f64) -> Self {
-        let rotation = DMat3::from_cols(DVec3::X, DVec3::NEG_Y, DVec3::NEG_Z);
-        Self {
-            intrinsics: Intrinsics::KINECT_V2,
-            pose: Rigid { rotation, translation: DVec3::new(0.0, 0.0, height) },
-        }
+        Self::looking_at_centre(Intrinsics::KINECT_V2, height, 0.0, 0.0)
+    }
+
+    /// A camera `height` metres above the table whose optical axis meets the table's centre
+    /// at `tilt` radians from the vertical, seen from azimuth `azimuth` (radians from world
+    /// x): the overhead camera turned about the horizontal axis across that azimuth.
+    pub fn looking_at_centre(intrinsics: Intrinsics, height: f64, tilt: f64, azimuth: f64) -> Self {
+        let overhead = DMat3::from_cols(DVec3::X, DVec3::NEG_Y, DVec3::NEG_Z);
+        let axis = DVec3::new(-azimuth.sin(), azimuth.cos(), 0.0);
+        let rotation = DMat3::from_axis_angle(axis, tilt) * overhead;
+        let back = DVec3::new(tilt.sin() * azimuth.cos(), tilt.sin() * azimuth.sin(), tilt.cos());
+        Self { intrinsics, pose: Rigid { rotation, translation: back * (height / tilt.cos()) } }
     }
 }
 
@@ -45,11 +52,24 @@ pub struct RenderConfig {
     pub dropout_full_deg: f64,
     /// Seed of the noise and dropouts.
     pub seed: u64,
+    /// Depth unit (whole millimetres): depths are rounded to multiples of it.
+    #[serde(skip_serializing_if = "is_one_mm")]
+    pub depth_step_mm: u16,
+}
+
+fn is_one_mm(step: &u16) -> bool {
+    *step == 1
 }
 
 impl Default for RenderConfig {
     fn default() -> Self {
-        Self { noise_mm_at_1m: 1.5, dropout_start_deg: 70.0, dropout_full_deg: 85.0, seed: 0 }
+        Self {
+            noise_mm_at_1m: 1.5,
+            dropout_start_deg: 70.0,
+            dropout_full_deg: 85.0,
+            seed: 0,
+            depth_step_mm: 1,
+        }
     }
 }
 
@@ -132,7 +152,7 @@ pub fn render(
         object_of_pixel.extend(o);
     }
     let mut depth = DepthImage { width: intr.width, height: intr.height, metres };
-    depth.quantize_mm();
+    depth.quantize(cfg.depth_step_mm);
     let cloud = depth_to_cloud(&depth, &intr, None, Path::new("rendered depth"))?;
     Ok(Rendered { camera: *camera, depth, cloud, object_of_pixel })
 }
@@ -158,4 +178,26 @@ pub fn write_render(r: &Rendered, dir: &Path) -> Result<(), SceneError> {
     )?;
     r.cloud.write_ply(&dir.join("cloud.ply"))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tilted_camera_looks_at_the_table_centre_from_its_height() {
+        for (tilt, azimuth) in [(0.0f64, 0.0f64), (0.3, 0.0), (0.4, 2.0), (0.2, -1.0)] {
+            let c = Camera::looking_at_centre(Intrinsics::REALSENSE_D435, 0.9, tilt, azimuth);
+            assert!((c.pose.translation.z - 0.9).abs() < 1e-12);
+            let axis = c.pose.direction(DVec3::Z);
+            let to_centre = (-c.pose.translation).normalize();
+            assert!((axis - to_centre).length() < 1e-12, "{tilt} {azimuth}: {axis:?}");
+            assert!((axis.dot(DVec3::NEG_Z) - tilt.cos()).abs() < 1e-12);
+            // A proper rotation (no mirror): the image stays upright.
+            assert!((c.pose.rotation.determinant() - 1.0).abs() < 1e-12);
+        }
+        assert_eq!(Camera::overhead(1.0).pose.rotation, {
+            DMat3::from_cols(DVec3::X, DVec3::NEG_Y, DVec3::NEG_Z)
+        });
+    }
 }

@@ -19,7 +19,7 @@ fn box_scene() -> LoadedScene {
     let pose = model.rest_on_table(suction_grasp::math::Quat::IDENTITY);
     LoadedScene {
         table: Table::default(),
-        objects: vec![PlacedObject { model, pose, mass_kg: 0.1 }],
+        objects: vec![PlacedObject { model: model.into(), pose, mass_kg: 0.1 }],
     }
 }
 
@@ -252,7 +252,7 @@ fn fewer_valid_candidates_than_asked_plans_with_what_there_is_and_says_so() {
     let pose = model.rest_on_table(suction_grasp::math::Quat::IDENTITY);
     let scene = LoadedScene {
         table: Table::default(),
-        objects: vec![PlacedObject { model, pose, mass_kg: 0.1 }],
+        objects: vec![PlacedObject { model: model.into(), pose, mass_kg: 0.1 }],
     };
     let r = render(&scene, &Camera::overhead(1.0), &RenderConfig::default()).unwrap();
     let cfg = PlanConfig { radius_mm: 25.0, ..Default::default() };

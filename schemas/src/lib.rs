@@ -100,6 +100,190 @@ pub mod col {
     pub const ATTEMPTS: &str = "attempts";
 }
 
+/// Columns only the scene source writes (`source = "scenes"`), after the common ones.
+pub mod scene_col {
+    /// `u32`: the scene's clutter level (1–6).
+    pub const LEVEL: &str = "level";
+    /// `u64`: the scene's seed (top bit set).
+    pub const SCENE_SEED: &str = "scene_seed";
+    /// `u32`: the object under the true centre line (index in the scene), `u32::MAX` on the table.
+    pub const OBJECT: &str = "object";
+    /// `f32`: that object's mass (kg; 0 on the table).
+    pub const OBJECT_MASS_KG: &str = "object_mass_kg";
+    /// `3 × f32`: its centre of mass relative to the grasp centre, cup frame (m).
+    pub const COM_CUP: &str = "com_cup";
+    /// `f32`: the lift's load over the cup's capacity (≤ 1 lifts).
+    pub const LIFT_SHARE: &str = "lift_share";
+    /// `f32`: share of rotations that seal and hold the lift.
+    pub const LIFTED_FRACTION: &str = "lifted_fraction";
+    /// `3 × f64`: the centre the planner cropped the patch at (world frame, m).
+    pub const CANDIDATE: &str = "candidate";
+    /// `string`: the camera model.
+    pub const CAMERA: &str = "camera";
+    /// `f32`: the camera's height above the table (m).
+    pub const CAMERA_HEIGHT_M: &str = "camera_height_m";
+    /// `f32`: its tilt from the vertical (degrees).
+    pub const CAMERA_TILT_DEG: &str = "camera_tilt_deg";
+    /// `f32`: its depth noise at 1 m (mm).
+    pub const NOISE_MM_AT_1M: &str = "noise_mm_at_1m";
+}
+
+/// The scene source's columns of one row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneColumns {
+    /// See [`scene_col::LEVEL`].
+    pub level: u32,
+    /// See [`scene_col::SCENE_SEED`].
+    pub scene_seed: u64,
+    /// See [`scene_col::OBJECT`].
+    pub object: u32,
+    /// See [`scene_col::OBJECT_MASS_KG`].
+    pub object_mass_kg: f32,
+    /// See [`scene_col::COM_CUP`].
+    pub com_cup: [f32; 3],
+    /// See [`scene_col::LIFT_SHARE`].
+    pub lift_share: f32,
+    /// See [`scene_col::LIFTED_FRACTION`].
+    pub lifted_fraction: f32,
+    /// See [`scene_col::CANDIDATE`].
+    pub candidate: [f64; 3],
+    /// See [`scene_col::CAMERA`].
+    pub camera: String,
+    /// See [`scene_col::CAMERA_HEIGHT_M`].
+    pub camera_height_m: f32,
+    /// See [`scene_col::CAMERA_TILT_DEG`].
+    pub camera_tilt_deg: f32,
+    /// See [`scene_col::NOISE_MM_AT_1M`].
+    pub noise_mm_at_1m: f32,
+}
+
+/// The scene source's fields, in order.
+pub fn scene_fields() -> Vec<Field> {
+    use scene_col::*;
+    vec![
+        Field::new(LEVEL, DataType::UInt32, false),
+        Field::new(SCENE_SEED, DataType::UInt64, false),
+        Field::new(OBJECT, DataType::UInt32, false),
+        Field::new(OBJECT_MASS_KG, DataType::Float32, false),
+        Field::new(COM_CUP, list(DataType::Float32, 3), false),
+        Field::new(LIFT_SHARE, DataType::Float32, false),
+        Field::new(LIFTED_FRACTION, DataType::Float32, false),
+        Field::new(CANDIDATE, list(DataType::Float64, 3), false),
+        Field::new(CAMERA, DataType::Utf8, false),
+        Field::new(CAMERA_HEIGHT_M, DataType::Float32, false),
+        Field::new(CAMERA_TILT_DEG, DataType::Float32, false),
+        Field::new(NOISE_MM_AT_1M, DataType::Float32, false),
+    ]
+}
+
+/// `batch` (of [`rows_to_batch`]) with the scene columns of its rows appended.
+pub fn with_scene_columns(
+    batch: RecordBatch,
+    scene: &[SceneColumns],
+) -> Result<RecordBatch, SchemaError> {
+    if scene.len() != batch.num_rows() {
+        return Err(SchemaError::Value {
+            name: scene_col::LEVEL.into(),
+            row: scene.len().min(batch.num_rows()),
+            message: format!("{} scene rows for {} rows", scene.len(), batch.num_rows()),
+        });
+    }
+    let f32s = |f: fn(&SceneColumns) -> f32| {
+        Arc::new(Float32Array::from_iter_values(scene.iter().map(f))) as ArrayRef
+    };
+    let u32s = |f: fn(&SceneColumns) -> u32| {
+        Arc::new(UInt32Array::from_iter_values(scene.iter().map(f))) as ArrayRef
+    };
+    let mut com = FixedSizeListBuilder::with_capacity(Float32Builder::new(), 3, scene.len())
+        .with_field(Arc::new(Field::new("item", DataType::Float32, false)));
+    let mut cand = FixedSizeListBuilder::with_capacity(Float64Builder::new(), 3, scene.len())
+        .with_field(Arc::new(Field::new("item", DataType::Float64, false)));
+    for r in scene {
+        com.values().append_slice(&r.com_cup);
+        com.append(true);
+        cand.values().append_slice(&r.candidate);
+        cand.append(true);
+    }
+    let extra: Vec<ArrayRef> = vec![
+        u32s(|r| r.level),
+        Arc::new(UInt64Array::from_iter_values(scene.iter().map(|r| r.scene_seed))),
+        u32s(|r| r.object),
+        f32s(|r| r.object_mass_kg),
+        Arc::new(com.finish()),
+        f32s(|r| r.lift_share),
+        f32s(|r| r.lifted_fraction),
+        Arc::new(cand.finish()),
+        Arc::new(StringArray::from_iter_values(scene.iter().map(|r| r.camera.as_str()))),
+        f32s(|r| r.camera_height_m),
+        f32s(|r| r.camera_tilt_deg),
+        f32s(|r| r.noise_mm_at_1m),
+    ];
+    let mut fields: Vec<Field> =
+        batch.schema().fields().iter().map(|f| f.as_ref().clone()).collect();
+    fields.extend(scene_fields());
+    let mut columns = batch.columns().to_vec();
+    columns.extend(extra);
+    Ok(RecordBatch::try_new(Arc::new(Schema::new(fields)), columns)?)
+}
+
+/// The scene columns of `batch`, `None` when it has none (the object source's rows).
+pub fn batch_to_scene_columns(
+    batch: &RecordBatch,
+) -> Result<Option<Vec<SceneColumns>>, SchemaError> {
+    use scene_col::*;
+    if batch.column_by_name(LEVEL).is_none() {
+        return Ok(None);
+    }
+    let s = batch.schema();
+    for f in scene_fields() {
+        match s.field_with_name(f.name()) {
+            Ok(g) if g.data_type() == f.data_type() => {}
+            other => {
+                return Err(SchemaError::Column {
+                    name: f.name().clone(),
+                    expected: format!("{}", f.data_type()),
+                    found: other.map_or("no such column".into(), |g| format!("{}", g.data_type())),
+                });
+            }
+        }
+    }
+    let u32c = |n| column(batch, n).map(|c| c.as_primitive::<UInt32Type>().clone());
+    let f32c = |n| column(batch, n).map(|c| c.as_primitive::<Float32Type>().clone());
+    let (level, object) = (u32c(LEVEL)?, u32c(OBJECT)?);
+    let seed = column(batch, SCENE_SEED)?.as_primitive::<UInt64Type>().clone();
+    let (mass, share, lifted, height, tilt, noise) = (
+        f32c(OBJECT_MASS_KG)?,
+        f32c(LIFT_SHARE)?,
+        f32c(LIFTED_FRACTION)?,
+        f32c(CAMERA_HEIGHT_M)?,
+        f32c(CAMERA_TILT_DEG)?,
+        f32c(NOISE_MM_AT_1M)?,
+    );
+    let (com, cand) = (
+        column(batch, COM_CUP)?.as_fixed_size_list().clone(),
+        column(batch, CANDIDATE)?.as_fixed_size_list().clone(),
+    );
+    let camera = column(batch, CAMERA)?.as_string::<i32>().clone();
+    Ok(Some(
+        (0..batch.num_rows())
+            .map(|i| SceneColumns {
+                level: level.value(i),
+                scene_seed: seed.value(i),
+                object: object.value(i),
+                object_mass_kg: mass.value(i),
+                com_cup: fixed::<3, Float32Type>(&com, i),
+                lift_share: share.value(i),
+                lifted_fraction: lifted.value(i),
+                candidate: fixed::<3, Float64Type>(&cand, i),
+                camera: camera.value(i).to_string(),
+                camera_height_m: height.value(i),
+                camera_tilt_deg: tilt.value(i),
+                noise_mm_at_1m: noise.value(i),
+            })
+            .collect(),
+    ))
+}
+
 /// One example as stored.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GraspRow {
@@ -470,6 +654,27 @@ mod tests {
         let batch = rows_to_batch(&rows, 8).unwrap();
         assert_eq!(batch.num_rows(), 5);
         assert_eq!(batch_to_rows(&batch).unwrap(), rows);
+        assert_eq!(batch_to_scene_columns(&batch).unwrap(), None);
+        let scene: Vec<SceneColumns> = (0..5)
+            .map(|i| SceneColumns {
+                level: i + 1,
+                scene_seed: 1 << 63 | u64::from(i),
+                object: if i == 2 { u32::MAX } else { i },
+                object_mass_kg: 0.1 * i as f32,
+                com_cup: [0.01, -0.02, -0.03 * i as f32],
+                lift_share: 0.5 * i as f32,
+                lifted_fraction: 0.125 * i as f32,
+                candidate: [0.1, 0.2, 0.03],
+                camera: "kinect-v2".into(),
+                camera_height_m: 1.0,
+                camera_tilt_deg: 5.0,
+                noise_mm_at_1m: 1.5,
+            })
+            .collect();
+        let both = with_scene_columns(batch, &scene).unwrap();
+        assert_eq!(batch_to_rows(&both).unwrap(), rows, "the common columns read as before");
+        assert_eq!(batch_to_scene_columns(&both).unwrap(), Some(scene.clone()));
+        assert!(with_scene_columns(rows_to_batch(&rows, 8).unwrap(), &scene[..4]).is_err());
     }
 
     #[test]
@@ -488,7 +693,7 @@ mod tests {
 
     #[test]
     fn the_doc_names_every_column() {
-        for f in schema(8).fields() {
+        for f in schema(8).fields().iter().map(|f| f.as_ref().clone()).chain(scene_fields()) {
             assert!(SCHEMA_DOC.contains(&format!("`{}`", f.name())), "{} undocumented", f.name());
         }
     }

@@ -19,6 +19,7 @@ pub enum ConfigError {
 }
 use suction_grasp::{GeneratorConfig, MetricConfig, PatchConfig, SamplingConfig};
 use suction_mesh::ycb;
+use suction_scene::examples::ScenesConfig;
 
 /// A dataset: what to generate and how to store it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -48,6 +49,31 @@ pub struct DatasetConfig {
     /// Example sampling.
     #[serde(default)]
     pub sampling: SamplingConfig,
+    /// Where examples come from: one object alone (`objects`, the default) or rendered scenes
+    /// of the planner's candidates (`scenes`; `sampling` and `patch` then do not apply).
+    #[serde(default, skip_serializing_if = "Source::is_objects")]
+    pub source: Source,
+    /// The scene source's settings (`source = "scenes"`; its defaults when absent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scenes: Option<ScenesConfig>,
+}
+
+/// Where a dataset's examples come from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Source {
+    /// One object alone under the generator's orthographic ray grid (Algorithm 1).
+    #[default]
+    Objects,
+    /// The planner's candidates on rendered scenes, labelled on the true scene
+    /// ([`suction_scene::examples`]).
+    Scenes,
+}
+
+impl Source {
+    fn is_objects(&self) -> bool {
+        *self == Self::Objects
+    }
 }
 
 /// The mesh library of a dataset.
@@ -98,7 +124,7 @@ pub enum SplitBy {
 }
 
 /// The names of the presets.
-pub const PRESETS: [&str; 3] = ["paper", "default", "tiny"];
+pub const PRESETS: [&str; 4] = ["paper", "default", "tiny", "scenes"];
 
 impl suction_schema::preset::Preset for DatasetConfig {
     const KIND: &'static str = "dataset";
@@ -113,8 +139,10 @@ impl suction_schema::preset::Preset for DatasetConfig {
 
 impl DatasetConfig {
     /// A named preset: `paper` (2.3 M examples from the paper-like YCB list in
-    /// `meshes/ycb`), `default` (the same on the built-in procedural meshes) or `tiny` (the
-    /// same physics, 3,000 examples in shards of 1,000 rows, for tests).
+    /// `meshes/ycb`), `default` (the same on the built-in procedural meshes), `tiny` (the
+    /// same physics, 3,000 examples in shards of 1,000 rows, for tests) or `scenes` (2.3 M
+    /// scene examples of the paper's meshes: the planner's candidates on rendered scenes at
+    /// Levels 1–6, [`ScenesConfig`]'s defaults).
     pub fn preset(name: &str) -> Option<Self> {
         let base = Self {
             name: name.into(),
@@ -127,6 +155,8 @@ impl DatasetConfig {
             metric: MetricConfig::default(),
             patch: PatchConfig::default(),
             sampling: SamplingConfig::default(),
+            source: Source::Objects,
+            scenes: None,
         };
         match name {
             "paper" => Some(Self {
@@ -141,6 +171,17 @@ impl DatasetConfig {
             "tiny" => {
                 Some(Self { examples: 3_000, rows_per_shard: 1_000, row_group_rows: 500, ..base })
             }
+
+            "scenes" => Some(Self {
+                meshes: MeshesConfig {
+                    source: "meshes/ycb".into(),
+                    scale: 1.0,
+                    exclude: ycb::PAPER_EXCLUDED.iter().map(|s| s.to_string()).collect(),
+                },
+                source: Source::Scenes,
+                scenes: Some(ScenesConfig::default()),
+                ..base
+            }),
             _ => None,
         }
     }
@@ -183,7 +224,27 @@ impl DatasetConfig {
                 format!("must be in [0, 1), got {}", self.split.test_fraction),
             ));
         }
+        if let Some((name, problem)) = self.scenes.as_ref().and_then(|c| c.problem()) {
+            return Err(InvalidConfig::new(format!("scenes.{name}"), problem));
+        }
+        if self.source == Source::Scenes {
+            let per = self.scenes_config().examples_per_scene as u64;
+            if !self.rows_per_shard.is_multiple_of(per) {
+                return Err(InvalidConfig::new(
+                    "rows_per_shard",
+                    format!(
+                        "must be a multiple of scenes.examples_per_scene ({per}), so no scene is split between shards; got {}",
+                        self.rows_per_shard
+                    ),
+                ));
+            }
+        }
         self.generator().validate()
+    }
+
+    /// The scene source's settings (its defaults when the config has none).
+    pub fn scenes_config(&self) -> ScenesConfig {
+        self.scenes.clone().unwrap_or_default()
     }
 
     /// The generator's part of the config.

@@ -60,6 +60,9 @@ pub enum DatasetError {
     /// A mesh problem.
     #[error(transparent)]
     Mesh(#[from] suction_mesh::MeshError),
+    /// The scene source could not make a scene's examples.
+    #[error("scene source: {0}")]
+    Scenes(String),
     /// A scene problem.
     #[error(transparent)]
     Scene(#[from] suction_grasp::scene::SceneError),

@@ -25,7 +25,7 @@ pub mod stats;
 pub mod testing;
 mod verify;
 
-pub use config::{ConfigError, DatasetConfig, MeshesConfig, PRESETS, SplitBy, SplitConfig};
+pub use config::{ConfigError, DatasetConfig, MeshesConfig, PRESETS, Source, SplitBy, SplitConfig};
 pub use error::DatasetError;
 pub use manifest::{Manifest, MeshRecord, read_config};
 pub use shard::{ShardProblem, ShardSummary, ShardWriterOptions};
@@ -39,7 +39,8 @@ use std::path::{Path, PathBuf};
 use suction_grasp::rng::{Domain, Streams};
 use suction_grasp::{Generator, GraspExample, MeshModel};
 use suction_mesh::{LoadOptions, MeshLibrary, MeshSet};
-use suction_schema::{GraspRow, InvalidConfig, Split, layout};
+use suction_scene::examples::{SceneExample, SceneSource};
+use suction_schema::{GraspRow, InvalidConfig, SceneColumns, Split, layout};
 
 /// Progress of a generation run (implemented by the CLI's progress display).
 pub trait Progress: Sync {
@@ -55,6 +56,12 @@ pub trait Progress: Sync {
 pub struct Quiet;
 impl Progress for Quiet {}
 
+/// What makes the examples: the object source's generator, or the scene source.
+enum Engine {
+    Objects(Box<Generator>),
+    Scenes(Box<SceneSource>),
+}
+
 /// A dataset folder with its config and meshes.
 pub struct Dataset {
     /// The folder.
@@ -62,7 +69,7 @@ pub struct Dataset {
     /// The config.
     pub config: DatasetConfig,
     config_text: String,
-    generator: Generator,
+    engine: Engine,
     meshes: Vec<MeshRecord>,
     test_meshes: Vec<bool>,
     split_streams: Streams,
@@ -103,7 +110,26 @@ impl Dataset {
             })
             .collect();
         let models = lib.meshes.into_iter().map(MeshModel::new).collect::<Result<Vec<_>, _>>()?;
-        let generator = Generator::new(models, config.generator())?;
+        let engine = match config.source {
+            Source::Objects => {
+                Engine::Objects(Box::new(Generator::new(models, config.generator())?))
+            }
+            Source::Scenes => {
+                let scenes = config.scenes_config();
+                let radius = suction_grasp::Radius::from_mm(scenes.plan.radius_mm);
+                let models = models.into_iter().map(std::sync::Arc::new).collect();
+                Engine::Scenes(Box::new(
+                    SceneSource::new(
+                        models,
+                        &config.meshes.source,
+                        scenes,
+                        config.metric.clone(),
+                        radius,
+                    )
+                    .map_err(|e| DatasetError::Scenes(e.to_string()))?,
+                ))
+            }
+        };
         let config_text = config.to_toml();
 
         if layout::is_legacy(dir) {
@@ -125,7 +151,7 @@ impl Dataset {
             dir: dir.into(),
             config,
             config_text,
-            generator,
+            engine,
             meshes,
             test_meshes,
             split_streams,
@@ -191,14 +217,18 @@ impl Dataset {
         }
     }
 
-    /// Generates the rows of shard `k` (in parallel over pose groups; the result does not
-    /// depend on the thread count).
+    /// Generates the rows of shard `k` (in parallel over pose groups or scenes; the result
+    /// does not depend on the thread count), with the scene columns of a scene source.
     pub fn shard_rows(
         &self,
         k: u64,
         progress: &dyn Progress,
-    ) -> Result<Vec<GraspRow>, DatasetError> {
+    ) -> Result<(Vec<GraspRow>, Option<Vec<SceneColumns>>), DatasetError> {
         let range = self.config.shard_rows(k);
+        let generator = match &self.engine {
+            Engine::Objects(g) => g,
+            Engine::Scenes(source) => return self.scene_rows(k, range, source, progress),
+        };
         let per_pose = self.config.sampling.examples_per_pose as u64;
         // Chunks aligned to pose groups, so each group's scene is built once.
         let mut bounds = vec![range.start];
@@ -210,12 +240,93 @@ impl Dataset {
         let chunks: Vec<Vec<GraspExample>> = bounds
             .par_windows(2)
             .map(|w| {
-                let examples = self.generator.generate(w[0]..w[1])?;
+                let examples = generator.generate(w[0]..w[1])?;
                 progress.examples(examples.len() as u64);
                 Ok(examples)
             })
             .collect::<Result<_, suction_grasp::SampleError>>()?;
-        Ok(chunks.into_iter().flatten().map(|e| self.row(k, e)).collect())
+        Ok((chunks.into_iter().flatten().map(|e| self.row(k, e)).collect(), None))
+    }
+
+    /// The scene source's rows of shard `k`: example `i` is example `i mod K` of scene
+    /// `i div K` (`K` examples per scene; shards hold whole scenes).
+    fn scene_rows(
+        &self,
+        k: u64,
+        range: std::ops::Range<u64>,
+        source: &SceneSource,
+        progress: &dyn Progress,
+    ) -> Result<(Vec<GraspRow>, Option<Vec<SceneColumns>>), DatasetError> {
+        let per = source.config().examples_per_scene as u64;
+        let scenes: Vec<u64> = (range.start / per..range.end.div_ceil(per)).collect();
+        let made: Vec<Vec<(GraspRow, SceneColumns)>> = scenes
+            .par_iter()
+            .map(|&s| {
+                let examples = source
+                    .scene(self.config.seed, s)
+                    .map_err(|e| DatasetError::Scenes(format!("scene {s}: {e}")))?;
+                let rows: Vec<_> = examples
+                    .into_iter()
+                    .enumerate()
+                    .map(|(j, e)| (s * per + j as u64, e))
+                    .filter(|(i, _)| range.contains(i))
+                    .map(|(i, e)| self.scene_row(k, i, e))
+                    .collect();
+                progress.examples(rows.len() as u64);
+                Ok(rows)
+            })
+            .collect::<Result<_, DatasetError>>()?;
+        let (rows, scene) = made.into_iter().flatten().unzip();
+        Ok((rows, Some(scene)))
+    }
+
+    fn scene_row(&self, shard: u64, example_id: u64, e: SceneExample) -> (GraspRow, SceneColumns) {
+        let mesh = e.mesh.map(|m| &self.meshes[m as usize]);
+        let test = match (self.config.split.by, e.mesh) {
+            (SplitBy::Mesh, Some(m)) => self.test_meshes[m as usize],
+            // On the table (no mesh), or split by example: by the example's own draw.
+            _ => {
+                let mut rng = self.split_streams.stream(Domain::Split, example_id);
+                rng.random::<f64>() < self.config.split.test_fraction
+            }
+        };
+        let row = GraspRow {
+            example_id,
+            shard: shard as u32,
+            mesh: mesh.map_or(String::new(), |m| m.name.clone()),
+            mesh_sha256: mesh.map_or(String::new(), |m| m.sha256.clone()),
+            mesh_index: e.mesh.unwrap_or(u32::MAX),
+            split: if test { Split::Test } else { Split::Train },
+            pose_quat: e.object_pose.quat_wxyz,
+            pose_translation: e.object_pose.translation,
+            mesh_scale: self.config.meshes.scale,
+            center: e.center,
+            radius_mm: self.config.scenes_config().plan.radius_mm as f32,
+            noise_sigma: 0.0,
+            noise_seed: e.camera.render.seed,
+            weight: 1.0,
+            patch: e.patch,
+            quality: e.quality as f32,
+            quality_per_rotation: e.quality_per_rotation.iter().map(|&q| q as f32).collect(),
+            sealed_fraction: e.sealed_fraction as f32,
+            feasible_fraction: e.feasible_fraction as f32,
+            attempts: 0,
+        };
+        let scene = SceneColumns {
+            level: u32::from(e.level),
+            scene_seed: e.scene_seed,
+            object: e.object.unwrap_or(u32::MAX),
+            object_mass_kg: e.object_mass_kg as f32,
+            com_cup: e.com_cup.map(|v| v as f32),
+            lift_share: e.lift_share as f32,
+            lifted_fraction: e.lifted_fraction as f32,
+            candidate: e.candidate,
+            camera: e.camera.model.name().into(),
+            camera_height_m: e.camera.height_m as f32,
+            camera_tilt_deg: e.camera.tilt_deg as f32,
+            noise_mm_at_1m: e.camera.render.noise_mm_at_1m as f32,
+        };
+        (row, scene)
     }
 
     fn metadata(&self, k: u64) -> Vec<KeyValue> {
@@ -255,13 +366,14 @@ impl Dataset {
                     return Ok(s);
                 }
                 self.remove_partial(k)?;
-                let rows = self.shard_rows(k, progress)?;
+                let (rows, scene) = self.shard_rows(k, progress)?;
                 let s = shard::write_shard(
                     &self.dir,
                     shard::ShardContent {
                         index: k,
                         count,
                         rows: &rows,
+                        scene: scene.as_deref(),
                         rotations: self.config.metric.rotations as usize,
                         metadata: self.metadata(k),
                     },

@@ -145,6 +145,8 @@ pub struct ShardContent<'a> {
     pub count: u64,
     /// The rows, in example order.
     pub rows: &'a [GraspRow],
+    /// The scene source's columns of the same rows (`None` for the object source).
+    pub scene: Option<&'a [suction_schema::SceneColumns]>,
     /// Rotations per row (the width of the per-rotation columns).
     pub rotations: usize,
     /// The key-value metadata of the Parquet footer.
@@ -158,11 +160,18 @@ pub fn write_shard(
     shard: ShardContent<'_>,
     opts: &ShardWriterOptions,
 ) -> Result<ShardSummary, DatasetError> {
-    let ShardContent { index, count, rows, rotations, metadata } = shard;
+    let ShardContent { index, count, rows, scene, rotations, metadata } = shard;
     let name = shard_file_name(index, count);
     let path = dir.join(&name);
-    let batch = &suction_schema::rows_to_batch(rows, rotations)
-        .map_err(|e| DatasetError::Parquet { path: path.clone(), source: e.into() })?;
+    let bad = |e: suction_schema::SchemaError| DatasetError::Parquet {
+        path: path.clone(),
+        source: e.into(),
+    };
+    let mut batch = suction_schema::rows_to_batch(rows, rotations).map_err(bad)?;
+    if let Some(scene) = scene {
+        batch = suction_schema::with_scene_columns(batch, scene).map_err(bad)?;
+    }
+    let batch = &batch;
     // Hidden while it is written: readers of the folder skip names starting with `.`.
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     let io = |p: &Path| {

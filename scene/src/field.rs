@@ -1,10 +1,10 @@
 //! The true scene seen from above: every object's surface and the table, as the metric's
 //! height field, with which object each vertical line hits first.
 
+use crate::Table;
 use suction_grasp::math::Vector;
 use suction_grasp::raycast::{HeightField, SurfaceHit, VerticalGrid};
 use suction_grasp::{MeshModel, Pose};
-use suction_scene::Table;
 
 /// What a vertical line over `(x, y)` hits first.
 #[derive(Debug, Clone, Copy, PartialEq)]
