@@ -4,6 +4,7 @@ use crate::error::PlanError;
 use crate::load::LoadCheck;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use suction_sensor::CropConfig;
 
 /// How the grasp is chosen among the top k (step 2.10).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -121,18 +122,19 @@ pub struct PlanConfig {
 
 impl Default for PlanConfig {
     fn default() -> Self {
+        let c = CropConfig::default();
         Self {
-            radius_mm: 20.0,
-            candidates: 2000,
-            seed: 0,
-            table_tolerance_mm: 5.0,
-            table_z_m: 0.0,
-            ransac_threshold_mm: 4.0,
-            ransac_iterations: 300,
-            table_min_fraction: 0.2,
-            voxel_mm: 2.0,
-            cluster_tolerance_mm: 6.0,
-            min_cluster_points: 30,
+            radius_mm: c.radius_mm,
+            candidates: c.candidates,
+            seed: c.seed,
+            table_tolerance_mm: c.table_tolerance_mm,
+            table_z_m: c.table_z_m,
+            ransac_threshold_mm: c.ransac_threshold_mm,
+            ransac_iterations: c.ransac_iterations,
+            table_min_fraction: c.table_min_fraction,
+            voxel_mm: c.voxel_mm,
+            cluster_tolerance_mm: c.cluster_tolerance_mm,
+            min_cluster_points: c.min_cluster_points,
             smoothing_radius_mm: None,
             top_k: 10,
             batch: 2048,
@@ -140,13 +142,31 @@ impl Default for PlanConfig {
             strategies: Strategy::ORDER.to_vec(),
             check_below_n: None,
             sure_tolerance_n: SURE_PICK_TOLERANCE_N,
-            centre_on_surface: true,
+            centre_on_surface: c.centre_on_surface,
             load_check: None,
         }
     }
 }
 
 impl PlanConfig {
+    /// The settings of steps 2.1–2.4 ([`suction_sensor::crop_candidates`]).
+    pub fn crop(&self) -> CropConfig {
+        CropConfig {
+            radius_mm: self.radius_mm,
+            candidates: self.candidates,
+            seed: self.seed,
+            table_tolerance_mm: self.table_tolerance_mm,
+            table_z_m: self.table_z_m,
+            ransac_threshold_mm: self.ransac_threshold_mm,
+            ransac_iterations: self.ransac_iterations,
+            table_min_fraction: self.table_min_fraction,
+            voxel_mm: self.voxel_mm,
+            cluster_tolerance_mm: self.cluster_tolerance_mm,
+            min_cluster_points: self.min_cluster_points,
+            centre_on_surface: self.centre_on_surface,
+        }
+    }
+
     /// The smoothing radius in metres.
     pub fn smoothing_radius_m(&self) -> f64 {
         self.smoothing_radius_mm.unwrap_or(self.radius_mm / 2.0) / 1000.0
@@ -154,30 +174,13 @@ impl PlanConfig {
 
     /// Rejects settings the steps cannot work with.
     pub fn validate(&self) -> Result<(), PlanError> {
+        self.crop().validate()?;
         let bad = |name, value: String, problem| Err(PlanError::Setting { name, value, problem });
-        if !(self.radius_mm.is_finite() && self.radius_mm > 0.0 && self.radius_mm < 500.0) {
-            return bad("radius-mm", self.radius_mm.to_string(), "must be in (0, 500) mm");
-        }
-        if self.candidates == 0 {
-            return bad("candidates", "0".into(), "must be at least 1");
-        }
         if self.top_k == 0 {
             return bad("top-k", "0".into(), "must be at least 1");
         }
         if self.batch == 0 {
             return bad("batch", "0".into(), "must be at least 1");
-        }
-        for (name, v) in [
-            ("table-tolerance-mm", self.table_tolerance_mm),
-            ("ransac-threshold-mm", self.ransac_threshold_mm),
-            ("cluster-tolerance-mm", self.cluster_tolerance_mm),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(name, v.to_string(), "must be positive");
-            }
-        }
-        if !(self.voxel_mm.is_finite() && self.voxel_mm >= 0.0) {
-            return bad("voxel-mm", self.voxel_mm.to_string(), "must be 0 (off) or positive");
         }
         if let Some(c) = self.check_below_n
             && !(c.is_finite() && c > 0.0)
@@ -195,13 +198,6 @@ impl PlanConfig {
             && !(s.is_finite() && s >= 0.0)
         {
             return bad("smoothing-mm", s.to_string(), "must be 0 (off) or positive");
-        }
-        if !(0.0..=1.0).contains(&self.table_min_fraction) {
-            return bad(
-                "table-min-fraction",
-                self.table_min_fraction.to_string(),
-                "must be in [0, 1]",
-            );
         }
         if let Some((name, v, problem)) = self.load_check.as_ref().and_then(LoadCheck::invalid) {
             return bad(name, v.to_string(), problem);
@@ -298,7 +294,10 @@ mod tests {
         assert!(!c.centre_on_surface && c.load_check.is_some());
         assert_eq!((c.candidates, c.table_z_m), (base.candidates, 0.7));
         let bad = Overrides { radius_mm: Some(-1.0), ..Overrides::default() };
-        assert!(matches!(base.with(&bad), Err(PlanError::Setting { .. })));
+        assert!(matches!(
+            base.with(&bad),
+            Err(PlanError::Sensor(suction_sensor::SensorError::Setting { .. }))
+        ));
     }
 
     #[test]

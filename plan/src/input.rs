@@ -34,13 +34,13 @@ impl Input {
     /// Reads the input into a cloud in the camera frame.
     pub fn read(&self) -> Result<PointCloud, PlanError> {
         match self {
-            Input::Cloud { path, scale } => PointCloud::read(path, *scale),
+            Input::Cloud { path, scale } => Ok(PointCloud::read(path, *scale)?),
             Input::Depth { path, intrinsics, depth_scale, mask } => {
                 let intr = Intrinsics::read(intrinsics)?;
                 let depth = DepthImage::read(path, *depth_scale)?;
                 let mask =
                     mask.as_deref().map(|m| read_mask(m, depth.width, depth.height)).transpose()?;
-                depth_to_cloud(&depth, &intr, mask.as_deref(), path)
+                Ok(depth_to_cloud(&depth, &intr, mask.as_deref(), path)?)
             }
         }
     }

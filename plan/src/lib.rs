@@ -8,7 +8,9 @@
 //! [`load`] the lift's load estimated from the cloud (an optional check on the top k).
 //!
 //! Sensor formats live in [`camera`] (intrinsics, extrinsics, depth images, masks) and
-//! [`cloud`] (PLY, PCD), read through [`input::Input`]; [`repeat`] times repeated plans; outputs in [`draw`] (top-view PNG) and [`export`] (SuctionNet
+//! [`cloud`] (PLY, PCD), read through [`input::Input`]; they, [`preprocess`] and
+//! [`candidates`] are the `suction-sensor` crate's (the dataset's scene source crops with
+//! the same code); [`repeat`] times repeated plans; outputs in [`draw`] (top-view PNG) and [`export`] (SuctionNet
 //! `.npz`). The trained CNN plugs in through [`score::Scorer`], implemented in the
 //! torch-linked `suction` build so that this crate stays free of libtorch.
 //!
@@ -22,9 +24,7 @@
 //! # Ok::<(), suction_plan::PlanError>(())
 //! ```
 
-pub mod camera;
-pub mod candidates;
-pub mod cloud;
+pub use suction_sensor::{camera, candidates, cloud, preprocess};
 pub mod config;
 pub mod draw;
 pub mod error;
@@ -32,26 +32,22 @@ pub mod export;
 pub mod input;
 pub mod load;
 pub mod planner;
-pub mod preprocess;
 pub mod repeat;
 pub mod score;
 pub mod select;
 pub mod speed;
 
-pub use camera::{DepthImage, Intrinsics, NotARigidMotion, Rigid, depth_to_cloud};
-pub use cloud::PointCloud;
 pub use config::{Overrides, PlanConfig, Strategy};
 pub use error::PlanError;
 pub use input::Input;
-pub use planner::{Cropped, Plan, Planned, Scored, crop_candidates, plan};
+pub use planner::{Plan, Planned, Scored, plan};
 pub use select::{FeedbackState, Outcome};
+pub use suction_sensor::{
+    CropConfig, Cropped, DepthImage, Intrinsics, NotARigidMotion, PointCloud, Rigid, SensorError,
+    crop_candidates, depth_to_cloud,
+};
 
 /// Writes a file atomically (temporary file, then rename), naming it on failure.
 pub(crate) fn write_file(path: &std::path::Path, bytes: &[u8]) -> Result<(), PlanError> {
     suction_schema::write_atomic(path, bytes).map_err(|e| PlanError::io(path, e))
-}
-
-/// A file's extension, lower-cased (`""` without one): the sensor formats are chosen by it.
-pub(crate) fn extension(path: &std::path::Path) -> String {
-    path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default()
 }

@@ -2,12 +2,12 @@
 //! acts on, with every candidate for drawing and export.
 
 use crate::camera::Rigid;
-use crate::candidates::{Candidate, Cropper, is_leaky, sample_candidates};
+use crate::candidates::Candidate;
 use crate::cloud::PointCloud;
 use crate::config::{PlanConfig, Strategy};
 use crate::error::PlanError;
 use crate::load::{Lift, Load, LoadCheck, estimate};
-use crate::preprocess::{Preprocessed, preprocess};
+use crate::preprocess::Preprocessed;
 use crate::score::Scorer;
 use crate::select::{
     FeedbackState, SureScores, first_passing, select, smooth, sure_order, top_k, top_k_first,
@@ -18,6 +18,7 @@ use std::time::Instant;
 use suction_grasp::Radius;
 use suction_grasp::baseline::{Observation, fitted_normal, patch_metric_quality};
 use suction_grasp::patch::PATCH_LEN;
+use suction_sensor::{Cropped, crop_candidates};
 
 /// One ranked grasp.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -241,102 +242,6 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1000.0
 }
 
-/// Steps 2.1–2.4 of one plan: the candidates and the patches the scorer is given, exactly as
-/// [`plan`] makes them. The dataset's scene source crops its training patches with this
-/// function, so a training patch is the patch the planner scores.
-#[derive(Debug, Clone)]
-pub struct Cropped {
-    /// Step 2.1's output (world-frame scene, clusters).
-    pub pre: Preprocessed,
-    /// The valid candidates (leaky ones excluded), in the order they were drawn.
-    pub candidates: Vec<Candidate>,
-    /// Their patches, [`PATCH_LEN`] values each.
-    pub patches: Vec<f32>,
-    /// The table's height relative to each candidate's centre (mm).
-    pub table_mm: Vec<f32>,
-    /// Every drawn candidate's (possibly re-centred) position, leaky ones included.
-    pub drawn_positions: Vec<DVec3>,
-    /// Whether each drawn candidate is valid (not leaky).
-    pub valid: Vec<bool>,
-    /// Drawn candidates that were leaky.
-    pub leaky: usize,
-    /// The objects' points (downsampled) candidates could be drawn from.
-    pub points: usize,
-    /// The seed this attempt's draws derive from.
-    pub seed: u64,
-    /// Milliseconds of steps 2.1, 2.2 and 2.4.
-    pub ms: [f64; 3],
-}
-
-/// Runs steps 2.1 (preprocessing), 2.2 (sampling) and 2.4 (cropping, leaky candidates
-/// excluded) for attempt `attempt` of `cfg`: see [`Cropped`].
-pub fn crop_candidates(
-    cloud: &PointCloud,
-    extrinsics: Option<&Rigid>,
-    attempt: u64,
-    cfg: &PlanConfig,
-) -> Result<Cropped, PlanError> {
-    cfg.validate()?;
-    let step = Instant::now();
-    let pre = preprocess(cloud, extrinsics, cfg)?;
-    let t_pre = ms(step);
-
-    let step = Instant::now();
-    // One plan's draws derive from (seed, attempt): a retry on the same cloud samples anew.
-    let seed = cfg.seed.wrapping_add(attempt.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-    // Leaky candidates are skipped, so draw a pool of up to POOL × N (never more than the
-    // objects have points) and take it in order until N candidates are valid.
-    const POOL: usize = 5;
-    let points: usize = pre.clusters.iter().map(|c| c.points.len()).sum();
-    let pool =
-        sample_candidates(&pre, (cfg.candidates * POOL).min(points).max(cfg.candidates), seed);
-    let t_sample = ms(step);
-
-    let step = Instant::now();
-    let radius = Radius::from_mm(cfg.radius_mm);
-    let cropper = Cropper::new(&pre.scene, radius);
-    let mut candidates = Vec::with_capacity(cfg.candidates);
-    let mut patches: Vec<f32> = Vec::with_capacity(cfg.candidates * PATCH_LEN);
-    let mut table_mm = Vec::with_capacity(cfg.candidates);
-    let mut leaky = 0;
-    let mut valid = Vec::with_capacity(pool.len());
-    let mut drawn_positions = Vec::with_capacity(pool.len());
-    for c in &pool {
-        if candidates.len() == cfg.candidates {
-            break;
-        }
-        let (patch, centre) = if cfg.centre_on_surface {
-            cropper.crop_on_surface(c.position)
-        } else {
-            (cropper.crop(c.position), c.position)
-        };
-        let c = Candidate { position: centre, ..*c };
-        drawn_positions.push(centre);
-        let hole = is_leaky(&patch, c.position, radius);
-        valid.push(!hole);
-        if hole {
-            leaky += 1;
-            continue;
-        }
-        candidates.push(c);
-        patches.extend_from_slice(&patch);
-        table_mm.push((-c.position.z * 1000.0) as f32);
-    }
-    let t_crop = ms(step);
-    Ok(Cropped {
-        pre,
-        candidates,
-        patches,
-        table_mm,
-        drawn_positions,
-        valid,
-        leaky,
-        points,
-        seed,
-        ms: [t_pre, t_sample, t_crop],
-    })
-}
-
 /// Runs Algorithm 2 on a camera-frame cloud. `extrinsics` (camera to world) replaces the
 /// table fit; `state` gives the strategy and attempt number (the caller saves it).
 pub fn plan(
@@ -362,7 +267,7 @@ pub fn plan(
         points,
         seed,
         ms: [t_pre, t_sample, t_crop],
-    } = crop_candidates(cloud, extrinsics, attempt, cfg)?;
+    } = crop_candidates(cloud, extrinsics, attempt, &cfg.crop())?;
     [t.preprocess, t.sample, t.crop] = [t_pre, t_sample, t_crop];
     let radius = Radius::from_mm(cfg.radius_mm);
     let drawn = drawn_positions.len();

@@ -12,14 +12,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// A force–torque reading in the gripper frame (N, N·m).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct Wrench {
-    /// Force (N).
-    pub force: [f64; 3],
-    /// Torque (N·m).
-    pub torque: [f64; 3],
-}
+pub use suction_grasp::hold::Wrench;
 
 /// Eq. 4's constants.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -1,8 +1,9 @@
 //! End-to-end dataset throughput: generation + Parquet encoding + hashing, on all cores.
 //!
 //! `make bench-dataset`; `BENCH_DATASET_EXAMPLES` sets the examples per row (default 40,000).
-//! Rows: the `default` preset (built-in meshes) and the `paper` preset on the YCB meshes of
-//! `../shared/meshes/ycb` when present.
+//! Rows: the `default` preset (built-in meshes), the `paper` preset on the YCB meshes of
+//! `../shared/meshes/ycb` when present, and the `scenes` preset (the scene source: rendered
+//! scenes at Levels 1–6, the planner's candidates) on the built-in meshes and on YCB.
 
 #![allow(clippy::print_stdout, missing_docs)]
 
@@ -41,11 +42,17 @@ fn main() {
     );
     println!("|---|---:|---:|---:|---:|---:|---:|---:|");
     row("default (built-in meshes)", DatasetConfig::preset("default").unwrap(), n);
+    let mut scenes = DatasetConfig::preset("scenes").unwrap();
+    scenes.meshes = DatasetConfig::preset("default").unwrap().meshes;
+    row("scenes (built-in meshes)", scenes, n);
     let ycb = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/meshes/ycb");
     if ycb.is_dir() {
         let mut cfg = DatasetConfig::preset("paper").unwrap();
         cfg.meshes.source = ycb.display().to_string();
         row("paper (30 YCB meshes)", cfg, n);
+        let mut cfg = DatasetConfig::preset("scenes").unwrap();
+        cfg.meshes.source = ycb.display().to_string();
+        row("scenes (30 YCB meshes)", cfg, n);
     } else {
         eprintln!("note: {} not found; the YCB row is skipped", ycb.display());
     }

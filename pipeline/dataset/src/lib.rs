@@ -116,7 +116,7 @@ impl Dataset {
             }
             Source::Scenes => {
                 let scenes = config.scenes_config();
-                let radius = suction_grasp::Radius::from_mm(scenes.plan.radius_mm);
+                let radius = suction_grasp::Radius::from_mm(scenes.crop.radius_mm);
                 let models = models.into_iter().map(std::sync::Arc::new).collect();
                 Engine::Scenes(Box::new(
                     SceneSource::new(
@@ -301,7 +301,7 @@ impl Dataset {
             pose_translation: e.object_pose.translation,
             mesh_scale: self.config.meshes.scale,
             center: e.center,
-            radius_mm: self.config.scenes_config().plan.radius_mm as f32,
+            radius_mm: self.config.scenes_config().crop.radius_mm as f32,
             noise_sigma: 0.0,
             noise_seed: e.camera.render.seed,
             weight: 1.0,

@@ -20,6 +20,7 @@ pub mod baseline;
 pub mod config;
 pub mod explain;
 pub mod grasp;
+pub mod hold;
 pub mod math;
 pub mod patch;
 pub mod qp;

@@ -2,7 +2,7 @@
 //! uses) and PCD (ASCII and binary, via `pcd-rs`). Points are `f32` metres, as sensors give
 //! them; anything not finite is dropped on the way in.
 
-use crate::error::PlanError;
+use crate::error::SensorError;
 use std::path::Path;
 
 /// A point cloud in one frame (metres).
@@ -16,19 +16,19 @@ pub struct PointCloud {
 
 impl PointCloud {
     /// Keeps the finite points; an empty result is an error naming `source`.
-    pub fn new(points: Vec<[f32; 3]>, source: String) -> Result<Self, PlanError> {
+    pub fn new(points: Vec<[f32; 3]>, source: String) -> Result<Self, SensorError> {
         let points: Vec<[f32; 3]> =
             points.into_iter().filter(|p| p.iter().all(|v| v.is_finite())).collect();
         if points.is_empty() {
-            return Err(PlanError::EmptyCloud { source_name: source });
+            return Err(SensorError::EmptyCloud { source_name: source });
         }
         Ok(Self { points, source })
     }
 
     /// Reads `.ply` or `.pcd`, multiplying coordinates by `scale` (1 for metres, 0.001 for mm).
-    pub fn read(path: &Path, scale: f64) -> Result<Self, PlanError> {
+    pub fn read(path: &Path, scale: f64) -> Result<Self, SensorError> {
         if !(scale.is_finite() && scale > 0.0) {
-            return Err(PlanError::Setting {
+            return Err(SensorError::Setting {
                 name: "scale",
                 value: scale.to_string(),
                 problem: "must be positive (0.001 for a cloud in mm)",
@@ -37,7 +37,7 @@ impl PointCloud {
         let mut points = match crate::extension(path).as_str() {
             "ply" => read_ply(path)?,
             "pcd" => read_pcd(path)?,
-            _ => return Err(PlanError::format(path, "a point cloud must be .ply or .pcd")),
+            _ => return Err(SensorError::format(path, "a point cloud must be .ply or .pcd")),
         };
         if scale != 1.0 {
             for p in &mut points {
@@ -50,7 +50,7 @@ impl PointCloud {
     }
 
     /// Writes a binary little-endian PLY of `x y z` floats, atomically.
-    pub fn write_ply(&self, path: &Path) -> Result<(), PlanError> {
+    pub fn write_ply(&self, path: &Path) -> Result<(), SensorError> {
         let header = format!(
             "ply\nformat binary_little_endian 1.0\ncomment suction: camera-frame points, metres\n\
              element vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
@@ -67,15 +67,15 @@ impl PointCloud {
     }
 }
 
-fn read_ply(path: &Path) -> Result<Vec<[f32; 3]>, PlanError> {
+fn read_ply(path: &Path) -> Result<Vec<[f32; 3]>, SensorError> {
     use ply_rs_bw::parser::Parser;
     use ply_rs_bw::ply::{DefaultElement, Property};
-    let bytes = std::fs::read(path).map_err(|e| PlanError::io(path, e))?;
+    let bytes = std::fs::read(path).map_err(|e| SensorError::io(path, e))?;
     let ply = Parser::<DefaultElement>::new()
         .read_ply(&mut std::io::Cursor::new(bytes))
-        .map_err(|e| PlanError::format(path, format!("not a readable PLY: {e}")))?;
+        .map_err(|e| SensorError::format(path, format!("not a readable PLY: {e}")))?;
     let Some(vertices) = ply.payload.get("vertex") else {
-        return Err(PlanError::format(path, "no `vertex` element"));
+        return Err(SensorError::format(path, "no `vertex` element"));
     };
     let scalar = |p: &Property| -> Option<f32> {
         Some(match *p {
@@ -91,30 +91,30 @@ fn read_ply(path: &Path) -> Result<Vec<[f32; 3]>, PlanError> {
     let mut points = Vec::with_capacity(vertices.len());
     for (i, v) in vertices.iter().enumerate() {
         let c = |k: &str| {
-            v.get(k)
-                .and_then(scalar)
-                .ok_or_else(|| PlanError::format(path, format!("vertex {i} has no numeric `{k}`")))
+            v.get(k).and_then(scalar).ok_or_else(|| {
+                SensorError::format(path, format!("vertex {i} has no numeric `{k}`"))
+            })
         };
         points.push([c("x")?, c("y")?, c("z")?]);
     }
     Ok(points)
 }
 
-fn read_pcd(path: &Path) -> Result<Vec<[f32; 3]>, PlanError> {
+fn read_pcd(path: &Path) -> Result<Vec<[f32; 3]>, SensorError> {
     let reader = pcd_rs::DynReader::open(path)
-        .map_err(|e| PlanError::format(path, format!("not a readable PCD: {e}")))?;
+        .map_err(|e| SensorError::format(path, format!("not a readable PCD: {e}")))?;
     let names: Vec<String> =
         reader.meta().field_defs.iter().map(|f| f.name.to_ascii_lowercase()).collect();
     let at = |k: &str| names.iter().position(|n| n == k);
     let (Some(ix), Some(iy), Some(iz)) = (at("x"), at("y"), at("z")) else {
-        return Err(PlanError::format(
+        return Err(SensorError::format(
             path,
             format!("needs fields x y z, has {}", names.join(" ")),
         ));
     };
     let mut points = Vec::new();
     for (i, rec) in reader.enumerate() {
-        let rec = rec.map_err(|e| PlanError::format(path, format!("point {i}: {e}")))?;
+        let rec = rec.map_err(|e| SensorError::format(path, format!("point {i}: {e}")))?;
         let get = |k: usize| rec.0.get(k).and_then(|f| f.to_value::<f32>()).unwrap_or(f32::NAN);
         points.push([get(ix), get(iy), get(iz)]);
     }
@@ -169,7 +169,7 @@ mod tests {
         let nan = d.path().join("nan.ply");
         PointCloud { points: vec![[f32::NAN; 3]], source: String::new() }.write_ply(&nan).unwrap();
         let e = PointCloud::read(&nan, 1.0).unwrap_err();
-        assert!(matches!(e, PlanError::EmptyCloud { .. }), "{e}");
+        assert!(matches!(e, SensorError::EmptyCloud { .. }), "{e}");
         assert!(
             PointCloud::read(&d.path().join("x.xyz"), 1.0)
                 .unwrap_err()

@@ -194,11 +194,11 @@ fn bad_input_gets_a_clear_error() {
     // Empty and all-NaN clouds.
     assert!(matches!(
         PointCloud::new(vec![], "empty.ply".into()),
-        Err(PlanError::EmptyCloud { .. })
+        Err(suction_plan::SensorError::EmptyCloud { .. })
     ));
     assert!(matches!(
         PointCloud::new(vec![[f32::NAN; 3]; 10], "nan.ply".into()),
-        Err(PlanError::EmptyCloud { .. })
+        Err(suction_plan::SensorError::EmptyCloud { .. })
     ));
     // No table: points scattered in a ball.
     let ball: Vec<[f32; 3]> = (0..3000)
@@ -210,7 +210,11 @@ fn bad_input_gets_a_clear_error() {
     let ball = PointCloud::new(ball, "ball.ply".into()).unwrap();
     let mut state = FeedbackState::new(cfg.strategies.clone());
     let e = plan(&ball, None, &mut PlaneFit { f_n: cfg.f_n }, &mut state, &cfg).unwrap_err();
-    assert!(matches!(e, PlanError::NoTable { .. }) && e.to_string().contains("ball.ply"), "{e}");
+    assert!(
+        matches!(e, PlanError::Sensor(suction_plan::SensorError::NoTable { .. }))
+            && e.to_string().contains("ball.ply"),
+        "{e}"
+    );
     // Intrinsics that do not match the depth image.
     let depth = DepthImage { width: 4, height: 3, metres: vec![1.0; 12] };
     let e = depth_to_cloud(&depth, &Intrinsics::KINECT_V2, None, "d.png".as_ref()).unwrap_err();

@@ -24,7 +24,7 @@ pub enum SceneError {
     /// The scene source's settings or meshes cannot make examples.
     #[error("scene source: {0}")]
     Source(String),
-    /// The planner's sensor code failed (writing the depth image or cloud).
+    /// The sensor code failed (writing the depth image or cloud, cropping a view).
     #[error(transparent)]
-    Sensor(#[from] suction_plan::PlanError),
+    Sensor(#[from] suction_sensor::SensorError),
 }

@@ -8,7 +8,7 @@
 //! 2. rendered by a camera whose model, height, tilt, noise, dropouts and depth unit are drawn
 //!    from [`CameraRanges`] ([`crate::render`]);
 //! 3. candidates drawn and cropped by the planner's own code
-//!    ([`suction_plan::crop_candidates`], with the camera's pose as the extrinsics): a
+//!    ([`suction_sensor::crop_candidates`], with the camera's pose as the extrinsics): a
 //!    training patch is byte for byte the patch `suction plan` scores at that candidate;
 //! 4. each candidate labelled on the **true** scene ([`crate::field::SceneField`]: every
 //!    object and the table): the metric's seal test and QP at every rotation, and the lift of
@@ -28,10 +28,10 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
+use suction_grasp::hold::{LIFT_SHARE_CAP, SealLimits, lift_load};
 use suction_grasp::math::{Vec2, Vector};
 use suction_grasp::{MeshModel, MetricConfig, Pose, Radius, evaluate};
-use suction_plan::load::{LIFT_SHARE_CAP, SealLimits, lift_load};
-use suction_plan::{Intrinsics, PlanConfig, PlanError, crop_candidates};
+use suction_sensor::{CropConfig, Intrinsics, SensorError, crop_candidates};
 
 /// A camera model the ranges may draw.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -113,9 +113,10 @@ pub struct ScenesConfig {
     pub views_per_scene: u32,
     /// The camera.
     pub camera: CameraRanges,
-    /// The planner settings candidates are drawn and cropped with (its defaults: voxels,
-    /// clusters, the re-centring on the surface; `radius_mm` is the dataset's radius).
-    pub plan: PlanConfig,
+    /// The planner's settings candidates are drawn and cropped with (its defaults: voxels,
+    /// clusters, the re-centring on the surface; `radius_mm` is the cup's; `candidates` and
+    /// `seed` are set per view).
+    pub crop: CropConfig,
     /// Upward acceleration of the lift the labels load the cup with (m/s²): the picking
     /// benchmark's full speed.
     pub lift_accel_m_s2: f64,
@@ -128,7 +129,7 @@ impl Default for ScenesConfig {
             examples_per_scene: 1000,
             views_per_scene: 4,
             camera: CameraRanges::default(),
-            plan: PlanConfig::default(),
+            crop: CropConfig::default(),
             lift_accel_m_s2: 10.0,
         }
     }
@@ -284,11 +285,11 @@ pub struct SceneView {
     pub mesh_of: Vec<usize>,
     /// The camera's view.
     pub rendered: crate::Rendered,
-    /// The planner settings the candidates were cropped with (`suction plan` with these on
-    /// `rendered.cloud` and the camera's pose crops the same patches).
-    pub plan: PlanConfig,
+    /// The settings the candidates were cropped with (`suction plan` with a config whose
+    /// `crop()` is this, on `rendered.cloud` and the camera's pose, crops the same patches).
+    pub crop: CropConfig,
     /// The planner's candidates and patches.
-    pub cropped: suction_plan::Cropped,
+    pub cropped: suction_sensor::Cropped,
 }
 
 /// The dataset's meshes prepared once, grouped by the levels' classes.
@@ -455,16 +456,16 @@ impl SceneSource {
         let camera = self.camera_of(&mut ChaCha8Rng::seed_from_u64(view_seed), view_seed);
         let cam = camera.camera();
         let rendered = render(&s.loaded, &cam, &camera.render)?;
-        let plan = PlanConfig {
+        let crop = CropConfig {
             seed: view_seed,
             candidates: want,
             radius_mm: self.radius.mm(),
-            ..self.cfg.plan.clone()
+            ..self.cfg.crop.clone()
         };
-        let cropped = match crop_candidates(&rendered.cloud, Some(&cam.pose), 0, &plan) {
+        let cropped = match crop_candidates(&rendered.cloud, Some(&cam.pose), 0, &crop) {
             Ok(c) => c,
             // Every object hidden or dropped out: nothing to grasp in this view.
-            Err(PlanError::NoObjects { .. } | PlanError::EmptyCloud { .. }) => return Ok(None),
+            Err(SensorError::NoObjects { .. } | SensorError::EmptyCloud { .. }) => return Ok(None),
             Err(e) => return Err(e.into()),
         };
         Ok(Some(SceneView {
@@ -486,7 +487,7 @@ impl SceneSource {
             },
             mesh_of: s.mesh_of.clone(),
             rendered,
-            plan,
+            crop,
             cropped,
         }))
     }

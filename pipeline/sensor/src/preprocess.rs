@@ -8,10 +8,10 @@
 //!   small ones dropped, largest first.
 //! - [`preprocess`]: all of it, as the planner runs it.
 
+use crate::CropConfig;
 use crate::camera::Rigid;
 use crate::cloud::PointCloud;
-use crate::config::PlanConfig;
-use crate::error::PlanError;
+use crate::error::SensorError;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use parry3d_f64::glamx::{DMat3, DSymmetricEigen3, DVec3};
 use rand::{RngExt, SeedableRng};
@@ -54,7 +54,7 @@ pub fn fit_table_plane(
     min_fraction: f64,
     seed: u64,
     source: &str,
-) -> Result<TableFit, PlanError> {
+) -> Result<TableFit, SensorError> {
     let n = points.len();
     // Scoring a hypothesis on every point is wasted work: a fixed, seeded subsample decides.
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7AB1E);
@@ -80,7 +80,7 @@ pub fn fit_table_plane(
             }
         }
     }
-    let fail = |inliers| PlanError::NoTable {
+    let fail = |inliers| SensorError::NoTable {
         source_name: source.to_string(),
         inliers,
         points: n,
@@ -229,8 +229,8 @@ pub struct Preprocessed {
 pub fn preprocess(
     cloud: &PointCloud,
     extrinsics: Option<&Rigid>,
-    cfg: &PlanConfig,
-) -> Result<Preprocessed, PlanError> {
+    cfg: &CropConfig,
+) -> Result<Preprocessed, SensorError> {
     let camera: Vec<DVec3> =
         cloud.points.iter().map(|p| DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)).collect();
     let (camera_to_world, table_fitted) = match extrinsics {
@@ -259,7 +259,7 @@ pub fn preprocess(
     let groups =
         euclidean_clusters(&down, cfg.cluster_tolerance_mm / 1000.0, cfg.min_cluster_points);
     if groups.is_empty() {
-        return Err(PlanError::NoObjects {
+        return Err(SensorError::NoObjects {
             source_name: cloud.source.clone(),
             points: above.len(),
             min_points: cfg.min_cluster_points,
@@ -324,7 +324,7 @@ mod tests {
             (0..500).map(|_| DVec3::new(rng.random(), rng.random(), rng.random())).collect();
         let e = fit_table_plane(&pts, 0.001, 100, 0.3, 1, "cloud.ply").unwrap_err();
         assert!(
-            matches!(e, PlanError::NoTable { .. }) && e.to_string().contains("cloud.ply"),
+            matches!(e, SensorError::NoTable { .. }) && e.to_string().contains("cloud.ply"),
             "{e}"
         );
     }

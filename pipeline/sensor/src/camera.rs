@@ -9,7 +9,7 @@
 //! metres). Extrinsics map camera to world, with world z up and the table below the objects.
 
 use crate::cloud::PointCloud;
-use crate::error::PlanError;
+use crate::error::SensorError;
 use parry3d_f64::glamx::{DMat3, DMat4, DVec3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -49,17 +49,17 @@ impl Intrinsics {
         Self { fx: 385.0, fy: 385.0, cx: 319.5, cy: 239.5, width: 640, height: 480 };
 
     /// Reads intrinsics JSON and checks the values.
-    pub fn read(path: &Path) -> Result<Self, PlanError> {
-        let text = std::fs::read(path).map_err(|e| PlanError::io(path, e))?;
+    pub fn read(path: &Path) -> Result<Self, SensorError> {
+        let text = std::fs::read(path).map_err(|e| SensorError::io(path, e))?;
         let intr: Self = serde_json::from_slice(&text).map_err(|e| {
-            PlanError::format(
+            SensorError::format(
                 path,
                 format!(
                     "not intrinsics JSON {{\"fx\",\"fy\",\"cx\",\"cy\",\"width\",\"height\"}}: {e}"
                 ),
             )
         })?;
-        intr.check().map_err(|p| PlanError::format(path, p))?;
+        intr.check().map_err(|p| SensorError::format(path, p))?;
         Ok(intr)
     }
 
@@ -154,7 +154,7 @@ impl Rigid {
 
     /// Reads a camera-to-world 4 × 4 JSON matrix: `[[…],[…],[…],[…]]` rows first, 16 numbers,
     /// or `{"matrix": …}` holding either.
-    pub fn read(path: &Path) -> Result<Self, PlanError> {
+    pub fn read(path: &Path) -> Result<Self, SensorError> {
         #[derive(Deserialize)]
         #[serde(untagged)]
         enum Form {
@@ -169,11 +169,11 @@ impl Rigid {
                 Form::Wrapped { matrix } => rows(*matrix),
             }
         }
-        let text = std::fs::read(path).map_err(|e| PlanError::io(path, e))?;
+        let text = std::fs::read(path).map_err(|e| SensorError::io(path, e))?;
         let form: Form = serde_json::from_slice(&text).map_err(|e| {
-            PlanError::format(path, format!("not a 4×4 camera-to-world matrix (rows first): {e}"))
+            SensorError::format(path, format!("not a 4×4 camera-to-world matrix (rows first): {e}"))
         })?;
-        Self::from_rows(rows(form)).map_err(|p| PlanError::format(path, p.to_string()))
+        Self::from_rows(rows(form)).map_err(|p| SensorError::format(path, p.to_string()))
     }
 }
 
@@ -205,12 +205,12 @@ pub struct DepthImage {
 impl DepthImage {
     /// Reads a 16-bit grayscale PNG (value × `depth_scale` = metres; 0.001 for millimetres)
     /// or a float32 `.npy` in metres, by extension.
-    pub fn read(path: &Path, depth_scale: f64) -> Result<Self, PlanError> {
+    pub fn read(path: &Path, depth_scale: f64) -> Result<Self, SensorError> {
         let ext = crate::extension(path);
         match ext.as_str() {
             "png" => read_depth_png(path, depth_scale),
             "npy" => read_depth_npy(path),
-            _ => Err(PlanError::format(
+            _ => Err(SensorError::format(
                 path,
                 "a depth image must be .png (16-bit, mm) or .npy (float32, metres)",
             )),
@@ -218,7 +218,7 @@ impl DepthImage {
     }
 
     /// Writes a 16-bit PNG of whole millimetres (0: no reading), atomically.
-    pub fn write_png_mm(&self, path: &Path) -> Result<(), PlanError> {
+    pub fn write_png_mm(&self, path: &Path) -> Result<(), SensorError> {
         let mut data = Vec::with_capacity(self.metres.len() * 2);
         for &m in &self.metres {
             let mm = whole_mm(m);
@@ -229,8 +229,8 @@ impl DepthImage {
             let mut enc = png::Encoder::new(&mut bytes, self.width, self.height);
             enc.set_color(png::ColorType::Grayscale);
             enc.set_depth(png::BitDepth::Sixteen);
-            let mut w = enc.write_header().map_err(|e| PlanError::format(path, e.to_string()))?;
-            w.write_image_data(&data).map_err(|e| PlanError::format(path, e.to_string()))?;
+            let mut w = enc.write_header().map_err(|e| SensorError::format(path, e.to_string()))?;
+            w.write_image_data(&data).map_err(|e| SensorError::format(path, e.to_string()))?;
         }
         crate::write_file(path, &bytes)
     }
@@ -264,19 +264,19 @@ struct Gray {
     samples: Vec<u16>,
 }
 
-fn read_gray_png(path: &Path, want16: bool) -> Result<Gray, PlanError> {
-    let bytes = std::fs::read(path).map_err(|e| PlanError::io(path, e))?;
+fn read_gray_png(path: &Path, want16: bool) -> Result<Gray, SensorError> {
+    let bytes = std::fs::read(path).map_err(|e| SensorError::io(path, e))?;
     let dec = png::Decoder::new(std::io::Cursor::new(bytes));
     let mut reader =
-        dec.read_info().map_err(|e| PlanError::format(path, format!("not a PNG: {e}")))?;
+        dec.read_info().map_err(|e| SensorError::format(path, format!("not a PNG: {e}")))?;
     let size =
-        reader.output_buffer_size().ok_or_else(|| PlanError::format(path, "image too large"))?;
+        reader.output_buffer_size().ok_or_else(|| SensorError::format(path, "image too large"))?;
     let mut buf = vec![0; size];
     let info = reader
         .next_frame(&mut buf)
-        .map_err(|e| PlanError::format(path, format!("corrupt PNG: {e}")))?;
+        .map_err(|e| SensorError::format(path, format!("corrupt PNG: {e}")))?;
     if info.color_type != png::ColorType::Grayscale {
-        return Err(PlanError::format(
+        return Err(SensorError::format(
             path,
             format!("expected a single-channel (grayscale) image, found {:?}", info.color_type),
         ));
@@ -296,7 +296,7 @@ fn read_gray_png(path: &Path, want16: bool) -> Result<Gray, PlanError> {
             .collect(),
         d => {
             let need = if want16 { "16-bit (depth in mm)" } else { "8- or 16-bit" };
-            return Err(PlanError::format(
+            return Err(SensorError::format(
                 path,
                 format!("expected a {need} grayscale PNG, found {d:?}-bit"),
             ));
@@ -305,9 +305,9 @@ fn read_gray_png(path: &Path, want16: bool) -> Result<Gray, PlanError> {
     Ok(Gray { width: info.width, height: info.height, samples })
 }
 
-fn read_depth_png(path: &Path, depth_scale: f64) -> Result<DepthImage, PlanError> {
+fn read_depth_png(path: &Path, depth_scale: f64) -> Result<DepthImage, SensorError> {
     if !(depth_scale.is_finite() && depth_scale > 0.0) {
-        return Err(PlanError::Setting {
+        return Err(SensorError::Setting {
             name: "depth-scale",
             value: depth_scale.to_string(),
             problem: "must be positive (0.001 for a PNG in mm)",
@@ -318,34 +318,34 @@ fn read_depth_png(path: &Path, depth_scale: f64) -> Result<DepthImage, PlanError
     Ok(DepthImage { width: g.width, height: g.height, metres })
 }
 
-fn read_depth_npy(path: &Path) -> Result<DepthImage, PlanError> {
-    let bytes = std::fs::read(path).map_err(|e| PlanError::io(path, e))?;
+fn read_depth_npy(path: &Path) -> Result<DepthImage, SensorError> {
+    let bytes = std::fs::read(path).map_err(|e| SensorError::io(path, e))?;
     let npy = npyz::NpyFile::new(&bytes[..])
-        .map_err(|e| PlanError::format(path, format!("not a .npy file: {e}")))?;
+        .map_err(|e| SensorError::format(path, format!("not a .npy file: {e}")))?;
     let shape = npy.shape().to_vec();
     let [h, w] = shape[..] else {
-        return Err(PlanError::format(
+        return Err(SensorError::format(
             path,
             format!("expected a 2-D (height, width) array, found shape {shape:?}"),
         ));
     };
     if npy.order() != npyz::Order::C {
-        return Err(PlanError::format(
+        return Err(SensorError::format(
             path,
             "Fortran-order arrays are not supported; save with np.ascontiguousarray",
         ));
     }
     let metres: Vec<f32> = npy
         .into_vec::<f32>()
-        .map_err(|e| PlanError::format(path, format!("expected float32 depth in metres: {e}")))?;
+        .map_err(|e| SensorError::format(path, format!("expected float32 depth in metres: {e}")))?;
     Ok(DepthImage { width: w as u32, height: h as u32, metres })
 }
 
 /// Reads a mask PNG (8- or 16-bit grayscale, nonzero keeps the pixel) of the given size.
-pub fn read_mask(path: &Path, width: u32, height: u32) -> Result<Vec<bool>, PlanError> {
+pub fn read_mask(path: &Path, width: u32, height: u32) -> Result<Vec<bool>, SensorError> {
     let g = read_gray_png(path, false)?;
     if (g.width, g.height) != (width, height) {
-        return Err(PlanError::format(
+        return Err(SensorError::format(
             path,
             format!("mask is {}×{}, the depth image {width}×{height}", g.width, g.height),
         ));
@@ -360,9 +360,9 @@ pub fn depth_to_cloud(
     intr: &Intrinsics,
     mask: Option<&[bool]>,
     source: &Path,
-) -> Result<PointCloud, PlanError> {
+) -> Result<PointCloud, SensorError> {
     if (depth.width, depth.height) != (intr.width, intr.height) {
-        return Err(PlanError::format(
+        return Err(SensorError::format(
             source,
             format!(
                 "depth image is {}×{} but the intrinsics say {}×{}",

@@ -9,7 +9,7 @@ use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use suction_plan::{DepthImage, Intrinsics, PointCloud, Rigid, depth_to_cloud};
+use suction_sensor::{DepthImage, Intrinsics, PointCloud, Rigid, depth_to_cloud};
 
 /// A camera: intrinsics and its pose (camera to world).
 #[derive(Debug, Clone, Copy, PartialEq)]

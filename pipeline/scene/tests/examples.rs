@@ -1,0 +1,144 @@
+//! The scene source: its labels see the neighbours and the load, its scenes are a pure
+//! function of their seed (that its patches are the planner's is checked in
+//! `plan/tests/scene_examples.rs`).
+
+use std::sync::Arc;
+use suction_grasp::math::{Quat, Vec2, Vector};
+use suction_grasp::{MeshModel, MetricConfig, Pose, Radius};
+use suction_scene::Table;
+use suction_scene::examples::{SceneSource, ScenesConfig, label};
+use suction_scene::field::{SceneField, TrueObject};
+
+fn model(name: &str) -> Arc<MeshModel> {
+    Arc::new(MeshModel::new(suction_mesh::procedural::builtin(name).unwrap()).unwrap())
+}
+
+fn builtin_source(level_weights: [f64; 6], examples_per_scene: usize) -> SceneSource {
+    let meshes = suction_mesh::procedural::builtin_set()
+        .into_iter()
+        .map(|m| Arc::new(MeshModel::new(m).unwrap()))
+        .collect();
+    let cfg = ScenesConfig { level_weights, examples_per_scene, ..Default::default() };
+    SceneSource::new(meshes, "builtin", cfg, MetricConfig::default(), Radius::from_mm(20.0))
+        .unwrap()
+}
+
+#[test]
+fn a_scene_is_a_pure_function_of_its_seed() {
+    let source = builtin_source([1.0; 6], 40);
+    let a = source.scene(7, 3).unwrap();
+    let b = source.scene(7, 3).unwrap();
+    assert_eq!(a.len(), 40);
+    let key = |v: &[suction_scene::examples::SceneExample]| {
+        v.iter()
+            .map(|e| {
+                (
+                    e.scene_seed,
+                    e.quality.to_bits(),
+                    e.patch.iter().fold(0u32, |h, x| h.rotate_left(5) ^ x.to_bits()),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(key(&a), key(&b));
+    let other = source.scene(7, 4).unwrap();
+    assert_ne!(key(&a), key(&other));
+    // Labels within range, and the camera drawn from the ranges.
+    for e in &a {
+        assert!(e.scene_seed >> 63 == 1);
+        assert!(
+            (0.0..=1.0).contains(&e.sealed_fraction) && (0.0..=1.0).contains(&e.lifted_fraction)
+        );
+        assert!(e.lift_share >= 0.0 && e.lift_share <= suction_grasp::hold::LIFT_SHARE_CAP);
+        assert!(
+            (0.8..=1.2).contains(&e.camera.height_m) && (0.0..=20.0).contains(&e.camera.tilt_deg)
+        );
+        assert_eq!(e.patch.len(), suction_grasp::patch::PATCH_LEN);
+    }
+}
+
+/// A 120 × 80 × 30 mm box lying flat at `(x, 0)`, with mass `kg`.
+fn flat_box(x: f64) -> Pose {
+    let m = model("box_120x80x30");
+    let rest = m.rest_on_table(Quat::IDENTITY);
+    Pose::new(rest.rotation(), rest.translation() + Vector::new(x, 0.0, 0.0))
+}
+
+#[test]
+fn a_neighbour_under_the_ring_changes_the_label() {
+    let low = model("box_120x80x30");
+    let tall = model("box_60x60x60");
+    let metric = MetricConfig::default();
+    let r = Radius::from_mm(20.0);
+    // The low box's top at z = 30 mm, from x = −60 to 60 mm; the cube lies on it over
+    // x ∈ [−60, 0] mm. A cup at x = 15 mm reaches 5 mm onto the cube's top.
+    let a = TrueObject::new(0, &low, flat_box(0.0), 0.3);
+    let rest = tall.rest_on_table(Quat::IDENTITY);
+    let tall_pose = Pose::new(rest.rotation(), rest.translation() + Vector::new(-0.03, 0.0, 0.03));
+    let b = TrueObject::new(1, &tall, tall_pose, 0.3);
+    let at = Vec2::new(0.015, 0.0);
+    let alone = SceneField {
+        objects: vec![TrueObject::new(0, &low, flat_box(0.0), 0.3)],
+        table: Table::default(),
+    };
+    let beside = SceneField { objects: vec![a, b], table: Table::default() };
+    let (l_alone, l_beside) =
+        (label(&alone, at, r, &metric, 10.0), label(&beside, at, r, &metric, 10.0));
+    assert_eq!(l_alone.object, Some(0));
+    assert_eq!(l_beside.object, Some(0));
+    assert!(l_alone.sealed_fraction > 0.0, "{l_alone:?}");
+    assert_ne!(l_alone.quality_per_rotation, l_beside.quality_per_rotation);
+    assert!(l_beside.sealed_fraction < l_alone.sealed_fraction, "{l_beside:?} vs {l_alone:?}");
+    // Far from the neighbour, it makes no difference.
+    let mid = Vec2::new(0.035, 0.0);
+    assert_eq!(label(&alone, mid, r, &metric, 10.0), label(&beside, mid, r, &metric, 10.0));
+}
+
+#[test]
+fn the_lift_share_passes_one_for_a_heavy_object_held_far_from_its_centre_of_mass() {
+    let low = model("box_120x80x30");
+    let metric = MetricConfig::default();
+    let r = Radius::from_mm(20.0);
+    let field = SceneField {
+        objects: vec![TrueObject::new(0, &low, flat_box(0.0), 0.8)],
+        table: Table::default(),
+    };
+    let near = label(&field, Vec2::new(0.0, 0.0), r, &metric, 10.0);
+    let far = label(&field, Vec2::new(0.035, 0.015), r, &metric, 10.0);
+    assert!(near.sealed_fraction == 1.0 && far.sealed_fraction == 1.0, "{near:?} {far:?}");
+    assert!(near.lift_share < 1.0 && near.lifted_fraction == 1.0, "{near:?}");
+    assert!(far.lift_share > 1.0 && far.lifted_fraction == 0.0, "{far:?}");
+    // The centre of mass, seen from the cup: 15 mm below the top, 35 mm back along x.
+    assert!(
+        (far.com_cup[0] + 0.035).abs() < 1e-6 && (far.com_cup[2] + 0.015).abs() < 1e-6,
+        "{far:?}"
+    );
+    assert_eq!(far.mass_kg, 0.8);
+    // On the table: nothing lifted, labelled unsealed.
+    let table = label(&field, Vec2::new(0.15, 0.1), r, &metric, 10.0);
+    assert_eq!((table.object, table.sealed_fraction), (None, 0.0));
+    assert_eq!(table.quality, metric.normal_force());
+}
+
+#[test]
+fn bad_settings_name_the_setting() {
+    let meshes = vec![model("box_60x60x60")];
+    let mut cfg = ScenesConfig::default();
+    cfg.camera.tilt_deg = [10.0, 5.0];
+    let e = SceneSource::new(
+        meshes.clone(),
+        "builtin",
+        cfg,
+        MetricConfig::default(),
+        Radius::from_mm(20.0),
+    )
+    .err()
+    .expect("refused");
+    assert!(e.to_string().contains("scenes.camera.tilt_deg"), "{e}");
+    let cfg = ScenesConfig { level_weights: [0.0; 6], ..Default::default() };
+    let e =
+        SceneSource::new(meshes, "builtin", cfg, MetricConfig::default(), Radius::from_mm(20.0))
+            .err()
+            .expect("refused");
+    assert!(e.to_string().contains("level_weights"), "{e}");
+}
