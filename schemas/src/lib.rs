@@ -157,6 +157,27 @@ pub struct SceneColumns {
     pub noise_mm_at_1m: f32,
 }
 
+impl SceneColumns {
+    /// The scene columns of an object-source row in a mixed dataset: level 0, no scene, no
+    /// camera (`""`), the masses and lift unknown (NaN), `candidate` the grasp centre.
+    pub fn of_object_row(center: [f64; 3]) -> Self {
+        Self {
+            level: 0,
+            scene_seed: 0,
+            object: u32::MAX,
+            object_mass_kg: f32::NAN,
+            com_cup: [f32::NAN; 3],
+            lift_share: f32::NAN,
+            lifted_fraction: f32::NAN,
+            candidate: center,
+            camera: String::new(),
+            camera_height_m: f32::NAN,
+            camera_tilt_deg: f32::NAN,
+            noise_mm_at_1m: f32::NAN,
+        }
+    }
+}
+
 /// The scene source's fields, in order.
 pub fn scene_fields() -> Vec<Field> {
     use scene_col::*;

@@ -53,9 +53,19 @@ pub struct DatasetConfig {
     /// of the planner's candidates (`scenes`; `sampling` and `patch` then do not apply).
     #[serde(default, skip_serializing_if = "Source::is_objects")]
     pub source: Source,
+    /// With `source = "scenes"`: the share of slots (of `scenes.examples_per_scene` examples
+    /// each, drawn per slot from the seed) the object source fills instead, with the examples
+    /// of the same ids an object dataset of this config would hold: one folder, one schema,
+    /// both sources (the `scenes-mix` preset: a half).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub object_share: f64,
     /// The scene source's settings (`source = "scenes"`; its defaults when absent).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scenes: Option<ScenesConfig>,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// Where a dataset's examples come from.
@@ -124,7 +134,7 @@ pub enum SplitBy {
 }
 
 /// The names of the presets.
-pub const PRESETS: [&str; 4] = ["paper", "default", "tiny", "scenes"];
+pub const PRESETS: [&str; 5] = ["paper", "default", "tiny", "scenes", "scenes-mix"];
 
 impl suction_schema::preset::Preset for DatasetConfig {
     const KIND: &'static str = "dataset";
@@ -142,7 +152,8 @@ impl DatasetConfig {
     /// `meshes/ycb`), `default` (the same on the built-in procedural meshes), `tiny` (the
     /// same physics, 3,000 examples in shards of 1,000 rows, for tests) or `scenes` (2.3 M
     /// scene examples of the paper's meshes: the planner's candidates on rendered scenes at
-    /// Levels 1–6, [`ScenesConfig`]'s defaults).
+    /// Levels 1–6, [`ScenesConfig`]'s defaults) or `scenes-mix` (the same with half of its
+    /// slots the `paper` preset's object examples: the training mix).
     pub fn preset(name: &str) -> Option<Self> {
         let base = Self {
             name: name.into(),
@@ -156,6 +167,7 @@ impl DatasetConfig {
             patch: PatchConfig::default(),
             sampling: SamplingConfig::default(),
             source: Source::Objects,
+            object_share: 0.0,
             scenes: None,
         };
         match name {
@@ -181,6 +193,12 @@ impl DatasetConfig {
                 source: Source::Scenes,
                 scenes: Some(ScenesConfig::default()),
                 ..base
+            }),
+            // Half scenes, half the `paper` preset's object examples.
+            "scenes-mix" => Some(Self {
+                name: name.into(),
+                object_share: 0.5,
+                ..Self::preset("scenes").expect("a preset")
             }),
             _ => None,
         }
@@ -226,6 +244,17 @@ impl DatasetConfig {
         }
         if let Some((name, problem)) = self.scenes.as_ref().and_then(|c| c.problem()) {
             return Err(InvalidConfig::new(format!("scenes.{name}"), problem));
+        }
+        if !(0.0..=1.0).contains(&self.object_share)
+            || (self.object_share > 0.0 && self.source != Source::Scenes)
+        {
+            return Err(InvalidConfig::new(
+                "object_share",
+                format!(
+                    "must be in [0, 1], and only with source = \"scenes\"; got {}",
+                    self.object_share
+                ),
+            ));
         }
         if self.source == Source::Scenes {
             let per = self.scenes_config().examples_per_scene as u64;

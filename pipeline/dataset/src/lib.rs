@@ -59,7 +59,8 @@ impl Progress for Quiet {}
 /// What makes the examples: the object source's generator, or the scene source.
 enum Engine {
     Objects(Box<Generator>),
-    Scenes(Box<SceneSource>),
+    /// The scene source, with the object source's generator when `object_share > 0`.
+    Scenes(Box<SceneSource>, Option<Box<Generator>>),
 }
 
 /// A dataset folder with its config and meshes.
@@ -109,7 +110,10 @@ impl Dataset {
                 test,
             })
             .collect();
-        let models = lib.meshes.into_iter().map(MeshModel::new).collect::<Result<Vec<_>, _>>()?;
+        let prepare = |meshes: &[suction_mesh::Mesh]| {
+            meshes.iter().cloned().map(MeshModel::new).collect::<Result<Vec<_>, _>>()
+        };
+        let models = prepare(&lib.meshes)?;
         let engine = match config.source {
             Source::Objects => {
                 Engine::Objects(Box::new(Generator::new(models, config.generator())?))
@@ -117,17 +121,26 @@ impl Dataset {
             Source::Scenes => {
                 let scenes = config.scenes_config();
                 let radius = suction_grasp::Radius::from_mm(scenes.crop.radius_mm);
+                let objects = match config.object_share > 0.0 {
+                    true => {
+                        Some(Box::new(Generator::new(prepare(&lib.meshes)?, config.generator())?))
+                    }
+                    false => None,
+                };
                 let models = models.into_iter().map(std::sync::Arc::new).collect();
-                Engine::Scenes(Box::new(
-                    SceneSource::new(
-                        models,
-                        &config.meshes.source,
-                        scenes,
-                        config.metric.clone(),
-                        radius,
-                    )
-                    .map_err(|e| DatasetError::Scenes(e.to_string()))?,
-                ))
+                Engine::Scenes(
+                    Box::new(
+                        SceneSource::new(
+                            models,
+                            &config.meshes.source,
+                            scenes,
+                            config.metric.clone(),
+                            radius,
+                        )
+                        .map_err(|e| DatasetError::Scenes(e.to_string()))?,
+                    ),
+                    objects,
+                )
             }
         };
         let config_text = config.to_toml();
@@ -227,7 +240,9 @@ impl Dataset {
         let range = self.config.shard_rows(k);
         let generator = match &self.engine {
             Engine::Objects(g) => g,
-            Engine::Scenes(source) => return self.scene_rows(k, range, source, progress),
+            Engine::Scenes(source, objects) => {
+                return self.scene_rows(k, range, source, objects.as_deref(), progress);
+            }
         };
         let per_pose = self.config.sampling.examples_per_pose as u64;
         // Chunks aligned to pose groups, so each group's scene is built once.
@@ -248,13 +263,15 @@ impl Dataset {
         Ok((chunks.into_iter().flatten().map(|e| self.row(k, e)).collect(), None))
     }
 
-    /// The scene source's rows of shard `k`: example `i` is example `i mod K` of scene
-    /// `i div K` (`K` examples per scene; shards hold whole scenes).
+    /// The scene source's rows of shard `k`: example `i` is example `i mod K` of slot
+    /// `i div K` (`K` examples per scene; shards hold whole slots). A slot is a scene, or,
+    /// with `object_share`, drawn per slot, the object source's examples of the same ids.
     fn scene_rows(
         &self,
         k: u64,
         range: std::ops::Range<u64>,
         source: &SceneSource,
+        objects: Option<&Generator>,
         progress: &dyn Progress,
     ) -> Result<(Vec<GraspRow>, Option<Vec<SceneColumns>>), DatasetError> {
         let per = source.config().examples_per_scene as u64;
@@ -262,6 +279,20 @@ impl Dataset {
         let made: Vec<Vec<(GraspRow, SceneColumns)>> = scenes
             .par_iter()
             .map(|&s| {
+                if let Some(generator) = objects.filter(|_| self.slot_is_objects(s)) {
+                    let ids = (s * per).max(range.start)..((s + 1) * per).min(range.end);
+                    let rows: Vec<_> = generator
+                        .generate(ids)?
+                        .into_iter()
+                        .map(|e| {
+                            let row = self.row(k, e);
+                            let scene = SceneColumns::of_object_row(row.center);
+                            (row, scene)
+                        })
+                        .collect();
+                    progress.examples(rows.len() as u64);
+                    return Ok(rows);
+                }
                 let examples = source
                     .scene(self.config.seed, s)
                     .map_err(|e| DatasetError::Scenes(format!("scene {s}: {e}")))?;
@@ -278,6 +309,13 @@ impl Dataset {
             .collect::<Result<_, DatasetError>>()?;
         let (rows, scene) = made.into_iter().flatten().unzip();
         Ok((rows, Some(scene)))
+    }
+
+    /// Whether slot `s` of a mixed dataset holds object-source examples (drawn from
+    /// (seed, slot), with probability `object_share`).
+    fn slot_is_objects(&self, s: u64) -> bool {
+        let mut rng = self.split_streams.stream(Domain::Slot, s);
+        rng.random::<f64>() < self.config.object_share
     }
 
     fn scene_row(&self, shard: u64, example_id: u64, e: SceneExample) -> (GraspRow, SceneColumns) {

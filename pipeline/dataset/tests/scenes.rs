@@ -104,3 +104,39 @@ fn scene_rows_carry_the_scene_columns() {
     assert!(text.starts_with("120 "), "{text}");
     assert!(!text.trim().is_empty() && sum > 0.0);
 }
+
+#[test]
+fn a_mixed_dataset_holds_the_object_sources_examples_of_the_same_ids() {
+    let d = tempfile::tempdir().unwrap();
+    let mixed = DatasetConfig { object_share: 0.5, examples: 240, ..tiny_scenes() };
+    let ds = Dataset::create(d.path(), mixed.clone(), Path::new(".")).unwrap();
+    let (mut rows, mut scene) = (Vec::new(), Vec::new());
+    for k in 0..ds.shard_count() {
+        let (r, s) = ds.shard_rows(k, &Quiet).unwrap();
+        rows.extend(r);
+        scene.extend(s.expect("scene columns"));
+    }
+    let objects: Vec<usize> = (0..rows.len()).filter(|&i| scene[i].level == 0).collect();
+    assert!(
+        !objects.is_empty() && objects.len() < rows.len(),
+        "{} of {}",
+        objects.len(),
+        rows.len()
+    );
+    assert_eq!(objects.len() % 30, 0, "whole slots");
+    let o = tempfile::tempdir().unwrap();
+    let plain = DatasetConfig { source: Source::Objects, object_share: 0.0, scenes: None, ..mixed };
+    let ods = Dataset::create(o.path(), plain, Path::new(".")).unwrap();
+    let orows: Vec<_> =
+        (0..ods.shard_count()).flat_map(|k| ods.shard_rows(k, &Quiet).unwrap().0).collect();
+    for &i in &objects {
+        let (a, b) = (&rows[i], &orows[rows[i].example_id as usize]);
+        assert_eq!(
+            (a.example_id, a.quality, &a.patch, &a.mesh),
+            (b.example_id, b.quality, &b.patch, &b.mesh)
+        );
+        assert!(scene[i].lift_share.is_nan() && scene[i].camera.is_empty());
+    }
+    let bad = DatasetConfig { object_share: 0.5, ..DatasetConfig::preset("tiny").unwrap() };
+    assert!(bad.validate().unwrap_err().to_string().contains("object_share"));
+}

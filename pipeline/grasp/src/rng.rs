@@ -17,6 +17,8 @@ pub enum Domain {
     Example,
     /// The train/test assignment of an example or a mesh.
     Split,
+    /// Which source fills a slot of a mixed dataset (scenes or objects).
+    Slot,
 }
 
 impl Domain {
@@ -25,6 +27,7 @@ impl Domain {
             Self::Pose => b"suction-grasp/v1/pose",
             Self::Example => b"suction-grasp/v1/example",
             Self::Split => b"suction-grasp/v1/split",
+            Self::Slot => b"suction-grasp/v1/slot",
         }
     }
 }
@@ -35,6 +38,7 @@ pub struct Streams {
     pose: [u8; 32],
     example: [u8; 32],
     split: [u8; 32],
+    slot: [u8; 32],
 }
 
 impl Streams {
@@ -46,7 +50,12 @@ impl Streams {
             h.update(seed.to_le_bytes());
             h.finalize().into()
         };
-        Self { pose: key(Domain::Pose), example: key(Domain::Example), split: key(Domain::Split) }
+        Self {
+            pose: key(Domain::Pose),
+            example: key(Domain::Example),
+            split: key(Domain::Split),
+            slot: key(Domain::Slot),
+        }
     }
 
     /// The stream of `index` in `domain`.
@@ -55,6 +64,7 @@ impl Streams {
             Domain::Pose => self.pose,
             Domain::Example => self.example,
             Domain::Split => self.split,
+            Domain::Slot => self.slot,
         };
         let mut rng = ChaCha8Rng::from_seed(key);
         rng.set_stream(index);
