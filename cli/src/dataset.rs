@@ -15,7 +15,9 @@ use suction_dataset::{Dataset, DatasetConfig, Progress, ShardSummary, VerifyDept
 #[derive(clap::Args)]
 pub struct Which {
     /// A named preset: paper (2.3 M examples, YCB paper list from meshes/ycb), default (2.3 M,
-    /// built-in meshes) or tiny (3,000 examples, shards of 1,000 rows).
+    /// built-in meshes), tiny (3,000 examples, shards of 1,000 rows), scenes (2.3 M scene
+    /// examples: the planner's candidates on rendered scenes of the paper's meshes, labelled on
+    /// the true scene) or scenes-mix (half scenes, half paper object examples).
     #[arg(long, conflicts_with = "config")]
     preset: Option<String>,
     /// A dataset config file (TOML; `_config.toml` of any dataset is one).

@@ -83,6 +83,10 @@ pub struct ModelCard {
     pub dataset: String,
     /// SHA-256 of its manifest.
     pub dataset_manifest_sha256: String,
+    /// What the training data is: its sources and their shares, and why
+    /// ([`suction_dataset::DatasetConfig::sources`]); absent in cards written before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data: Option<String>,
     /// The training config.
     pub config: TrainConfig,
     /// Epochs trained.

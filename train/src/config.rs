@@ -433,7 +433,7 @@ impl TreeSettings {
 }
 
 /// Names of the presets.
-pub const PRESETS: [&str; 4] = ["paper", "default", "full", "tiny"];
+pub const PRESETS: [&str; 5] = ["paper", "default", "full", "tiny", "scenes-mix"];
 
 impl suction_schema::preset::Preset for TrainConfig {
     const KIND: &'static str = "training";
@@ -521,6 +521,10 @@ impl TrainConfig {
                     ..default
                 })
             }
+            // For the `scenes-mix` dataset (half scene examples, half object examples): the
+            // `default` network, recipe, budget and trees, so that a comparison with a
+            // `default` model on an object dataset isolates the data.
+            "scenes-mix" => Some(Self { name: name.into(), ..Self::preset("default")? }),
             "tiny" => Some(Self {
                 model: ModelConfig::new(1, 3, 2),
                 epochs: 4,
@@ -759,12 +763,13 @@ mod tests {
     }
 
     #[test]
-    fn only_the_default_preset_fits_trees_and_older_configs_read_as_the_network_alone() {
+    fn only_the_default_presets_fit_trees_and_older_configs_read_as_the_network_alone() {
         for name in PRESETS {
             let cfg = TrainConfig::preset(name).unwrap();
             let text = toml::to_string(&cfg).unwrap();
-            assert_eq!(cfg.trees.is_some(), name == "default", "{name}");
-            assert_eq!(text.contains("[trees]"), name == "default", "{text}");
+            let trees = name == "default" || name == "scenes-mix";
+            assert_eq!(cfg.trees.is_some(), trees, "{name}");
+            assert_eq!(text.contains("[trees]"), trees, "{text}");
             assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap(), cfg, "{name}");
         }
         let mut cfg = TrainConfig::preset("default").unwrap();

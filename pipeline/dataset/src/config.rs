@@ -271,6 +271,22 @@ impl DatasetConfig {
         self.generator().validate()
     }
 
+    /// What the examples are, in a sentence (the model card's `data`): the sources, their
+    /// shares and why the mix.
+    pub fn sources(&self) -> String {
+        let objects = "the object source (one object alone under the generator's ray grid, the paper's Algorithm 1)";
+        let scenes = "the scene source (the planner's own candidates and patches on rendered scenes at Levels 1-6, camera drawn per scene, labelled on the true scene with the lift)";
+        match (self.source, self.object_share) {
+            (Source::Objects, _) => format!("{objects}, 100 %"),
+            (Source::Scenes, s) if s <= 0.0 => format!("{scenes}, 100 %"),
+            (Source::Scenes, s) => format!(
+                "{scenes}, {:.0} %, and {objects}, {:.0} %: the scenes teach the camera, the clutter and the neighbours the planner meets; the object rows keep what the object source alone reaches on fresh object rows",
+                100.0 * (1.0 - s),
+                100.0 * s
+            ),
+        }
+    }
+
     /// The scene source's settings (its defaults when the config has none).
     pub fn scenes_config(&self) -> ScenesConfig {
         self.scenes.clone().unwrap_or_default()

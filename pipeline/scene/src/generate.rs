@@ -6,6 +6,7 @@ use parry3d_f64::query;
 use parry3d_f64::shape::ConvexPolyhedron;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rapier3d_f64::prelude::SharedShape;
 use suction_grasp::math::{Quat, Vector};
 use suction_grasp::scene::uniform_rotation;
 use suction_grasp::{MeshModel, Pose, SamplingConfig};
@@ -198,7 +199,8 @@ pub fn generate(cfg: &GenerateConfig) -> Result<SceneFile, SceneError> {
         let p = models[k].as_ref().expect("built above");
         (&*p.model, &p.hull)
     };
-    Ok(arrange(cfg, &picks, &model, &mut rng))
+    let shape = |k: usize| models[k].as_ref().expect("built above").collision_shape(&cfg.physics);
+    Ok(arrange(cfg, &picks, &model, &shape, &mut rng))
 }
 
 /// A mesh prepared once for many scenes: its model (BVH, mass properties, resting facets)
@@ -207,6 +209,9 @@ pub struct Prepared {
     /// The model.
     pub model: std::sync::Arc<MeshModel>,
     hull: ConvexPolyhedron,
+    /// Its collision shapes by physics settings: a decomposition (V-HACD) takes a good part
+    /// of a second, and a pile would redo it for every scene.
+    shapes: std::sync::Mutex<Vec<(PhysicsConfig, SharedShape)>>,
 }
 
 impl Prepared {
@@ -223,7 +228,18 @@ impl Prepared {
                 "degenerate convex hull",
             ))
         })?;
-        Ok(Self { model, hull })
+        Ok(Self { model, hull, shapes: Default::default() })
+    }
+
+    /// Its collision shape under `cfg` ([`collision_shape`]), made once.
+    pub fn collision_shape(&self, cfg: &PhysicsConfig) -> SharedShape {
+        let mut shapes = self.shapes.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, s)) = shapes.iter().find(|(c, _)| c == cfg) {
+            return s.clone();
+        }
+        let s = collision_shape(&self.model, cfg);
+        shapes.push((*cfg, s.clone()));
+        s
     }
 }
 
@@ -241,20 +257,22 @@ pub fn generate_among(cfg: &GenerateConfig, class: &[&Prepared]) -> Result<Scene
     let n = rng.random_range(cfg.objects[0]..=cfg.objects[1].max(cfg.objects[0]));
     let picks: Vec<usize> = (0..n).map(|_| rng.random_range(0..class.len())).collect();
     let model = |k: usize| (&*class[k].model, &class[k].hull);
-    Ok(arrange(cfg, &picks, &model, &mut rng))
+    let shape = |k: usize| class[k].collision_shape(&cfg.physics);
+    Ok(arrange(cfg, &picks, &model, &shape, &mut rng))
 }
 
 fn arrange<'a>(
     cfg: &GenerateConfig,
     picks: &[usize],
     model: &dyn Fn(usize) -> (&'a MeshModel, &'a ConvexPolyhedron),
+    shape: &dyn Fn(usize) -> SharedShape,
     rng: &mut ChaCha8Rng,
 ) -> SceneFile {
     let level = cfg.level;
     let placed: Vec<(usize, Pose)> = match level.arrangement() {
         Arrangement::Independent => place_apart(cfg, picks, model, rng),
         Arrangement::SingleLayer => place_touching(cfg, picks, model, rng),
-        Arrangement::MultiLayer => drop_pile(cfg, picks, model, rng),
+        Arrangement::MultiLayer => drop_pile(cfg, picks, model, shape, rng),
     };
     let objects = placed
         .into_iter()
@@ -385,6 +403,7 @@ fn drop_pile<'a>(
     cfg: &GenerateConfig,
     picks: &[usize],
     model: &dyn Fn(usize) -> (&'a MeshModel, &'a ConvexPolyhedron),
+    shape: &dyn Fn(usize) -> SharedShape,
     rng: &mut ChaCha8Rng,
 ) -> Vec<(usize, Pose)> {
     let mut shapes = std::collections::HashMap::new();
@@ -401,7 +420,7 @@ fn drop_pile<'a>(
         let com = Vector::new(rho * phi.cos(), rho * phi.sin(), z);
         spawn.push((k, Pose::new(rotation, com - rotation * m.center_of_mass)));
         z += r;
-        shapes.entry(k).or_insert_with(|| collision_shape(m, &cfg.physics));
+        shapes.entry(k).or_insert_with(|| shape(k));
     }
     let bodies: Vec<Body> = spawn
         .iter()

@@ -466,6 +466,7 @@ impl<'a> Job<'a> {
             normalization: norm,
             dataset: data.display().to_string(),
             dataset_manifest_sha256: shards.manifest_sha256.clone(),
+            data: suction_dataset::read_config(data).ok().map(|c| c.sources()),
             config: cfg.clone(),
             epochs,
             best_epoch: state.best_epoch,
