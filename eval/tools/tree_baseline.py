@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Issue 9's tree model: gradient-boosted trees on hand features of the observed patch.
+"""The tree baseline: gradient-boosted trees on hand features of the observed patch.
 
 A measurement tool, not a pipeline stage: it trains LightGBM on a dataset's training split and
 scores other datasets with the metrics of `suction-train evaluate` (same rows, same groups of

@@ -507,7 +507,7 @@ impl TrainConfig {
                 trees: Some(TreeSettings::default()),
                 ..base
             }),
-            // the 2026-12-17 run's `default`: c = 2 at the budget at which every issue-9 target is met
+            // the 2026-12-17 run's `default`: c = 2 at the budget at which every training target is met
             // with margin on both fresh datasets, for a machine or a GPU that has the time.
             "full" => {
                 let default = Self::preset("default")?;
