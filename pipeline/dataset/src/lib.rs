@@ -275,6 +275,7 @@ impl Dataset {
         progress: &dyn Progress,
     ) -> Result<(Vec<GraspRow>, Option<Vec<SceneColumns>>), DatasetError> {
         let per = source.config().examples_per_scene as u64;
+        let radius_mm = source.config().crop.radius_mm as f32;
         let scenes: Vec<u64> = (range.start / per..range.end.div_ceil(per)).collect();
         let made: Vec<Vec<(GraspRow, SceneColumns)>> = scenes
             .par_iter()
@@ -301,7 +302,7 @@ impl Dataset {
                     .enumerate()
                     .map(|(j, e)| (s * per + j as u64, e))
                     .filter(|(i, _)| range.contains(i))
-                    .map(|(i, e)| self.scene_row(k, i, e))
+                    .map(|(i, e)| self.scene_row(k, i, e, radius_mm))
                     .collect();
                 progress.examples(rows.len() as u64);
                 Ok(rows)
@@ -318,7 +319,13 @@ impl Dataset {
         rng.random::<f64>() < self.config.object_share
     }
 
-    fn scene_row(&self, shard: u64, example_id: u64, e: SceneExample) -> (GraspRow, SceneColumns) {
+    fn scene_row(
+        &self,
+        shard: u64,
+        example_id: u64,
+        e: SceneExample,
+        radius_mm: f32,
+    ) -> (GraspRow, SceneColumns) {
         let mesh = e.mesh.map(|m| &self.meshes[m as usize]);
         let test = match (self.config.split.by, e.mesh) {
             (SplitBy::Mesh, Some(m)) => self.test_meshes[m as usize],
@@ -339,7 +346,7 @@ impl Dataset {
             pose_translation: e.object_pose.translation,
             mesh_scale: self.config.meshes.scale,
             center: e.center,
-            radius_mm: self.config.scenes_config().crop.radius_mm as f32,
+            radius_mm,
             noise_sigma: 0.0,
             noise_seed: e.camera.render.seed,
             weight: 1.0,

@@ -185,9 +185,7 @@ pub fn generate(cfg: &GenerateConfig) -> Result<SceneFile, SceneError> {
             ),
         });
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5CE4E);
-    let n = rng.random_range(cfg.objects[0]..=cfg.objects[1].max(cfg.objects[0]));
-    let picks: Vec<usize> = (0..n).map(|_| rng.random_range(0..class.len())).collect();
+    let (picks, mut rng) = draw_picks(cfg, class.len());
     // Only the meshes drawn are prepared (a YCB folder holds large meshes).
     let mut models: Vec<Option<Prepared>> = class.iter().map(|_| None).collect();
     for &k in &picks {
@@ -253,12 +251,19 @@ pub fn generate_among(cfg: &GenerateConfig, class: &[&Prepared]) -> Result<Scene
             problem: format!("the mesh set {:?} has no mesh of this level's class", cfg.meshes),
         });
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5CE4E);
-    let n = rng.random_range(cfg.objects[0]..=cfg.objects[1].max(cfg.objects[0]));
-    let picks: Vec<usize> = (0..n).map(|_| rng.random_range(0..class.len())).collect();
+    let (picks, mut rng) = draw_picks(cfg, class.len());
     let model = |k: usize| (&*class[k].model, &class[k].hull);
     let shape = |k: usize| class[k].collision_shape(&cfg.physics);
     Ok(arrange(cfg, &picks, &model, &shape, &mut rng))
+}
+
+/// The scene's random stream and its first draws: how many objects, and which of the class's
+/// `len` meshes each is.
+fn draw_picks(cfg: &GenerateConfig, len: usize) -> (Vec<usize>, ChaCha8Rng) {
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5CE4E);
+    let n = rng.random_range(cfg.objects[0]..=cfg.objects[1].max(cfg.objects[0]));
+    let picks = (0..n).map(|_| rng.random_range(0..len)).collect();
+    (picks, rng)
 }
 
 fn arrange<'a>(
