@@ -148,6 +148,13 @@ impl GenerateConfig {
 /// Hull vertices within this distance (m) count as touching.
 pub const TOUCH_M: f64 = 1.5e-3;
 
+/// The longest step (m) of a touching object's slide towards its neighbour.
+const SLIDE_STEP_M: f64 = 1e-3;
+
+/// How far (m) GJK's distance may be off and the slide still skip a query: far above its
+/// error, far below a step.
+const GAP_SLACK_M: f64 = 1e-6;
+
 struct Candidate {
     pose: Pose,
     /// Top-view bounding-circle radius around the pose's translation (the centre of mass).
@@ -380,7 +387,16 @@ fn place_touching<'a>(
             let (_, ha) = model(ka);
             // Slide in from beyond contact, 1 mm at a time, until the hulls touch.
             let mut d = ra + c.radius + 0.01;
+            // A lower bound on the gap at `d`: moving a hull by `s` changes the hulls' distance
+            // by at most `s`, so while the bound keeps the step at its full millimetre the slide
+            // takes it without a distance query (the same steps, fewer GJK runs).
+            let mut known = f64::NEG_INFINITY;
             while d > 0.0 {
+                if known - TOUCH_M / 2.0 >= SLIDE_STEP_M + GAP_SLACK_M {
+                    d -= SLIDE_STEP_M;
+                    known -= SLIDE_STEP_M;
+                    continue;
+                }
                 let xy = anchor + dir * d;
                 let pose = moved(c.pose, xy);
                 let gap = hull_distance(h, &pose, ha, &pa);
@@ -397,7 +413,9 @@ fn place_touching<'a>(
                     }
                     continue 'tries;
                 }
-                d -= (gap - TOUCH_M / 2.0).clamp(2e-4, 1e-3);
+                let step = (gap - TOUCH_M / 2.0).clamp(2e-4, SLIDE_STEP_M);
+                d -= step;
+                known = gap - step;
             }
         }
     }

@@ -1,6 +1,7 @@
 //! The virtual depth camera.
 
 use crate::{LoadedScene, SceneError};
+use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry3d_f64::glamx::{DMat3, DVec3};
 use parry3d_f64::query::{Ray, RayCast};
 use rand::{RngExt, SeedableRng};
@@ -97,6 +98,14 @@ pub fn render(
     let (w, h) = (intr.width as usize, intr.height as usize);
     let origin = camera.pose.translation;
     let poses: Vec<_> = scene.objects.iter().map(|o| o.pose.to_parry()).collect();
+    // Each object's world box, loosened far past rounding: a ray that misses it misses the
+    // mesh, so most rays (those that only meet the table) skip the mesh's own query.
+    let boxes: Vec<Aabb> = scene
+        .objects
+        .iter()
+        .zip(&poses)
+        .map(|(o, pose)| o.trimesh().aabb(pose).loosened(1e-6))
+        .collect();
     let half = [scene.table.size_m[0] / 2.0, scene.table.size_m[1] / 2.0];
     let (start, full) = (cfg.dropout_start_deg.to_radians(), cfg.dropout_full_deg.to_radians());
     let rows: Vec<(Vec<f32>, Vec<Option<u32>>)> = (0..h)
@@ -112,6 +121,9 @@ pub fn render(
                 // Time of impact is in units of `dir`, whose camera-frame z is 1: it is the depth.
                 let mut best: Option<(f64, DVec3, Option<u32>)> = None;
                 for (k, (o, pose)) in scene.objects.iter().zip(&poses).enumerate() {
+                    if !boxes[k].intersects_local_ray(&ray, best.map_or(f64::MAX, |b| b.0)) {
+                        continue;
+                    }
                     if let Some(hit) = o.trimesh().cast_ray_and_get_normal(
                         pose,
                         &ray,
