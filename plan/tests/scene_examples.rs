@@ -1,8 +1,7 @@
 //! The dataset's scene source crops exactly what the planner crops: one definition of the
 //! patch from training to serving.
 
-use std::sync::Arc;
-use suction_grasp::{MeshModel, MetricConfig, Radius};
+use suction_grasp::{MetricConfig, Radius};
 use suction_plan::candidates::Candidate;
 use suction_plan::preprocess::Preprocessed;
 use suction_plan::score::Scorer;
@@ -10,13 +9,8 @@ use suction_plan::{FeedbackState, PlanConfig, PlanError, plan};
 use suction_scene::examples::{SceneSource, ScenesConfig};
 
 fn builtin_source(level_weights: [f64; 6], examples_per_scene: usize) -> SceneSource {
-    let meshes = suction_mesh::procedural::builtin_set()
-        .into_iter()
-        .map(|m| Arc::new(MeshModel::new(m).unwrap()))
-        .collect();
     let cfg = ScenesConfig { level_weights, examples_per_scene, ..Default::default() };
-    SceneSource::new(meshes, "builtin", cfg, MetricConfig::default(), Radius::from_mm(20.0))
-        .unwrap()
+    SceneSource::builtin(cfg, MetricConfig::default(), Radius::from_mm(20.0)).unwrap()
 }
 
 /// Keeps every patch the planner scores.

@@ -336,6 +336,21 @@ impl SceneSource {
         Ok(Self { meshes: prepared, classes, names: set.into(), cfg, metric, radius })
     }
 
+    /// The source over the built-in procedural meshes
+    /// ([`suction_mesh::procedural::builtin_set`]; each level's class by
+    /// [`crate::in_class`]: the basic levels leave out the bumpy and dented variants).
+    pub fn builtin(
+        cfg: ScenesConfig,
+        metric: MetricConfig,
+        radius: Radius,
+    ) -> Result<Self, SceneError> {
+        let meshes = suction_mesh::procedural::builtin_set()
+            .into_iter()
+            .map(|m| MeshModel::new(m).map(Arc::new))
+            .collect::<Result<Vec<_>, _>>()?;
+        Self::new(meshes, "builtin", cfg, metric, radius)
+    }
+
     /// The config.
     pub fn config(&self) -> &ScenesConfig {
         &self.cfg

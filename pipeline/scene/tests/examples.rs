@@ -14,13 +14,8 @@ fn model(name: &str) -> Arc<MeshModel> {
 }
 
 fn builtin_source(level_weights: [f64; 6], examples_per_scene: usize) -> SceneSource {
-    let meshes = suction_mesh::procedural::builtin_set()
-        .into_iter()
-        .map(|m| Arc::new(MeshModel::new(m).unwrap()))
-        .collect();
     let cfg = ScenesConfig { level_weights, examples_per_scene, ..Default::default() };
-    SceneSource::new(meshes, "builtin", cfg, MetricConfig::default(), Radius::from_mm(20.0))
-        .unwrap()
+    SceneSource::builtin(cfg, MetricConfig::default(), Radius::from_mm(20.0)).unwrap()
 }
 
 #[test]
