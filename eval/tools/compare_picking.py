@@ -6,8 +6,9 @@
 Each argument pair is a benchmark folder (`suction-eval picking --out DIR`) and one of its
 planners. Episodes are paired by (level, episode): the benchmark seeds every scene from them,
 so both runs start each episode on the same scene. Prints, per level and overall, the success
-per attempt of each, their difference with a 95 % paired bootstrap interval over episodes
-(resampled within each level), the objects picked and the failures by cause.
+per attempt and the clearance (objects picked over objects in the scenes) of each, their
+differences with 95 % paired bootstrap intervals over episodes (resampled within each level),
+and the failures by cause.
 
 It then isolates the planners' own choices from what follows them. Two runs execute the same
 grasps, with the same outcomes, until the first attempt at which their planners choose
@@ -40,6 +41,23 @@ def load(folder, planner):
 def rate(keys, runs):
     attempts = [a for k in keys for a in runs[k]["attempts"]]
     return sum(a["success"] for a in attempts) / max(len(attempts), 1)
+
+
+def clearance(keys, runs):
+    return sum(runs[k]["picked"] for k in keys) / max(sum(runs[k]["objects"] for k in keys), 1)
+
+
+def paired(stat, groups, A, B, rng, resamples):
+    """`stat(A) − stat(B)` over the episodes of `groups` (lists of keys), with a 95 % paired
+    bootstrap interval that resamples episodes within each group."""
+    keys = [k for g in groups for k in g]
+    boots = []
+    for _ in range(resamples):
+        ks = [g[rng.randrange(len(g))] for g in groups for _ in g]
+        boots.append(stat(ks, A) - stat(ks, B))
+    boots.sort()
+    lo, hi = boots[int(0.025 * len(boots))], boots[int(0.975 * len(boots)) - 1]
+    return f"{100 * (stat(keys, A) - stat(keys, B)):+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}]"
 
 
 def cause(attempt):
@@ -80,11 +98,13 @@ def main():
     by_level = {l: [k for k in keys if k[0] == l] for l in levels}
     name_a, name_b = f"A ({args.dir_a} {args.planner_a})", f"B ({args.dir_b} {args.planner_b})"
     print(f"{len(keys)} paired episodes; A = {args.dir_a} {args.planner_a}, B = {args.dir_b} {args.planner_b}\n")
-    print("| level | episodes | A success | B success | A − B (points) | objects picked A / B | first divergent choice: episodes, A / B succeed |")
+    print("| level | episodes | success A / B (%) | A − B (points) | clearance A / B (%) | A − B (points) | first divergent choice: episodes, A / B succeed |")
     print("|---|---:|---:|---:|---:|---:|---:|")
+    rng = random.Random(args.seed)
     div_total = [0, 0, 0]
-    for l in levels:
-        ks = by_level[l]
+    for l in levels + ["**all**"]:
+        groups = [by_level[l]] if l != "**all**" else [by_level[m] for m in levels]
+        ks = [k for g in groups for k in g]
         div = [0, 0, 0]
         for k in ks:
             i = first_divergence(A[k], B[k])
@@ -92,22 +112,15 @@ def main():
                 div[0] += 1
                 div[1] += A[k]["attempts"][i]["success"]
                 div[2] += B[k]["attempts"][i]["success"]
-        div_total = [t + d for t, d in zip(div_total, div)]
-        ra, rb = rate(ks, A), rate(ks, B)
-        picked = f"{sum(A[k]['picked'] for k in ks)} / {sum(B[k]['picked'] for k in ks)}"
-        print(f"| {l} | {len(ks)} | {100 * ra:.1f} % | {100 * rb:.1f} % | {100 * (ra - rb):+.1f} | {picked} | {div[0]}: {div[1]} / {div[2]} |")
-    rng = random.Random(args.seed)
-    boots = []
-    for _ in range(args.resamples):
-        ks = [by_level[l][rng.randrange(len(by_level[l]))] for l in levels for _ in by_level[l]]
-        boots.append(rate(ks, A) - rate(ks, B))
-    boots.sort()
-    lo, hi = boots[int(0.025 * len(boots))], boots[int(0.975 * len(boots)) - 1]
-    d = rate(keys, A) - rate(keys, B)
-    print(f"| **all** | {len(keys)} | {100 * rate(keys, A):.1f} % | {100 * rate(keys, B):.1f} % | "
-          f"{100 * d:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] | "
-          f"{sum(A[k]['picked'] for k in keys)} / {sum(B[k]['picked'] for k in keys)} | "
-          f"{div_total[0]}: {div_total[1]} / {div_total[2]} |")
+        if l != "**all**":
+            div_total = [t + d for t, d in zip(div_total, div)]
+        else:
+            div = div_total
+        succ = f"{100 * rate(ks, A):.1f} / {100 * rate(ks, B):.1f}"
+        clear = f"{100 * clearance(ks, A):.1f} / {100 * clearance(ks, B):.1f}"
+        d_succ = paired(rate, groups, A, B, rng, args.resamples)
+        d_clear = paired(clearance, groups, A, B, rng, args.resamples)
+        print(f"| {l} | {len(ks)} | {succ} | {d_succ} | {clear} | {d_clear} | {div[0]}: {div[1]} / {div[2]} |")
     print("\n(A − B: 95 % paired bootstrap over episodes within each level. First divergent choice: "
           "the episodes in which the two planners ever choose differently, and how often each "
           "one's choice at the first such attempt succeeds — the same scene for both.)\n")
