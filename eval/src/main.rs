@@ -105,9 +105,14 @@ fn run(cli: Cli) -> Result<()> {
                         Some(path) => {
                             let text = std::fs::read_to_string(path)
                                 .with_context(|| format!("--episode {}", path.display()))?;
-                            Some(toml::from_str(&text).with_context(|| {
-                                format!("--episode {}: not episode settings", path.display())
-                            })?)
+                            let e: suction_picking::EpisodeConfig = toml::from_str(&text)
+                                .with_context(|| {
+                                    format!("--episode {}: not episode settings", path.display())
+                                })?;
+                            if let Some(problem) = e.problem() {
+                                anyhow::bail!("--episode {}: {problem}", path.display());
+                            }
+                            Some(e)
                         }
                         None => None,
                     },

@@ -6,7 +6,7 @@ use crate::execute::{ExecConfig, Failure, execute};
 use crate::field::{SceneField, TrueObject};
 use crate::planners::{PlannerKind, rotation_at, scorer};
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use suction_grasp::math::Vec2;
 use suction_plan::score::Scorer;
 use suction_plan::{FeedbackState, Outcome, PlanConfig, Planned, Scored, plan};
@@ -34,6 +34,12 @@ pub struct EpisodeConfig {
     /// A planner that predicts quality stops instead of trying a grasp it predicts at or above
     /// this share of `F_N` (every candidate predicted unsealed).
     pub give_up_share: f64,
+    /// A `give_up_share` of a planner's own, by its name as `--planners` spells it: a stop rule
+    /// suits a planner by how its scores read (a calibrated CNN seldom predicts `F_N`; the
+    /// patch metric's observed-patch score often lifts past `F_N / 2`; `docs/picking.md`).
+    /// Planners it does not name use `give_up_share`.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub give_up_share_of: BTreeMap<String, f64>,
 }
 
 impl Default for EpisodeConfig {
@@ -47,7 +53,31 @@ impl Default for EpisodeConfig {
             attempts_per_object: 2,
             max_failure_streak: 5,
             give_up_share: 0.98,
+            give_up_share_of: BTreeMap::new(),
         }
+    }
+}
+
+impl EpisodeConfig {
+    /// The `give_up_share` that `kind` plays under.
+    pub fn give_up_share_for(&self, kind: PlannerKind) -> f64 {
+        self.give_up_share_of.get(kind.name()).copied().unwrap_or(self.give_up_share)
+    }
+
+    /// The first setting a benchmark cannot run with, in words.
+    pub fn problem(&self) -> Option<String> {
+        let shares = std::iter::once(("give_up_share".to_string(), self.give_up_share)).chain(
+            self.give_up_share_of.iter().map(|(k, &v)| (format!("give_up_share_of.{k}"), v)),
+        );
+        for (name, share) in shares {
+            if !(share > 0.0 && share <= 1.0) {
+                return Some(format!("{name} = {share}: a share of F_N, in (0, 1]"));
+            }
+        }
+        self.give_up_share_of.keys().find(|k| PlannerKind::parse(k).is_none()).map(|k| {
+            let names: Vec<&str> = PlannerKind::ALL.iter().map(|p| p.name()).collect();
+            format!("give_up_share_of: no planner {k:?} (planners: {})", names.join(", "))
+        })
     }
 }
 
@@ -212,7 +242,8 @@ pub fn run_episode(
             let in_newtons = kind.predicts_quality() && !s.name().contains("classifier");
             if ceiling.is_none()
                 && in_newtons
-                && f64::from(planned.plan.selected.quality) >= cfg.give_up_share * plan_cfg.f_n
+                && f64::from(planned.plan.selected.quality)
+                    >= cfg.give_up_share_for(kind) * plan_cfg.f_n
             {
                 break Stop::NothingGraspable;
             }
@@ -320,5 +351,30 @@ fn resettle(physics: &mut Physics, loaded: &mut LoadedScene, ids: &[usize]) {
         if let Some(p) = physics.pose(k) {
             o.pose = p;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_planner_named_in_give_up_share_of_plays_under_its_own_share() {
+        let cfg: EpisodeConfig = toml::from_str("[give_up_share_of]\ncnnb-cl = 0.5\n").unwrap();
+        assert_eq!(cfg.give_up_share_for(PlannerKind::CnnbCl), 0.5);
+        assert_eq!(cfg.give_up_share_for(PlannerKind::PatchMetric), 0.98);
+        assert_eq!(cfg.problem(), None);
+        // The default writes no table, so a folder made before the field still matches.
+        assert!(!toml::to_string(&EpisodeConfig::default()).unwrap().contains("give_up_share_of"));
+    }
+
+    #[test]
+    fn an_unknown_planner_or_a_share_out_of_range_is_named() {
+        let cfg: EpisodeConfig = toml::from_str("[give_up_share_of]\ncnnbcl = 0.5\n").unwrap();
+        assert!(cfg.problem().unwrap().contains("no planner \"cnnbcl\""), "{:?}", cfg.problem());
+        let cfg: EpisodeConfig = toml::from_str("[give_up_share_of]\ncnnb-cl = 1.5\n").unwrap();
+        assert!(cfg.problem().unwrap().contains("give_up_share_of.cnnb-cl = 1.5"));
+        let cfg = EpisodeConfig { give_up_share: 0.0, ..Default::default() };
+        assert!(cfg.problem().unwrap().starts_with("give_up_share = 0"));
     }
 }
