@@ -1,4 +1,5 @@
-//! Every sensitivity file in `docs/sensitivity/` is episode settings a benchmark runs with.
+//! Episode settings a benchmark runs with: every sensitivity file in `docs/sensitivity/` is one,
+//! and a benchmark refuses settings it cannot run.
 
 use suction_picking::EpisodeConfig;
 
@@ -18,4 +19,18 @@ fn every_sensitivity_file_reads_as_episode_settings_without_a_problem() {
         }
     }
     assert!(read >= 8, "{read} sensitivity files in {}", dir.display());
+}
+
+#[test]
+fn a_benchmark_with_a_stop_share_for_no_planner_is_refused_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = suction_picking::BenchConfig::new(
+        vec![1],
+        vec![suction_picking::planners::PlannerKind::PatchMetric],
+        1,
+    );
+    cfg.episode.give_up_share_of.insert("cnnbcl".into(), 0.5);
+    let err = suction_picking::Bench::create(dir.path(), cfg).err().expect("refused").to_string();
+    assert!(err.contains("bench.toml") && err.contains("no planner \"cnnbcl\""), "{err}");
+    assert!(!dir.path().join("bench.toml").exists());
 }

@@ -162,6 +162,9 @@ impl Bench {
                 )));
             }
         }
+        if let Some(problem) = config.episode.problem() {
+            return Err(BenchError::File(FileError::format(dir.join(CONFIG_FILE), problem)));
+        }
         let text = toml::to_string(&config).expect("serializable");
         let path = dir.join(CONFIG_FILE);
         if path.exists() {
@@ -198,8 +201,11 @@ impl Bench {
     pub fn open(dir: &Path) -> Result<Self, BenchError> {
         let path = dir.join(CONFIG_FILE);
         let text = std::fs::read_to_string(&path).map_err(io(&path))?;
-        let config = toml::from_str(&text)
+        let config: BenchConfig = toml::from_str(&text)
             .map_err(|e| BenchError::File(FileError::format(path.clone(), e.to_string())))?;
+        if let Some(problem) = config.episode.problem() {
+            return Err(BenchError::File(FileError::format(path, problem)));
+        }
         Ok(Self { dir: dir.into(), config })
     }
 

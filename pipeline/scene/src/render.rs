@@ -121,15 +121,13 @@ pub fn render(
                 // Time of impact is in units of `dir`, whose camera-frame z is 1: it is the depth.
                 let mut best: Option<(f64, DVec3, Option<u32>)> = None;
                 for (k, (o, pose)) in scene.objects.iter().zip(&poses).enumerate() {
-                    if !boxes[k].intersects_local_ray(&ray, best.map_or(f64::MAX, |b| b.0)) {
+                    let nearest = best.map_or(f64::MAX, |b| b.0);
+                    if !boxes[k].intersects_local_ray(&ray, nearest) {
                         continue;
                     }
-                    if let Some(hit) = o.trimesh().cast_ray_and_get_normal(
-                        pose,
-                        &ray,
-                        best.map_or(f64::MAX, |b| b.0),
-                        false,
-                    ) && best.is_none_or(|b| hit.time_of_impact < b.0)
+                    if let Some(hit) =
+                        o.trimesh().cast_ray_and_get_normal(pose, &ray, nearest, false)
+                        && best.is_none_or(|b| hit.time_of_impact < b.0)
                     {
                         best = Some((hit.time_of_impact, hit.normal, Some(k as u32)));
                     }
