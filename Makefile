@@ -17,7 +17,8 @@
 #   make test               formatting, lints and every test (sets up .venv with torch and pyarrow first):
 #                           test-pipeline (torch-free crates; .venv with pyarrow only), then test-torch
 #   make bench              metric, end-to-end dataset and model benchmarks
-#   make build-torch        the `suction` binary with the trained-model scorer (suction plan --model)
+#   make build-torch        the `suction` binary with the trained-model scorer, as target/release/suction-torch
+#                           (suction-torch plan --model RUN)
 #   make plan-demo          a rendered level-1 scene planned with MODEL (or plane-fit) into plan-demo/
 #   make bench-plan         planning time per step, median of 20 runs, each scorer (MODEL if it exists)
 #   make bench-picking      simulated random picking, levels 1-6, every planner (Table 4), into reports/picking
@@ -94,11 +95,15 @@ build:
 release: venv
 	$(TORCH_ENV) $(CARGO) build --release -p suction-cli -p suction-train -p suction-eval
 
-# `suction` linked to libtorch: `suction plan --model RUN` scores with the trained CNN. It
-# needs the venv's torch at run time, so run it through these targets or with TORCH_ENV's
-# LD_LIBRARY_PATH. `make build` makes the torch-free binary again (cargo keeps both builds).
+# `suction` linked to libtorch, kept as target/release/suction-torch: `suction-torch plan
+# --model RUN` scores with the trained CNN. Cargo writes both builds to target/release/suction,
+# so every later `make build` or `make release` (make dataset, train, bench-picking, …) would
+# put the torch-free one back there; the copy keeps this one. It needs the venv's torch at run
+# time: run it through these targets or with TORCH_ENV's LD_LIBRARY_PATH.
+SUCTION_TORCH := target/release/suction-torch
 build-torch: venv
 	$(TORCH_ENV) $(CARGO) build --release -p suction-cli --features torch
+	cp -f $(SUCTION) $(SUCTION_TORCH).tmp && mv -f $(SUCTION_TORCH).tmp $(SUCTION_TORCH)
 
 MODEL_RUN := $(or $(MODEL),runs/$(PRESET))
 # The YCB meshes of picking levels 4–6: `make meshes`' download, else the shared copy.
@@ -106,20 +111,20 @@ YCB ?= $(if $(wildcard meshes/ycb),meshes/ycb,../shared/meshes/ycb)
 PLAN_DIR  := $(or $(OUT),plan-demo)
 
 plan-demo: build-torch
-	$(TORCH_ENV) $(SUCTION) scene generate --level 1 --seed 6 --out $(PLAN_DIR)/scene.json
-	$(TORCH_ENV) $(SUCTION) scene render $(PLAN_DIR)/scene.json --out $(PLAN_DIR)/scene
-	$(TORCH_ENV) $(SUCTION) plan --cloud $(PLAN_DIR)/scene/cloud.ply \
+	$(TORCH_ENV) $(SUCTION_TORCH) scene generate --level 1 --seed 6 --out $(PLAN_DIR)/scene.json
+	$(TORCH_ENV) $(SUCTION_TORCH) scene render $(PLAN_DIR)/scene.json --out $(PLAN_DIR)/scene
+	$(TORCH_ENV) $(SUCTION_TORCH) plan --cloud $(PLAN_DIR)/scene/cloud.ply \
 	  $(if $(wildcard $(MODEL_RUN)/model.json),--model $(MODEL_RUN),--scorer plane-fit) \
 	  --radius-mm 20 --out $(PLAN_DIR)/plan.json --png $(PLAN_DIR)/plan.png
 
 # A level-1 scene (Kinect-like, about 26,000 points), 2,000 scored candidates, 20 runs per scorer.
 bench-plan: build-torch
-	$(TORCH_ENV) $(SUCTION) scene generate --level 1 --seed 6 --out target/bench-plan/scene.json
-	$(TORCH_ENV) $(SUCTION) scene render target/bench-plan/scene.json --out target/bench-plan/scene
+	$(TORCH_ENV) $(SUCTION_TORCH) scene generate --level 1 --seed 6 --out target/bench-plan/scene.json
+	$(TORCH_ENV) $(SUCTION_TORCH) scene render target/bench-plan/scene.json --out target/bench-plan/scene
 	for s in random plane-fit patch-metric; do \
-	  $(TORCH_ENV) $(SUCTION) plan --cloud target/bench-plan/scene/cloud.ply --scorer $$s --repeat 20 || exit 1; done
+	  $(TORCH_ENV) $(SUCTION_TORCH) plan --cloud target/bench-plan/scene/cloud.ply --scorer $$s --repeat 20 || exit 1; done
 	if [ -f $(MODEL_RUN)/model.json ]; then \
-	  $(TORCH_ENV) $(SUCTION) plan --cloud target/bench-plan/scene/cloud.ply --model $(MODEL_RUN) --device cpu --repeat 20; \
+	  $(TORCH_ENV) $(SUCTION_TORCH) plan --cloud target/bench-plan/scene/cloud.ply --model $(MODEL_RUN) --device cpu --repeat 20; \
 	else echo "no trained model at $(MODEL_RUN) (MODEL=...): model scoring skipped"; fi
 
 build-eval: release

@@ -390,8 +390,8 @@ fn load_model(
 ) -> Result<(Box<dyn Scorer>, ModelRef)> {
     check_run(run)?;
     bail!(
-        "this `suction` was built without libtorch, so it cannot run {}: build it with `make build-torch` \
-         (cargo build --release -p suction-cli --features torch), or plan with --scorer plane-fit|patch-metric",
+        "this `suction` was built without libtorch, so it cannot run {}: run `make build-torch` and use \
+         target/release/suction-torch (or cargo build --release -p suction-cli --features torch), or plan with --scorer plane-fit|patch-metric",
         run.display()
     )
 }

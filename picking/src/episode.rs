@@ -32,15 +32,22 @@ pub struct EpisodeConfig {
     /// Failures in a row that end the episode.
     pub max_failure_streak: usize,
     /// A planner that predicts quality stops instead of trying a grasp it predicts at or above
-    /// this share of `F_N` (every candidate predicted unsealed).
+    /// this share of `F_N` (every candidate predicted unsealed), unless `give_up_share_of`
+    /// gives it its own.
     pub give_up_share: f64,
     /// A `give_up_share` of a planner's own, by its name as `--planners` spells it: a stop rule
     /// suits a planner by how its scores read (a calibrated CNN seldom predicts `F_N`; the
     /// patch metric's observed-patch score often lifts past `F_N / 2`; `docs/picking.md`).
-    /// Planners it does not name use `give_up_share`.
-    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    /// Planners it does not name use `give_up_share`. The default names every CNN planner, at
+    /// [`MODEL_GIVE_UP_SHARE`]; an empty table gives every planner `give_up_share`.
     pub give_up_share_of: BTreeMap<String, f64>,
 }
+
+/// The default stop share of the CNN planners (those that need a model): half of `F_N`, 17.5 N,
+/// at best even odds that the cup seals at the wrist's rotation. A planner scoring with a
+/// calibrated regression model seldom predicts 98 % of `F_N`, so under the others' 0.98 it
+/// goes on trying grasps it predicts to leak (`docs/picking.md`, "Episodes and planners").
+pub const MODEL_GIVE_UP_SHARE: f64 = 0.5;
 
 impl Default for EpisodeConfig {
     fn default() -> Self {
@@ -53,7 +60,11 @@ impl Default for EpisodeConfig {
             attempts_per_object: 2,
             max_failure_streak: 5,
             give_up_share: 0.98,
-            give_up_share_of: BTreeMap::new(),
+            give_up_share_of: PlannerKind::ALL
+                .iter()
+                .filter(|p| p.needs_model())
+                .map(|p| (p.name().to_string(), MODEL_GIVE_UP_SHARE))
+                .collect(),
         }
     }
 }
@@ -360,12 +371,28 @@ mod tests {
 
     #[test]
     fn a_planner_named_in_give_up_share_of_plays_under_its_own_share() {
-        let cfg: EpisodeConfig = toml::from_str("[give_up_share_of]\ncnnb-cl = 0.5\n").unwrap();
-        assert_eq!(cfg.give_up_share_for(PlannerKind::CnnbCl), 0.5);
+        let cfg: EpisodeConfig = toml::from_str("[give_up_share_of]\ncnnb-cl = 0.6\n").unwrap();
+        assert_eq!(cfg.give_up_share_for(PlannerKind::CnnbCl), 0.6);
+        // The file's table replaces the default's: the other CNN planners take give_up_share.
+        assert_eq!(cfg.give_up_share_for(PlannerKind::CnnbClLoad), 0.98);
         assert_eq!(cfg.give_up_share_for(PlannerKind::PatchMetric), 0.98);
         assert_eq!(cfg.problem(), None);
-        // The default writes no table, so a folder made before the field still matches.
-        assert!(!toml::to_string(&EpisodeConfig::default()).unwrap().contains("give_up_share_of"));
+        let uniform: EpisodeConfig = toml::from_str("[give_up_share_of]\n").unwrap();
+        assert!(PlannerKind::ALL.iter().all(|&p| uniform.give_up_share_for(p) == 0.98));
+    }
+
+    #[test]
+    fn by_default_the_cnn_planners_stop_at_even_odds_and_the_others_at_98_percent() {
+        let cfg = EpisodeConfig::default();
+        for p in PlannerKind::ALL {
+            let want = if p.needs_model() { MODEL_GIVE_UP_SHARE } else { 0.98 };
+            assert_eq!(cfg.give_up_share_for(p), want, "{}", p.name());
+        }
+        // The settings file states the table, and reads back as the same settings.
+        let text = toml::to_string(&cfg).unwrap();
+        assert!(text.contains("[give_up_share_of]") && text.contains("cnnb-cl = 0.5"), "{text}");
+        assert_eq!(toml::from_str::<EpisodeConfig>(&text).unwrap(), cfg);
+        assert_eq!(toml::from_str::<EpisodeConfig>("").unwrap(), cfg);
     }
 
     #[test]

@@ -25,8 +25,19 @@ pub fn device(choice: DeviceChoice) -> Result<Device, TrainError> {
 fn outputs(net: &GraspNet, x: &[f32], device: Device) -> Vec<f32> {
     let b = (x.len() / suction_schema::PATCH_LEN) as i64;
     let t = Tensor::from_slice(x).reshape(suction_schema::patch_shape(b)).to_device(device);
-    let y = net.forward(&t).reshape([-1]);
+    let y = net.forward(&channels_last(&t)).reshape([-1]);
     Vec::<f32>::try_from(y.to_device(Device::Cpu).to_kind(Kind::Float)).unwrap_or_default()
+}
+
+/// The same `[b, 3, 11, 11]` tensor stored channels-last (`[b, 11, 11, 3]` in memory). Given
+/// such an input, libtorch's oneDNN convolutions run in the channels-last layout through the
+/// whole network, which suits its 16- and 32-channel layers better on the CPU: scoring 2,000
+/// candidates took about 8 % less (`suction plan --repeat 10`, 6 alternated runs each on 2
+/// cores: median 206 ms against 224 ms). The outputs differ from the default layout's in the
+/// last bits only (the sums run in another order; tested below). Training keeps the default
+/// layout.
+fn channels_last(t: &Tensor) -> Tensor {
+    t.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2])
 }
 
 /// Rows scored per forward pass. A c = 2 activation of 512 rows is 512 × 64 × 121 × 4 B =
@@ -284,5 +295,31 @@ impl suction_plan::score::Scorer for Scorer {
         _: &[f32],
     ) -> Result<(Vec<f32>, Option<Vec<f32>>), suction_plan::PlanError> {
         Ok(Scorer::score_with_seal(self, patches))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ModelConfig;
+    use crate::config::Readout;
+    use tch::nn::Module;
+
+    #[test]
+    fn the_channels_last_input_gives_the_same_outputs_to_the_last_bits() {
+        tch::manual_seed(5);
+        let vs = VarStore::new(Device::Cpu);
+        let cfg =
+            ModelConfig { readout: Readout::Flatten, summaries: true, ..ModelConfig::new(1, 3, 2) };
+        let net = GraspNet::with_outputs(&vs.root(), &cfg, 2);
+        let x = Tensor::randn(suction_schema::patch_shape(300), (tch::Kind::Float, Device::Cpu));
+        let cl = channels_last(&x);
+        assert_eq!(cl.size(), x.size());
+        assert!(!cl.is_contiguous(), "the layout must change, or the test tests nothing");
+        let (a, b) = tch::no_grad(|| (net.forward(&x), net.forward(&cl)));
+        let scale = f64::try_from(a.abs().max()).unwrap();
+        let diff = f64::try_from((&a - &b).abs().max()).unwrap();
+        assert!(scale > 1e-3, "outputs {scale}");
+        assert!(diff <= 1e-5 * scale, "largest difference {diff} against outputs up to {scale}");
     }
 }

@@ -16,9 +16,14 @@ pub const CONFIG_FILE: &str = "bench.toml";
 /// its patches on the surface's median height around the candidate,
 /// `suction_plan::candidates::Cropper::crop_on_surface`; 3: `cnnb-cl-load`'s check adds the
 /// cup's vacuum, friction and torsion limits on the patch's surface to the bending limit,
-/// `suction_plan::load::LoadCheck::lift`). A folder of another version is refused, so its
-/// episodes never mix with this build's.
-pub const PLANNER_RULES: u32 = 3;
+/// `suction_plan::load::LoadCheck::lift`; 4: the CNN planners stop at half of `F_N` by
+/// default, [`crate::episode::MODEL_GIVE_UP_SHARE`]). A folder of another version is refused,
+/// so its episodes never mix with this build's.
+pub const PLANNER_RULES: u32 = 4;
+
+/// The first rule version whose `bench.toml` states `[episode.give_up_share_of]`: an older
+/// file without the table ran every planner at `give_up_share`.
+const STATES_GIVE_UP_TABLE: u32 = 4;
 
 /// What a benchmark runs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -64,6 +69,24 @@ fn yes() -> bool {
 }
 
 impl BenchConfig {
+    /// Reads a `bench.toml`. A file of rule version 3 or older has no
+    /// `[episode.give_up_share_of]` and means none: every planner played under
+    /// `give_up_share` (the default table came with version 4).
+    pub fn from_toml(text: &str) -> Result<Self, toml::de::Error> {
+        let mut config: BenchConfig = toml::from_str(text)?;
+        if config.planner_rules < STATES_GIVE_UP_TABLE {
+            let doc: toml::Table = toml::from_str(text)?;
+            let stated = doc
+                .get("episode")
+                .and_then(|e| e.as_table())
+                .is_some_and(|e| e.contains_key("give_up_share_of"));
+            if !stated {
+                config.episode.give_up_share_of.clear();
+            }
+        }
+        Ok(config)
+    }
+
     /// This config with `other`'s levels, planners and episode count: what a benchmark may
     /// change and still resume, since those settings only say how many cells and episodes run.
     /// Masses may be added (the objects of a new level's class) but not changed.

@@ -149,6 +149,12 @@ pub struct Bench {
     pub config: BenchConfig,
 }
 
+fn rules_mismatch(theirs: u32) -> String {
+    format!(
+        "was run by planners of rule version {theirs} and this build's are version {PLANNER_RULES} (they would play its episodes differently); use another --out"
+    )
+}
+
 impl Bench {
     /// Creates the folder with `config`, or opens it when it already holds the same config;
     /// a different config is refused (results of two configs never mix).
@@ -170,14 +176,11 @@ impl Bench {
         if path.exists() {
             let old = std::fs::read_to_string(&path).map_err(io(&path))?;
             if old != text {
-                let old = toml::from_str::<BenchConfig>(&old).ok();
+                let old = BenchConfig::from_toml(&old).ok();
                 if let Some(o) = old.as_ref().filter(|o| o.planner_rules != config.planner_rules) {
                     return Err(BenchError::File(FileError::format(
                         path,
-                        format!(
-                            "was run by planners of rule version {} and this build's are version {} (they would play its episodes differently); use another --out",
-                            o.planner_rules, config.planner_rules
-                        ),
+                        rules_mismatch(o.planner_rules),
                     )));
                 }
                 let same_settings = old.is_some_and(|old| old.with_extent_of(&config) == config);
@@ -201,7 +204,7 @@ impl Bench {
     pub fn open(dir: &Path) -> Result<Self, BenchError> {
         let path = dir.join(CONFIG_FILE);
         let text = std::fs::read_to_string(&path).map_err(io(&path))?;
-        let config: BenchConfig = toml::from_str(&text)
+        let config = BenchConfig::from_toml(&text)
             .map_err(|e| BenchError::File(FileError::format(path.clone(), e.to_string())))?;
         if let Some(problem) = config.episode.problem() {
             return Err(BenchError::File(FileError::format(path, problem)));
@@ -351,6 +354,14 @@ impl Bench {
         shapes: &mut ShapeCache,
         log: &mut dyn FnMut(&str),
     ) -> Result<(), BenchError> {
+        // An opened folder (a Slurm task's, a report's) may be of other rules: it may be
+        // reported, but not played on.
+        if self.config.planner_rules != PLANNER_RULES {
+            return Err(BenchError::File(FileError::format(
+                self.dir.join(CONFIG_FILE),
+                rules_mismatch(self.config.planner_rules),
+            )));
+        }
         let cells = self.cells();
         let Some(&(level, planner)) = cells.get(index) else {
             return Err(BenchError::File(FileError::format(
@@ -672,6 +683,31 @@ mod tests {
         let fresh = tempfile::tempdir().unwrap();
         let first = Bench::create(fresh.path(), config.clone()).unwrap().config;
         assert_eq!(Bench::create(fresh.path(), config.clone()).unwrap().config, first);
+    }
+
+    #[test]
+    fn an_older_folder_reads_as_the_rules_it_ran_and_is_not_played_on() {
+        let dir = tempfile::tempdir().unwrap();
+        let config = BenchConfig::new(vec![1], vec![PlannerKind::CnnbCl], 1);
+        // What a rule-version-3 build wrote: no stop table (one share for every planner).
+        let text =
+            toml::to_string(&config).unwrap().replace("planner_rules = 4", "planner_rules = 3");
+        let old: String = text
+            .split("\n[")
+            .filter(|t| !t.starts_with("episode.give_up_share_of]"))
+            .collect::<Vec<_>>()
+            .join("\n[");
+        assert!(text.contains("give_up_share_of") && !old.contains("give_up_share_of"));
+        std::fs::write(dir.path().join(CONFIG_FILE), &old).unwrap();
+        let bench = Bench::open(dir.path()).unwrap();
+        assert_eq!(bench.config.planner_rules, 3);
+        assert_eq!(bench.config.episode.give_up_share_for(PlannerKind::CnnbCl), 0.98);
+        let e = bench.run_cell(0, None, &mut ShapeCache::default(), &mut |_| {}).unwrap_err();
+        assert!(e.to_string().contains("rule version 3"), "{e}");
+        // This build's file keeps its table.
+        let now = BenchConfig::from_toml(&toml::to_string(&config).unwrap()).unwrap();
+        assert_eq!(now.episode.give_up_share_for(PlannerKind::CnnbCl), 0.5);
+        assert_eq!(now, config);
     }
 
     #[test]
