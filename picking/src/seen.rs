@@ -41,6 +41,9 @@ impl Familiarity {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TrainedMeshes {
     hashes: BTreeSet<String>,
+    /// Their names, which an evaluation's per-object rows carry (empty from
+    /// [`TrainedMeshes::from_hashes`]).
+    names: BTreeSet<String>,
 }
 
 impl TrainedMeshes {
@@ -52,12 +55,22 @@ impl TrainedMeshes {
         let records: Vec<MeshRecord> = serde_json::from_slice(&bytes).map_err(|e| {
             BenchError::File(FileError::format(&path, format!("not a mesh list: {e}")))
         })?;
-        Ok(Self::from_hashes(records.into_iter().filter(|r| !r.test).map(|r| r.sha256)))
+        let trained: Vec<MeshRecord> = records.into_iter().filter(|r| !r.test).collect();
+        Ok(Self {
+            names: trained.iter().map(|r| r.name.clone()).collect(),
+            ..Self::from_hashes(trained.into_iter().map(|r| r.sha256))
+        })
     }
 
     /// A set of training-mesh hashes.
     pub fn from_hashes(hashes: impl IntoIterator<Item = String>) -> Self {
-        Self { hashes: hashes.into_iter().collect() }
+        Self { hashes: hashes.into_iter().collect(), names: BTreeSet::new() }
+    }
+
+    /// Whether a mesh of this name was trained on (known only for a set [`TrainedMeshes::read`]
+    /// from a dataset).
+    pub fn contains_name(&self, name: &str) -> bool {
+        self.names.contains(name)
     }
 
     /// Whether the mesh with this hash was trained on.

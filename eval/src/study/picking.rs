@@ -117,7 +117,7 @@ pub fn run(
         }
         None => None,
     };
-    let note = super::note::model_note(&bench.config, model.as_ref(), trained.is_some());
+    let note = super::note::model_note(&bench.config, model.as_ref(), trained.as_ref());
     let summary = bench.summary(trained.as_ref());
     crate::picking::write_chart(&bench.dir.join("success.png"), &summary)?;
     let (path, _) = bench.write_report(Some("success.png"), Some(&note), trained.as_ref())?;

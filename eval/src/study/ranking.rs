@@ -97,6 +97,7 @@ pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, Ev
     let note = super::note::run_note(
         &study.model.display().to_string(),
         mixed.as_ref().unwrap_or(&network),
+        trained.as_ref().ok(),
     ) + " "
         + &objects;
     let text = format!(
