@@ -130,14 +130,17 @@ pub fn features(patch: &[f32]) -> [f32; FEATURES] {
     out
 }
 
+/// The features of each of the flattened raw patches.
+pub(super) fn feature_rows(patches: &[f32]) -> Vec<[f32; FEATURES]> {
+    use rayon::prelude::*;
+    patches.par_chunks_exact(PATCH_LEN).map(features).collect()
+}
+
 /// The features of flattened raw patches, column-major (`FEATURES` columns of `n` rows), as
 /// the booster reads them.
 pub(super) fn feature_columns(patches: &[f32]) -> (Vec<f64>, usize) {
     let n = patches.len() / PATCH_LEN;
-    let rows: Vec<[f32; FEATURES]> = {
-        use rayon::prelude::*;
-        patches.par_chunks_exact(PATCH_LEN).map(features).collect()
-    };
+    let rows = feature_rows(patches);
     let mut cols = vec![0f64; n * FEATURES];
     for (i, f) in rows.iter().enumerate() {
         for (j, v) in f.iter().enumerate() {

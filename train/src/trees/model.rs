@@ -1,7 +1,7 @@
 //! A fitted pair of tree models (a seal classifier and a sealed-quality regressor), their mix
 //! with the network's predictions, and their file (`trees.json`).
 
-use super::features::{FEATURES, feature_columns};
+use super::features::{FEATURES, feature_columns, feature_rows};
 use crate::TrainError;
 use crate::config::TreeSettings;
 use crate::data::{Examples, seal_probability, sealed_quality};
@@ -35,6 +35,113 @@ struct TreesFile {
 /// A fitted pair of tree models (seal classifier, sealed-quality regressor).
 pub struct Trees {
     file: TreesFile,
+    /// `file.seal` and `file.quality` laid out for scoring ([`Flat`]).
+    flat: [Flat; 2],
+}
+
+/// A booster's trees laid out for scoring a batch, with the booster's own arithmetic.
+///
+/// forust's `predict` walks its 80-byte nodes one tree at a time, handing every tree's rows
+/// to rayon and collecting them into a vector of its own: with the `default` preset's 2 × 150
+/// trees of up to 255 leaves, the trees added 70–80 ms to the scoring of a 2,000-candidate
+/// plan (`suction plan --repeat 20` with and without `--no-trees` on `make bench-plan`'s
+/// scene, 2 cores). Here the nodes are 32 bytes in one array, each rayon task walks every tree
+/// over a block of rows that stays in cache, and eight rows walk a tree side by side so that
+/// their loads overlap: the trees' part of the same plans took 31–42 ms (timed inside the
+/// scorer, 8 plans). A row's sum is the booster's: its base score,
+/// then each tree's leaf (`f32` widened) in the trees' order, with the same comparisons
+/// (`value < split`, missing values to the missing branch), so the predictions are the same
+/// numbers to the last bit (tested).
+struct Flat {
+    base_score: f64,
+    missing: f64,
+    /// Each tree's root in `nodes`.
+    roots: Vec<u32>,
+    nodes: Vec<FlatNode>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct FlatNode {
+    split_value: f64,
+    feature: u32,
+    left: u32,
+    right: u32,
+    missing: u32,
+    leaf: f32,
+    is_leaf: bool,
+}
+
+/// Rows one rayon task scores through every tree.
+const FLAT_BLOCK: usize = 64;
+
+/// Rows that walk a tree side by side.
+const LANES: usize = 8;
+
+impl Flat {
+    fn new(b: &GradientBooster) -> Self {
+        let trees = &b.trees[..b.prediction_iteration.unwrap_or(b.trees.len()).min(b.trees.len())];
+        let (mut roots, mut nodes) = (Vec::with_capacity(trees.len()), Vec::new());
+        for t in trees {
+            let at = nodes.len() as u32;
+            roots.push(at);
+            nodes.extend(t.nodes.iter().map(|n| FlatNode {
+                split_value: n.split_value,
+                feature: n.split_feature as u32,
+                left: at + n.left_child as u32,
+                right: at + n.right_child as u32,
+                missing: at + n.missing_node as u32,
+                leaf: n.weight_value,
+                is_leaf: n.is_leaf,
+            }));
+        }
+        Self { base_score: b.base_score, missing: b.missing, roots, nodes }
+    }
+
+    fn is_missing(&self, v: f64) -> bool {
+        // forust's rule; it panics on a NaN when `missing` is a number, which the features
+        // never are (finite by construction, proptested in `features`).
+        if self.missing.is_nan() { v.is_nan() } else { v.is_nan() || v == self.missing }
+    }
+
+    fn predict(&self, rows: &[[f32; FEATURES]]) -> Vec<f64> {
+        use rayon::prelude::*;
+        rows.par_chunks(FLAT_BLOCK)
+            .flat_map_iter(|block| {
+                let mut sum = vec![self.base_score; block.len()];
+                for &root in &self.roots {
+                    // LANES rows walk the tree together: their node loads overlap instead of
+                    // waiting on each other.
+                    for (sums, rows) in sum.chunks_mut(LANES).zip(block.chunks(LANES)) {
+                        let mut at = [root as usize; LANES];
+                        let mut done = [false; LANES];
+                        done[rows.len()..].fill(true);
+                        while !done.iter().all(|&d| d) {
+                            for l in 0..rows.len() {
+                                if done[l] {
+                                    continue;
+                                }
+                                let n = &self.nodes[at[l]];
+                                if n.is_leaf {
+                                    sums[l] += f64::from(n.leaf);
+                                    done[l] = true;
+                                    continue;
+                                }
+                                let v = f64::from(rows[l][n.feature as usize]);
+                                at[l] = if self.is_missing(v) {
+                                    n.missing
+                                } else if v < n.split_value {
+                                    n.left
+                                } else {
+                                    n.right
+                                } as usize;
+                            }
+                        }
+                    }
+                }
+                sum
+            })
+            .collect()
+    }
 }
 
 fn booster(objective: ObjectiveType, s: &TreeSettings, min_leaf_weight: f32) -> GradientBooster {
@@ -96,17 +203,20 @@ impl Trees {
             .fit(&xq, &yq, &wq, None)
             .map_err(|e| forust_error("fitting the quality trees", e))?;
         let format = FORMAT.into();
-        Ok(Self {
-            file: TreesFile {
-                format,
-                settings,
-                f_n,
-                dataset,
-                dataset_manifest_sha256,
-                seal,
-                quality,
-            },
-        })
+        Ok(Self::new(TreesFile {
+            format,
+            settings,
+            f_n,
+            dataset,
+            dataset_manifest_sha256,
+            seal,
+            quality,
+        }))
+    }
+
+    fn new(file: TreesFile) -> Self {
+        let flat = [Flat::new(&file.seal), Flat::new(&file.quality)];
+        Self { file, flat }
     }
 
     /// The settings they were fitted with.
@@ -129,13 +239,9 @@ impl Trees {
 
     /// Predicted quality (N) and seal probability of each flattened raw patch.
     pub fn predict(&self, patches: &[f32]) -> (Vec<f32>, Vec<f32>) {
-        let (cols, n) = feature_columns(patches);
-        if n == 0 {
-            return (vec![], vec![]);
-        }
-        let x = Matrix::new(&cols, n, FEATURES);
-        let logit = self.file.seal.predict(&x, true);
-        let q_s = self.file.quality.predict(&x, true);
+        let rows = feature_rows(patches);
+        let logit = self.flat[0].predict(&rows);
+        let q_s = self.flat[1].predict(&rows);
         let f_n = self.file.f_n;
         logit
             .iter()
@@ -187,7 +293,7 @@ impl Trees {
             )));
         }
         file.settings.validate()?;
-        Ok(Self { file })
+        Ok(Self::new(file))
     }
 
     /// Loads `run/trees.json` if the run folder has one.
@@ -270,6 +376,34 @@ mod tests {
         let back = Trees::load(&path).unwrap();
         assert_eq!(back.predict(&ex.patches), (q, p));
         assert_eq!(back.settings(), &small());
+    }
+
+    #[test]
+    fn the_flat_trees_predict_what_the_booster_predicts_to_the_last_bit() {
+        // Labels the tilt rule does not explain, so that the trees branch deeply.
+        let mut ex = tilted_rows(800);
+        for i in 0..ex.len() {
+            ex.sealed_fraction[i] = ((i * 31) % 3) as f32 / 2.0;
+            ex.quality[i] = ((i * 7919) % 35) as f32;
+        }
+        let settings = TreeSettings { max_leaves: 32, ..small() };
+        let trees = Trees::fit(&ex, 35.0, settings, "d".into(), "s".into()).unwrap();
+        // Other patches than the fitted ones: bumps and tilts the fit never saw.
+        let mut patches = Vec::new();
+        for i in 0..300 {
+            let (a, b) = ((i % 17) as f32 / 17.0, (i % 7) as f32 / 7.0);
+            patches
+                .extend(patch(10.0, |gx, gy| a * gx - b * gy + 0.3 * (gx * gy * (i as f32)).sin()));
+        }
+        let (cols, n) = feature_columns(&patches);
+        let x = Matrix::new(&cols, n, FEATURES);
+        let rows = feature_rows(&patches);
+        for (b, flat) in [&trees.file.seal, &trees.file.quality].into_iter().zip(&trees.flat) {
+            assert!(b.trees.iter().any(|t| t.nodes.len() >= 5), "the trees must branch");
+            let want: Vec<u64> = b.predict(&x, true).iter().map(|v| v.to_bits()).collect();
+            let got: Vec<u64> = flat.predict(&rows).iter().map(|v| v.to_bits()).collect();
+            assert_eq!(got, want);
+        }
     }
 
     #[test]
