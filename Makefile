@@ -12,6 +12,9 @@
 #                           with the gradient-boosted trees mixed into its scores (TREES=0: the network alone)
 #   make train PRESET=tiny DATA=shards/tiny OUT=runs/tiny
 #   make evaluate MODEL=runs/ycb DATA=shards/ycb-seed7   a model and the baselines on every row of another dataset
+#   make evaluate-fresh MODEL=runs/ycb-unseen   fresh object rows (the paper config, seed 19, 100,000 rows) of
+#                           the YCB training half and of the benchmark half, and MODEL evaluated on each:
+#                           the training targets on objects seen and never seen (the picking report cites them)
 #   make sweep              architecture sweep + noise study on shards/default, report in reports/default (under 2 h)
 #   make sweep PRESET=tiny DATA=shards/tiny OUT=/tmp/sweep
 #   make test               formatting, lints and every test (sets up .venv with torch and pyarrow first):
@@ -84,7 +87,7 @@ GEN_ARGS := --preset $(PRESET) --out $(DATA_OUT) \
             $(if $(MESHES),--meshes $(MESHES)) $(if $(ROWS),--examples $(ROWS)) $(if $(THREADS),--threads $(THREADS)) \
             $(if $(filter 1,$(HOLDOUT)),--hold-out-benchmark)
 
-.PHONY: venv-trees tree-baseline release build build-torch plan-demo bench-plan bench-picking bench-ranking build-eval dataset verify stats meshes venv venv-data train evaluate sweep test test-pipeline test-torch lint lint-pipeline bench bench-metric bench-dataset bench-train clean
+.PHONY: venv-trees tree-baseline release build build-torch plan-demo bench-plan bench-picking bench-ranking build-eval dataset verify stats meshes venv venv-data train evaluate evaluate-fresh sweep test test-pipeline test-torch lint lint-pipeline bench bench-metric bench-dataset bench-train clean
 
 build:
 	$(CARGO) build --release -p suction-cli
@@ -198,6 +201,19 @@ train: release
 evaluate: release
 	$(TORCH_ENV) target/release/suction-train evaluate --model $(or $(MODEL),runs/$(PRESET)) --data $(DATA) --rows all --examples 0 \
 	  $(if $(PREDICTIONS),--predictions $(PREDICTIONS))
+
+# Fresh rows for a held-out model: the paper config with another seed, once of the training
+# half of the YCB objects (seen) and once of the benchmark half (never seen). Generating is
+# skipped when done; the evaluations land in MODEL as evaluation-fresh-*.json, where the
+# picking and ranking reports find them.
+FRESH_SEED ?= 19
+FRESH_GEN := $(SUCTION) generate --preset paper --meshes $(YCB) --seed $(FRESH_SEED) --examples $(or $(ROWS),100000)
+evaluate-fresh: release
+	$(FRESH_GEN) --hold-out-benchmark --out shards/fresh-seen-s$(FRESH_SEED)
+	$(FRESH_GEN) --benchmark-objects-only --out shards/fresh-unseen-s$(FRESH_SEED)
+	for half in seen unseen; do \
+	  $(TORCH_ENV) target/release/suction-train evaluate --model $(MODEL_RUN) --data shards/fresh-$$half-s$(FRESH_SEED) \
+	    --rows all --examples 0 --out $(MODEL_RUN)/evaluation-fresh-$$half.json || exit 1; done
 
 # Every member is trained, evaluated and skipped when done: run it again to resume.
 sweep: build-eval

@@ -37,6 +37,15 @@ pub struct Which {
     /// trained on this dataset has never seen the objects `make bench-picking` picks.
     #[arg(long)]
     hold_out_benchmark: bool,
+    /// Keep only the picking benchmark's half of the objects (every other mesh of the source is
+    /// added to `meshes.exclude`): with another --seed, a fresh dataset of the objects a model
+    /// trained with --hold-out-benchmark never saw (`make evaluate-fresh`).
+    #[arg(long, conflicts_with = "hold_out_benchmark")]
+    benchmark_objects_only: bool,
+    /// Override the dataset seed. Every random draw derives from (seed, example index), so
+    /// another seed gives fresh rows of the same config.
+    #[arg(long)]
+    seed: Option<u64>,
 }
 
 impl Which {
@@ -55,11 +64,21 @@ impl Which {
         if let Some(n) = self.examples {
             cfg.examples = n;
         }
+        if let Some(seed) = self.seed {
+            cfg.seed = seed;
+        }
+        let mut exclude = Vec::new();
         if self.hold_out_benchmark {
-            for name in suction_mesh::split::benchmark_exclusions() {
-                if !cfg.meshes.exclude.contains(&name) {
-                    cfg.meshes.exclude.push(name);
-                }
+            exclude = suction_mesh::split::benchmark_exclusions();
+        }
+        if self.benchmark_objects_only {
+            let set = suction_mesh::MeshSet::parse(&cfg.meshes.source);
+            exclude = suction_mesh::split::training_half_exclusions(&set)
+                .with_context(|| format!("listing the meshes of {}", cfg.meshes.source))?;
+        }
+        for name in exclude {
+            if !cfg.meshes.exclude.contains(&name) {
+                cfg.meshes.exclude.push(name);
             }
         }
         cfg.validate().context("invalid dataset config")?;

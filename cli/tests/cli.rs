@@ -1,5 +1,5 @@
 //! The `suction` binary end to end: resume after `kill -9`, `verify` exit codes, refusal of a
-//! mixed folder, and the error messages users see.
+//! mixed folder, the object halves of the picking benchmark, and the error messages users see.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -117,6 +117,43 @@ fn a_second_config_in_the_same_folder_is_refused_with_a_hint() {
         log.contains("different config") && log.contains("examples = 900") && log.contains("hint:"),
         "{log}"
     );
+}
+
+/// The mesh names a finished dataset was made of (its `_meshes.json`).
+fn mesh_names(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("_meshes.json")).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let list = json.get("meshes").unwrap_or(&json).as_array().unwrap().clone();
+    list.iter().map(|m| m["name"].as_str().unwrap().to_string()).collect()
+}
+
+#[test]
+fn the_two_object_halves_are_disjoint_and_another_seed_gives_other_rows() {
+    let d = tempfile::tempdir().unwrap();
+    let dataset = |name: &str, extra: &[&str]| {
+        let out = d.path().join(name);
+        let mut args = vec!["generate", "--preset", "tiny", "--examples", "300", "--threads", "1"];
+        args.extend_from_slice(extra);
+        let out_s = out.display().to_string();
+        args.extend_from_slice(&["--out", &out_s]);
+        let (ok, log) = run(&args);
+        assert!(ok, "{log}");
+        out
+    };
+    let training = dataset("training", &["--hold-out-benchmark"]);
+    let benchmark = dataset("benchmark", &["--benchmark-objects-only"]);
+    let (t, b) = (mesh_names(&training), mesh_names(&benchmark));
+    assert!(!t.is_empty() && !b.is_empty());
+    assert!(t.iter().all(|n| !b.contains(n)), "{t:?} and {b:?} share a mesh");
+    assert!(b.iter().all(|n| suction_mesh::split::in_benchmark_half(n)), "{b:?}");
+    assert_eq!(t.len() + b.len(), suction_mesh::procedural::builtin_names().len());
+
+    let reseeded = dataset("seed5", &["--benchmark-objects-only", "--seed", "5"]);
+    assert_eq!(mesh_names(&reseeded), b);
+    assert_ne!(shard_bytes(&reseeded), shard_bytes(&benchmark));
+    let (ok, log) =
+        run(&["generate", "--preset", "tiny", "--hold-out-benchmark", "--benchmark-objects-only"]);
+    assert!(!ok && log.contains("cannot be used with"), "{log}");
 }
 
 #[test]

@@ -16,6 +16,9 @@
 //! dataset's `_meshes.json`, not by these names: the split is how to get an unseen model, the
 //! hash is how the benchmark checks it.
 
+use crate::library::scan_folder;
+use crate::{MeshError, MeshSet, procedural};
+
 /// The YCB objects of the benchmark half (all in [`crate::ycb::PAPER_OBJECTS`]).
 pub const BENCHMARK_YCB: [&str; 15] = [
     "002_master_chef_can",
@@ -93,9 +96,34 @@ pub fn benchmark_exclusions() -> Vec<String> {
     BENCHMARK_YCB.iter().chain(BENCHMARK_BUILTIN.iter()).map(|s| s.to_string()).collect()
 }
 
+/// The names a dataset of the mesh source `set` excludes to keep only the benchmark half
+/// (`suction generate --benchmark-objects-only`): every mesh of the source outside that half.
+/// A fresh dataset of these objects measures a held-out model on objects it never saw.
+pub fn training_half_exclusions(set: &MeshSet) -> Result<Vec<String>, MeshError> {
+    let names: Vec<String> = match set {
+        MeshSet::Builtin => procedural::builtin_names().into_iter().map(String::from).collect(),
+        MeshSet::Folder(dir) => scan_folder(dir)?.into_iter().map(|e| e.name).collect(),
+    };
+    Ok(names.into_iter().filter(|n| !in_benchmark_half(n)).collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn keeping_the_benchmark_half_excludes_every_other_built_in_shape() {
+        let excluded = training_half_exclusions(&MeshSet::Builtin).unwrap();
+        for name in procedural::builtin_names() {
+            assert_eq!(
+                excluded.iter().any(|e| e == name),
+                !BENCHMARK_BUILTIN.contains(&name),
+                "{name}"
+            );
+        }
+        let missing = training_half_exclusions(&MeshSet::Folder("/no/such/folder".into()));
+        assert!(matches!(missing, Err(MeshError::MissingFolder { .. })));
+    }
 
     #[test]
     fn the_halves_split_each_class_in_two() {
