@@ -157,6 +157,42 @@ fn the_two_object_halves_are_disjoint_and_another_seed_gives_other_rows() {
 }
 
 #[test]
+fn a_subfolder_of_built_ins_is_held_out_by_the_shapes_own_names() {
+    // `make meshes` writes meshes/ycb/ and meshes/procedural/; MESHES=meshes names the
+    // built-ins `procedural/<shape>`, and HOLDOUT=1 must still leave the benchmark's out.
+    let d = tempfile::tempdir().unwrap();
+    let procedural = d.path().join("procedural").display().to_string();
+    let (ok, log) = run(&["meshes", "export", &procedural]);
+    assert!(ok, "{log}");
+    let meshes = d.path().display().to_string();
+    let out = d.path().join("out");
+    let out_s = out.display().to_string();
+    let (ok, log) = run(&[
+        "generate",
+        "--preset",
+        "tiny",
+        "--examples",
+        "200",
+        "--threads",
+        "1",
+        "--meshes",
+        &meshes,
+        "--hold-out-benchmark",
+        "--out",
+        &out_s,
+    ]);
+    assert!(ok, "{log}");
+    let names = mesh_names(&out);
+    assert!(names.iter().all(|n| n.starts_with("procedural/")), "{names:?}");
+    assert!(names.iter().any(|n| n == "procedural/box_60x60x60"), "{names:?}");
+    assert!(!names.iter().any(|n| suction_mesh::split::in_benchmark_half(n)), "{names:?}");
+    assert_eq!(
+        names.len() + suction_mesh::split::BENCHMARK_BUILTIN.len(),
+        suction_mesh::procedural::builtin_names().len()
+    );
+}
+
+#[test]
 fn bad_input_gets_a_clear_error() {
     let d = tempfile::tempdir().unwrap();
     std::fs::write(d.path().join("flat.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();

@@ -95,7 +95,8 @@ pub struct MeshesConfig {
     /// Factor applied to file coordinates (0.001 for millimetres).
     #[serde(default = "one")]
     pub scale: f64,
-    /// Meshes left out, by name or id prefix (`"012"` drops `012_strawberry`).
+    /// Meshes left out, by name or id prefix (`"012"` drops `012_strawberry`), of the whole
+    /// name or its last part (`"box_60x60x60"` drops `procedural/box_60x60x60`).
     #[serde(default)]
     pub exclude: Vec<String>,
 }

@@ -44,7 +44,8 @@ pub struct MeshEntry {
 
 impl MeshLibrary {
     /// Loads a library. `exclude` drops meshes by name or by id prefix (`"012"` drops
-    /// `012_strawberry`). Errors name the offending file.
+    /// `012_strawberry`), of the whole name or its [`base_name`]. Errors name the offending
+    /// file.
     pub fn load(set: &MeshSet, opts: LoadOptions, exclude: &[String]) -> Result<Self, MeshError> {
         let mut meshes = match set {
             MeshSet::Builtin => procedural::builtin_set(),
@@ -77,10 +78,19 @@ impl MeshLibrary {
     }
 }
 
+/// The last part of a mesh name: `procedural/box_60x60x60` → `box_60x60x60`. A folder's
+/// subfolders prefix its names, so everything that knows meshes by name (exclusions, the
+/// benchmark's halves, the YCB list and masses, the scene levels' classes) reads this part:
+/// `make meshes` writes `meshes/ycb/` and `meshes/procedural/`, and `MESHES=meshes` must
+/// hold out and weigh the same objects as each folder alone.
+pub fn base_name(name: &str) -> &str {
+    name.rsplit('/').next().unwrap_or(name)
+}
+
 fn excluded(name: &str, exclude: &[String]) -> bool {
-    exclude
-        .iter()
-        .any(|x| name == x || name.strip_prefix(x.as_str()).is_some_and(|r| r.starts_with('_')))
+    let matches =
+        |n: &str, x: &str| n == x || n.strip_prefix(x).is_some_and(|r| r.starts_with('_'));
+    exclude.iter().any(|x| matches(name, x) || matches(base_name(name), x))
 }
 
 /// Lists the mesh files of a folder with their dataset names, sorted by name.
@@ -163,6 +173,16 @@ mod tests {
             MeshLibrary::load(&MeshSet::Folder(p.into()), LoadOptions::default(), &["003".into()])
                 .unwrap();
         assert_eq!(lib.meshes.iter().map(|m| m.name.as_str()).collect::<Vec<_>>(), ["a", "sub/b"]);
+        // A subfolder's meshes are excluded by their own name too.
+        let lib =
+            MeshLibrary::load(&MeshSet::Folder(p.into()), LoadOptions::default(), &["b".into()])
+                .unwrap();
+        assert_eq!(
+            lib.meshes.iter().map(|m| m.name.as_str()).collect::<Vec<_>>(),
+            ["003_cracker_box", "a"]
+        );
+        assert_eq!(base_name("sub/b"), "b");
+        assert_eq!(base_name("a"), "a");
     }
 
     #[test]

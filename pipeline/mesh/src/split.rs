@@ -86,8 +86,10 @@ impl Half {
     }
 }
 
-/// Whether the mesh called `name` is in the benchmark half.
+/// Whether the mesh called `name` is in the benchmark half (by its
+/// [`base_name`](crate::library::base_name): `procedural/capsule_r25_l120` is).
 pub fn in_benchmark_half(name: &str) -> bool {
+    let name = crate::library::base_name(name);
     BENCHMARK_YCB.contains(&name) || BENCHMARK_BUILTIN.contains(&name)
 }
 
@@ -121,6 +123,8 @@ mod tests {
                 "{name}"
             );
         }
+        assert!(in_benchmark_half("procedural/capsule_r25_l120"));
+        assert!(!in_benchmark_half("procedural/box_60x60x60"));
         let missing = training_half_exclusions(&MeshSet::Folder("/no/such/folder".into()));
         assert!(matches!(missing, Err(MeshError::MissingFolder { .. })));
     }

@@ -317,8 +317,10 @@ impl SceneSource {
         if let Some((name, problem)) = cfg.problem() {
             return Err(SceneError::Source(format!("scenes.{name}: {problem}")));
         }
-        let has_paper =
-            meshes.iter().any(|m| suction_mesh::ycb::PAPER_OBJECTS.contains(&m.mesh.name.as_str()));
+        let has_paper = meshes.iter().any(|m| {
+            suction_mesh::ycb::PAPER_OBJECTS
+                .contains(&suction_mesh::library::base_name(&m.mesh.name))
+        });
         let classes = std::array::from_fn(|l| {
             let level = Level::from_number(l as u8 + 1).expect("1–6");
             (0..meshes.len())

@@ -82,18 +82,20 @@ pub enum Arrangement {
 /// use the 30 paper-like YCB objects ([`suction_mesh::ycb::PAPER_OBJECTS`]) when the folder
 /// has them, and every mesh of the folder otherwise (a user's own objects).
 pub fn in_class(level: Level, mesh: &Mesh, folder_has_paper_objects: bool) -> bool {
+    let name = suction_mesh::library::base_name(&mesh.name);
     if level.typical() {
-        !folder_has_paper_objects || suction_mesh::ycb::PAPER_OBJECTS.contains(&mesh.name.as_str())
+        !folder_has_paper_objects || suction_mesh::ycb::PAPER_OBJECTS.contains(&name)
     } else {
-        !(mesh.name.starts_with("bumpy_") || mesh.name.starts_with("dented_"))
+        !(name.starts_with("bumpy_") || name.starts_with("dented_"))
     }
 }
 
 /// The meshes of `meshes` (`builtin` or a folder) in `level`'s class ([`in_class`]).
 pub fn class_meshes(level: Level, meshes: &str) -> Result<Vec<Mesh>, SceneError> {
     let lib = MeshLibrary::load(&MeshSet::parse(meshes), LoadOptions::default(), &[])?;
-    let has_paper =
-        lib.meshes.iter().any(|m| suction_mesh::ycb::PAPER_OBJECTS.contains(&m.name.as_str()));
+    let has_paper = lib.meshes.iter().any(|m| {
+        suction_mesh::ycb::PAPER_OBJECTS.contains(&suction_mesh::library::base_name(&m.name))
+    });
     Ok(lib.meshes.into_iter().filter(|m| in_class(level, m, has_paper)).collect())
 }
 

@@ -135,7 +135,7 @@ impl Masses {
         if let Some(&kg) = self.0.get(name) {
             return (kg, MassSource::Given);
         }
-        if let Some(kg) = published_kg(name) {
+        if let Some(kg) = published_kg(suction_mesh::library::base_name(name)) {
             return (kg, MassSource::Published);
         }
         let kg_m3 = if is_builtin(&model.mesh.sha256) { SOLID_DENSITY } else { HOLLOW_DENSITY };

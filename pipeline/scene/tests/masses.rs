@@ -62,6 +62,29 @@ fn typical_scenes_weigh_the_published_masses_unless_told_otherwise() {
 }
 
 #[test]
+fn a_ycb_object_in_a_subfolder_still_weighs_its_published_mass() {
+    // `MESHES=meshes` after `make meshes` names flat YCB files `ycb/<id>`.
+    let ycb = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/meshes/ycb");
+    let file = ycb.join("004_sugar_box.obj");
+    if !file.is_file() {
+        eprintln!("skipped: {} is absent (make meshes)", file.display());
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("ycb")).unwrap();
+    std::fs::copy(&file, dir.path().join("ycb/004_sugar_box.obj")).unwrap();
+    let folder = dir.path().display().to_string();
+    let mut cfg = GenerateConfig::new(Level::TypicalIndependent, 3, &folder);
+    cfg.objects = [2, 2];
+    let scene = generate(&cfg).unwrap();
+    for o in &scene.objects {
+        assert_eq!(o.mesh, "ycb/004_sugar_box");
+        assert_eq!(o.mass_source, Some(MassSource::Published));
+        assert_eq!(Some(o.mass_kg), suction_scene::masses::published_kg("004_sugar_box"));
+    }
+}
+
+#[test]
 fn a_users_mesh_without_a_mass_weighs_its_volume_at_the_household_density() {
     let dir = tempfile::tempdir().unwrap();
     let cube = suction_mesh::procedural::cuboid(suction_mesh::Point::new(0.03, 0.02, 0.01), 2)
