@@ -76,11 +76,12 @@ pub enum Arrangement {
     MultiLayer,
 }
 
-/// Whether a mesh of the set belongs to a level's object class: *basic* levels use the
-/// built-in primitives (boxes, cylinders, spheres, ellipsoid, capsule, cone, rounded box) but
-/// not their bumpy and dented variants, which exist to texture the dataset; *typical* levels
-/// use the 30 paper-like YCB objects ([`suction_mesh::ycb::PAPER_OBJECTS`]) when the folder
-/// has them, and every mesh of the folder otherwise (a user's own objects).
+/// Whether a mesh of the set belongs to a level's object class: *basic* levels use every
+/// mesh of the set but the bumpy and dented variants, which exist to texture the dataset
+/// (for `builtin`, the primitives: boxes, cylinders, spheres, ellipsoid, capsule, cone,
+/// rounded box; a folder's other meshes, YCB objects included, count as basic too);
+/// *typical* levels use the 30 paper-like YCB objects ([`suction_mesh::ycb::PAPER_OBJECTS`])
+/// when the folder has them, and every mesh of the folder otherwise (a user's own objects).
 pub fn in_class(level: Level, mesh: &Mesh, folder_has_paper_objects: bool) -> bool {
     let name = suction_mesh::library::base_name(&mesh.name);
     if level.typical() {
