@@ -119,12 +119,10 @@ fn a_second_config_in_the_same_folder_is_refused_with_a_hint() {
     );
 }
 
-/// The mesh names a finished dataset was made of (its `_meshes.json`).
+/// The mesh names a finished dataset was made of (its manifest).
 fn mesh_names(dir: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join("_meshes.json")).unwrap();
-    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
-    let list = json.get("meshes").unwrap_or(&json).as_array().unwrap().clone();
-    list.iter().map(|m| m["name"].as_str().unwrap().to_string()).collect()
+    let (manifest, _) = suction_dataset::Manifest::read(dir).unwrap();
+    manifest.meshes.into_iter().map(|m| m.name).collect()
 }
 
 #[test]

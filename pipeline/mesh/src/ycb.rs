@@ -49,6 +49,12 @@ pub const PAPER_OBJECTS: [&str; 30] = [
     "077_rubiks_cube",
 ];
 
+/// Whether the mesh called `name` is one of [`PAPER_OBJECTS`], by its
+/// [`base_name`](crate::library::base_name) (`ycb/004_sugar_box` is).
+pub fn is_paper_object(name: &str) -> bool {
+    PAPER_OBJECTS.contains(&crate::library::base_name(name))
+}
+
 /// The objects left out of the paper-like list (and why), for configs that exclude them.
 pub const PAPER_EXCLUDED: [&str; 4] = ["012", "022", "056", "061"];
 

@@ -317,10 +317,7 @@ impl SceneSource {
         if let Some((name, problem)) = cfg.problem() {
             return Err(SceneError::Source(format!("scenes.{name}: {problem}")));
         }
-        let has_paper = meshes.iter().any(|m| {
-            suction_mesh::ycb::PAPER_OBJECTS
-                .contains(&suction_mesh::library::base_name(&m.mesh.name))
-        });
+        let has_paper = meshes.iter().any(|m| suction_mesh::ycb::is_paper_object(&m.mesh.name));
         let classes = std::array::from_fn(|l| {
             let level = Level::from_number(l as u8 + 1).expect("1–6");
             (0..meshes.len())

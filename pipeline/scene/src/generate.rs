@@ -85,7 +85,7 @@ pub enum Arrangement {
 pub fn in_class(level: Level, mesh: &Mesh, folder_has_paper_objects: bool) -> bool {
     let name = suction_mesh::library::base_name(&mesh.name);
     if level.typical() {
-        !folder_has_paper_objects || suction_mesh::ycb::PAPER_OBJECTS.contains(&name)
+        !folder_has_paper_objects || suction_mesh::ycb::is_paper_object(name)
     } else {
         !(name.starts_with("bumpy_") || name.starts_with("dented_"))
     }
@@ -94,9 +94,7 @@ pub fn in_class(level: Level, mesh: &Mesh, folder_has_paper_objects: bool) -> bo
 /// The meshes of `meshes` (`builtin` or a folder) in `level`'s class ([`in_class`]).
 pub fn class_meshes(level: Level, meshes: &str) -> Result<Vec<Mesh>, SceneError> {
     let lib = MeshLibrary::load(&MeshSet::parse(meshes), LoadOptions::default(), &[])?;
-    let has_paper = lib.meshes.iter().any(|m| {
-        suction_mesh::ycb::PAPER_OBJECTS.contains(&suction_mesh::library::base_name(&m.name))
-    });
+    let has_paper = lib.meshes.iter().any(|m| suction_mesh::ycb::is_paper_object(&m.name));
     Ok(lib.meshes.into_iter().filter(|m| in_class(level, m, has_paper)).collect())
 }
 
