@@ -60,7 +60,7 @@ impl Default for ExecConfig {
             tool_radius_m: 0.025,
             cup_height_m: 0.03,
             lift_accel_max: 10.0,
-            support_margin_m: 0.002,
+            support_margin_m: suction_scene::support::SUPPORT_MARGIN_M,
             speed: SpeedConfig::default(),
         }
     }
@@ -175,58 +175,12 @@ pub fn seal(
     Ok((ring, qp))
 }
 
-/// Convex hull of 2D points, counter-clockwise (Andrew's monotone chain).
-pub fn convex_hull_2d(points: &[Vec2]) -> Vec<Vec2> {
-    let mut p: Vec<Vec2> = points.to_vec();
-    p.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
-    p.dedup();
-    if p.len() < 3 {
-        return p;
-    }
-    let cross = |o: Vec2, a: Vec2, b: Vec2| (a - o).perp_dot(b - o);
-    let mut hull: Vec<Vec2> = Vec::with_capacity(2 * p.len());
-    for pass in 0..2 {
-        let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &Vec2>> =
-            if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
-        for &q in iter {
-            while hull.len() >= start + 2
-                && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
-            {
-                hull.pop();
-            }
-            hull.push(q);
-        }
-        hull.pop();
-    }
-    hull
-}
+pub use suction_scene::support::{convex_hull_2d, inside_distance};
 
-/// Signed distance (m) from `q` to the boundary of the convex polygon `hull` (positive
-/// inside); for fewer than three points, minus the distance to the point or segment.
-pub fn inside_distance(hull: &[Vec2], q: Vec2) -> f64 {
-    match hull.len() {
-        0 => f64::NEG_INFINITY,
-        1 => -(q - hull[0]).length(),
-        2 => {
-            let (a, b) = (hull[0], hull[1]);
-            let t = ((q - a).dot(b - a) / (b - a).length_squared()).clamp(0.0, 1.0);
-            -(q - (a + (b - a) * t)).length()
-        }
-        n => (0..n)
-            .map(|i| {
-                let (a, b) = (hull[i], hull[(i + 1) % n]);
-                (b - a).perp_dot(q - a) / (b - a).length()
-            })
-            .fold(f64::INFINITY, f64::min),
-    }
-}
-
-/// Rule 4: whether pressing object `k` at `xy` with the approach force tips it: the
-/// resultant of its weight (at the centre of mass) and the push falls less than the margin
-/// inside its support polygon, the convex hull of `support` (where the physics holds it from
-/// below: `suction_scene::physics::Physics::support_points`). Returns how far outside (m)
-/// when it tips (infinite when nothing supports it).
+/// Rule 4 ([`suction_scene::support`], the rule the scene source's `tips` labels share):
+/// whether pressing object `k` at `xy` with the approach force tips it, given its support
+/// contacts `support` (`suction_scene::physics::Physics::support_points`). Returns how far
+/// outside (m) when it tips (infinite when nothing supports it).
 pub fn tips(
     field: &SceneField<'_>,
     k: usize,
@@ -235,13 +189,13 @@ pub fn tips(
     cfg: &ExecConfig,
 ) -> Option<f64> {
     let obj = field.object(k)?;
-    let hull = convex_hull_2d(support);
-    let w = obj.mass_kg * G;
-    let f = cfg.metric.approach_force_n;
-    let com = obj.center_of_mass().truncate();
-    let resultant = (com * w + xy * f) / (w + f);
-    let inside = inside_distance(&hull, resultant);
-    (inside < cfg.support_margin_m).then_some(cfg.support_margin_m - inside)
+    suction_scene::support::tips(
+        obj,
+        support,
+        xy,
+        cfg.metric.approach_force_n,
+        cfg.support_margin_m,
+    )
 }
 
 /// The load on the cup when it holds a mass `m` with centre of mass `com` at the contact

@@ -12,7 +12,8 @@ use arrow_array::builder::{FixedSizeListBuilder, Float32Builder, Float64Builder}
 use arrow_array::cast::AsArray;
 use arrow_array::types::{Float32Type, Float64Type, UInt32Type, UInt64Type};
 use arrow_array::{
-    ArrayRef, FixedSizeListArray, Float32Array, RecordBatch, StringArray, UInt32Array, UInt64Array,
+    ArrayRef, BooleanArray, FixedSizeListArray, Float32Array, RecordBatch, StringArray,
+    UInt32Array, UInt64Array,
 };
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use std::sync::Arc;
@@ -126,6 +127,13 @@ pub mod scene_col {
     pub const CAMERA_TILT_DEG: &str = "camera_tilt_deg";
     /// `f32`: its depth noise at 1 m (mm).
     pub const NOISE_MM_AT_1M: &str = "noise_mm_at_1m";
+    /// `f32`: how far inside the object's support polygon the resultant of its weight and the
+    /// cup's push at the candidate falls (mm; negative outside, −∞ unsupported, NaN on the
+    /// table). Scene datasets made before it lack the column.
+    pub const SUPPORT_MM: &str = "support_mm";
+    /// `bool`: the push tips the object before the seal forms (`support_mm` short of the
+    /// config's margin). Scene datasets made before it lack the column.
+    pub const TIPS: &str = "tips";
 }
 
 /// The scene source's columns of one row.
@@ -155,11 +163,16 @@ pub struct SceneColumns {
     pub camera_tilt_deg: f32,
     /// See [`scene_col::NOISE_MM_AT_1M`].
     pub noise_mm_at_1m: f32,
+    /// See [`scene_col::SUPPORT_MM`] (NaN when the dataset predates it).
+    pub support_mm: f32,
+    /// See [`scene_col::TIPS`] (`false` when the dataset predates it).
+    pub tips: bool,
 }
 
 impl SceneColumns {
     /// The scene columns of an object-source row in a mixed dataset: level 0, no scene, no
-    /// camera (`""`), the masses and lift unknown (NaN), `candidate` the grasp centre.
+    /// camera (`""`), the masses, lift and support unknown (NaN), `candidate` the grasp
+    /// centre, and not tipping (the object source has no neighbours and no push).
     pub fn of_object_row(center: [f64; 3]) -> Self {
         Self {
             level: 0,
@@ -174,6 +187,8 @@ impl SceneColumns {
             camera_height_m: f32::NAN,
             camera_tilt_deg: f32::NAN,
             noise_mm_at_1m: f32::NAN,
+            support_mm: f32::NAN,
+            tips: false,
         }
     }
 }
@@ -194,8 +209,13 @@ pub fn scene_fields() -> Vec<Field> {
         Field::new(CAMERA_HEIGHT_M, DataType::Float32, false),
         Field::new(CAMERA_TILT_DEG, DataType::Float32, false),
         Field::new(NOISE_MM_AT_1M, DataType::Float32, false),
+        Field::new(SUPPORT_MM, DataType::Float32, false),
+        Field::new(TIPS, DataType::Boolean, false),
     ]
 }
+
+/// The scene columns a dataset made before them lacks; reading gives their defaults.
+const LATER_SCENE_FIELDS: [&str; 2] = [scene_col::SUPPORT_MM, scene_col::TIPS];
 
 /// `batch` (of [`rows_to_batch`]) with the scene columns of its rows appended.
 pub fn with_scene_columns(
@@ -238,6 +258,8 @@ pub fn with_scene_columns(
         f32s(|r| r.camera_height_m),
         f32s(|r| r.camera_tilt_deg),
         f32s(|r| r.noise_mm_at_1m),
+        f32s(|r| r.support_mm),
+        Arc::new(BooleanArray::from_iter(scene.iter().map(|r| Some(r.tips)))),
     ];
     let mut fields: Vec<Field> =
         batch.schema().fields().iter().map(|f| f.as_ref().clone()).collect();
@@ -259,6 +281,7 @@ pub fn batch_to_scene_columns(
     for f in scene_fields() {
         match s.field_with_name(f.name()) {
             Ok(g) if g.data_type() == f.data_type() => {}
+            Err(_) if LATER_SCENE_FIELDS.contains(&f.name().as_str()) => {}
             other => {
                 return Err(SchemaError::Column {
                     name: f.name().clone(),
@@ -285,6 +308,8 @@ pub fn batch_to_scene_columns(
         column(batch, CANDIDATE)?.as_fixed_size_list().clone(),
     );
     let camera = column(batch, CAMERA)?.as_string::<i32>().clone();
+    let support = batch.column_by_name(SUPPORT_MM).map(|c| c.as_primitive::<Float32Type>());
+    let tips = batch.column_by_name(TIPS).map(|c| c.as_boolean());
     Ok(Some(
         (0..batch.num_rows())
             .map(|i| SceneColumns {
@@ -300,6 +325,8 @@ pub fn batch_to_scene_columns(
                 camera_height_m: height.value(i),
                 camera_tilt_deg: tilt.value(i),
                 noise_mm_at_1m: noise.value(i),
+                support_mm: support.map_or(f32::NAN, |c| c.value(i)),
+                tips: tips.is_some_and(|c| c.value(i)),
             })
             .collect(),
     ))
@@ -690,12 +717,23 @@ mod tests {
                 camera_height_m: 1.0,
                 camera_tilt_deg: 5.0,
                 noise_mm_at_1m: 1.5,
+                support_mm: 4.0 - 3.0 * i as f32,
+                tips: i >= 1,
             })
             .collect();
         let both = with_scene_columns(batch, &scene).unwrap();
         assert_eq!(batch_to_rows(&both).unwrap(), rows, "the common columns read as before");
         assert_eq!(batch_to_scene_columns(&both).unwrap(), Some(scene.clone()));
         assert!(with_scene_columns(rows_to_batch(&rows, 8).unwrap(), &scene[..4]).is_err());
+        // A scene dataset made before the support columns reads them as unknown.
+        let mut older = both.clone();
+        for name in LATER_SCENE_FIELDS {
+            let k = older.schema().index_of(name).unwrap();
+            older.remove_column(k);
+        }
+        let read = batch_to_scene_columns(&older).unwrap().unwrap();
+        assert!(read.iter().all(|r| r.support_mm.is_nan() && !r.tips));
+        assert_eq!(read[3].lift_share, scene[3].lift_share);
     }
 
     #[test]

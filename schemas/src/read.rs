@@ -85,6 +85,19 @@ impl Columns {
             .ok_or_else(|| self.fail(name, "missing (not read, or not a suction shard)"))
     }
 
+    /// Whether the batch has the column `name` (one a stage asked for may be absent from an
+    /// older dataset).
+    pub fn has(&self, name: &str) -> bool {
+        self.batch.column_by_name(name).is_some()
+    }
+
+    /// A `bool` column, one value per row.
+    pub fn bools(&self, name: &str) -> Result<Vec<bool>, ReadError> {
+        let c = self.column(name)?;
+        let a = c.as_boolean_opt().ok_or_else(|| self.fail(name, "not bool"))?;
+        Ok((0..a.len()).map(|i| a.value(i)).collect())
+    }
+
     /// A `float32` column.
     pub fn f32(&self, name: &str) -> Result<&[f32], ReadError> {
         let c = self.column(name)?;

@@ -293,6 +293,12 @@ pub struct Recipe {
     /// use one view. `n` views cost `n` times the scoring time.
     #[serde(skip_serializing_if = "is_one_u8")]
     pub score_symmetries: u8,
+    /// Learn a grasp whose push tips the object (the scene source's `tips` column) as an
+    /// unsealed one (`F_N`, sealed fraction 0), in training and in the held-out metrics
+    /// ([`crate::data::Labels`]): the robot lifts nothing there however good the seal. Rows
+    /// of the object source never tip. A scene dataset made before the column is refused.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub tipped_as_unsealed: bool,
 }
 
 /// Rows of the ranking pool ([`Recipe::rank_pool`]) have a true quality below this (N).
@@ -346,6 +352,7 @@ impl Default for Recipe {
             rank_pool: 0,
             calibrate: false,
             score_symmetries: 1,
+            tipped_as_unsealed: false,
         }
     }
 }
@@ -372,6 +379,7 @@ impl Recipe {
             rank_pool: 0,
             calibrate: true,
             score_symmetries: 1,
+            tipped_as_unsealed: false,
         }
     }
 }

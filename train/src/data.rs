@@ -93,6 +93,27 @@ impl Rows {
     }
 }
 
+/// Which label the trainer learns for a row ([`Recipe::tipped_as_unsealed`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Labels {
+    /// The metric's `quality` and `sealed_fraction`, as stored.
+    Metric,
+    /// The metric's, except that a grasp whose push tips the object (the scene source's
+    /// `tips`) counts as unsealed (`F_N`, sealed fraction 0): the object tips before the seal
+    /// forms, so the robot lifts nothing, however good the seal would have been.
+    TippedUnsealed {
+        /// The labels' normal force (N).
+        f_n: f32,
+    },
+}
+
+impl Labels {
+    /// The labels `recipe` trains on, for a dataset whose normal force is `f_n`.
+    pub fn of(recipe: &Recipe, f_n: f32) -> Self {
+        if recipe.tipped_as_unsealed { Self::TippedUnsealed { f_n } } else { Self::Metric }
+    }
+}
+
 /// One stored row, as the trainer and the baselines read it.
 #[derive(Debug, Clone, Copy)]
 pub struct Row<'a> {
@@ -108,6 +129,9 @@ pub struct Row<'a> {
     pub radius_mm: f32,
     /// Height of the table relative to the grasp centre (mm): `−1000 c_z`.
     pub table_mm: f32,
+    /// Whether the cup's push tips the object (the scene source's `tips`; `false` for the
+    /// object source's rows).
+    pub tips: bool,
 }
 
 /// Rows in memory: patches (`n × 363`, mm) and what the metrics and baselines need.
@@ -152,12 +176,24 @@ impl Examples {
 }
 
 /// Calls `f(row)` for every row of `file` that `rows` selects, until `f` returns false;
-/// returns whether it read to the end.
+/// returns whether it read to the end. The rows carry the metric's labels as stored.
 pub fn for_each_row(
     file: &Path,
     rows: Rows,
+    f: impl FnMut(&Row) -> bool,
+) -> Result<bool, TrainError> {
+    for_each_labelled_row(file, rows, Labels::Metric, f)
+}
+
+/// [`for_each_row`], with the labels `labels` says the trainer learns. An error when they
+/// need the scene source's `tips` column and `file` is a scene shard made before it.
+pub fn for_each_labelled_row(
+    file: &Path,
+    rows: Rows,
+    labels: Labels,
     mut f: impl FnMut(&Row) -> bool,
 ) -> Result<bool, TrainError> {
+    use suction_schema::scene_col;
     let cols = [
         col::EXAMPLE_ID,
         col::SPLIT,
@@ -166,24 +202,37 @@ pub fn for_each_row(
         col::PATCH,
         col::QUALITY,
         col::SEALED_FRACTION,
+        scene_col::LEVEL,
+        scene_col::TIPS,
     ];
     for batch in suction_schema::read::ShardReader::open(file, &cols, 2048)? {
         let b = batch?;
         let (ids, splits, centers) = (b.u64(col::EXAMPLE_ID)?, b.splits()?, b.centers()?);
         let (patches, quality) = (b.patches()?, b.f32(col::QUALITY)?);
         let (sealed, radius) = (b.f32(col::SEALED_FRACTION)?, b.f32(col::RADIUS_MM)?);
+        let tips = if b.has(scene_col::TIPS) { Some(b.bools(scene_col::TIPS)?) } else { None };
+        let untipped = matches!(labels, Labels::TippedUnsealed { .. });
+        if untipped && tips.is_none() && b.has(scene_col::LEVEL) {
+            return Err(TrainError::NoTips { path: file.into() });
+        }
         for i in 0..b.len() {
             let id = ids[i];
             if !rows.keeps(splits[i] == Split::Test, id) {
                 continue;
             }
+            let tipped = tips.as_ref().is_some_and(|t| t[i]);
+            let (quality, sealed_fraction) = match labels {
+                Labels::TippedUnsealed { f_n } if tipped => (f_n, 0.0),
+                _ => (quality[i], sealed[i]),
+            };
             let row = Row {
                 example_id: id,
                 patch: &patches[i * PATCH_LEN..(i + 1) * PATCH_LEN],
-                quality: quality[i],
-                sealed_fraction: sealed[i],
+                quality,
+                sealed_fraction,
                 radius_mm: radius[i],
                 table_mm: (-1000.0 * centers[3 * i + 2]) as f32,
+                tips: tipped,
             };
             if !f(&row) {
                 return Ok(false);
@@ -193,11 +242,21 @@ pub fn for_each_row(
     Ok(true)
 }
 
-/// Reads up to `limit` selected rows (`0`: all), in shard order.
+/// Reads up to `limit` selected rows (`0`: all), in shard order, with the metric's labels.
 pub fn read_rows(files: &[PathBuf], rows: Rows, limit: u64) -> Result<Examples, TrainError> {
+    read_labelled(files, rows, limit, Labels::Metric)
+}
+
+/// [`read_rows`] with the labels `labels` says the trainer learns.
+pub fn read_labelled(
+    files: &[PathBuf],
+    rows: Rows,
+    limit: u64,
+    labels: Labels,
+) -> Result<Examples, TrainError> {
     let mut ex = Examples::default();
     for file in files {
-        let more = for_each_row(file, rows, |r| {
+        let more = for_each_labelled_row(file, rows, labels, |r| {
             ex.push(r);
             limit == 0 || (ex.len() as u64) < limit
         })?;
@@ -460,6 +519,8 @@ pub struct Stream {
     pub validation_fraction: f64,
     /// Apply a random symmetry to each row.
     pub augment: bool,
+    /// The labels learnt.
+    pub labels: Labels,
 }
 
 /// Starts the background reader of one epoch's training batches.
@@ -501,7 +562,7 @@ pub fn train_batches(st: Stream) -> Receiver<Result<Batch, TrainError>> {
         let mut going = true;
         let rows = Rows::Train { validation_fraction: st.validation_fraction };
         for file in &order {
-            let r = for_each_row(file, rows, |r| {
+            let r = for_each_labelled_row(file, rows, st.labels, |r| {
                 let row = (r.patch.to_vec(), r.quality, r.sealed_fraction);
                 if pool.len() < st.buffer {
                     pool.push(row);

@@ -24,6 +24,17 @@ pub enum TrainError {
     /// A shard could not be read.
     #[error(transparent)]
     Read(#[from] suction_schema::read::ReadError),
+    /// `recipe.tipped_as_unsealed` on a scene shard made before the `tips` column.
+    #[error(
+        "{}: recipe.tipped_as_unsealed needs the scene source's `tips` column, which this shard \
+         (made before it) lacks\nhint: generate the dataset again, or train with \
+         recipe.tipped_as_unsealed = false",
+        path.display()
+    )]
+    NoTips {
+        /// The shard.
+        path: PathBuf,
+    },
     /// The dataset holds none of the rows asked for.
     #[error("{}: {what}", data.display())]
     NoRows {

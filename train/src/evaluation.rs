@@ -7,7 +7,7 @@ use crate::TrainError;
 use crate::baselines::{run_baselines, scores_of};
 pub use crate::card::{BaselineResult, CONFIDENT_BELOW, LEAK_ABOVE, ObjectRow};
 use crate::config::{TrainConfig, quality_class};
-use crate::data::{Examples, Rows, ShardSet, read_meshes, read_rows};
+use crate::data::{Examples, Labels, Rows, ShardSet, read_labelled, read_meshes, read_rows};
 use crate::metrics::evaluate_classes;
 use crate::metrics::{EvalOptions, Metrics, best_ranked, evaluate, groups, regret_at_1, sure_pick};
 use serde::{Deserialize, Serialize};
@@ -302,11 +302,13 @@ pub fn evaluate_run(
         return Err(TrainError::NotARegressor { run: run.into() });
     }
     let shards = ShardSet::open(data)?;
-    let ex = read_rows(&shards.files, rows, limit)?;
+    let f_n = shards.metric.normal_force() as f32;
+    // The labels the model learnt: its card's evaluation and this one agree on them.
+    let labels = Labels::of(&scorer.card.config.recipe, f_n);
+    let ex = read_labelled(&shards.files, rows, limit, labels)?;
     if ex.is_empty() {
         return Err(TrainError::NoRows { data: data.into(), what: "no rows selected" });
     }
-    let f_n = shards.metric.normal_force() as f32;
     let opts = scorer.card.config.eval_options(f_n);
     let (mut pred, mut seal) = scorer.score_with_seal_uncalibrated(&ex.patches);
     let uncalibrated = scorer.calibration().map(|_| evaluate(&pred, &ex.truth(), &opts));

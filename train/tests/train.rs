@@ -636,3 +636,59 @@ fn a_config_with_trees_fits_them_after_the_network_and_records_the_mix_in_the_ca
     let err = classifier.validate().unwrap_err().to_string();
     assert!(err.contains("trees"), "{err}");
 }
+
+#[test]
+fn tipped_scene_rows_are_learnt_as_unsealed_and_a_scene_shard_without_tips_is_refused() {
+    use suction_train::data::{Labels, Rows, ShardSet, for_each_labelled_row};
+    // Piles of the built-in shapes, where some candidates tip the object they land on.
+    let mut cfg = suction_dataset::DatasetConfig::preset("scenes").unwrap();
+    cfg.name = "tiny-piles".into();
+    cfg.meshes = suction_dataset::DatasetConfig::preset("tiny").unwrap().meshes;
+    (cfg.examples, cfg.rows_per_shard, cfg.row_group_rows) = (120, 120, 120);
+    let scenes = cfg.scenes.as_mut().unwrap();
+    (scenes.level_weights, scenes.examples_per_scene) = ([0.0, 0.0, 1.0, 0.0, 0.0, 0.0], 60);
+    let shards = ShardSet::open(&suction_dataset::testing::cached_dataset(cfg)).unwrap();
+    let f_n = shards.metric.normal_force() as f32;
+    let rows = |file: &Path, labels| {
+        let mut out = Vec::new();
+        for_each_labelled_row(file, Rows::All, labels, |r| {
+            out.push((r.tips, r.quality, r.sealed_fraction));
+            true
+        })
+        .map(|_| out)
+    };
+    let file = &shards.files[0];
+    let (stored, learnt) =
+        (rows(file, Labels::Metric).unwrap(), rows(file, Labels::TippedUnsealed { f_n }).unwrap());
+    assert!(stored.iter().any(|r| r.0 && r.2 > 0.0), "no sealed candidate tips: {stored:?}");
+    for (s, l) in stored.iter().zip(&learnt) {
+        assert_eq!(s.0, l.0);
+        assert_eq!((l.1, l.2), if s.0 { (f_n, 0.0) } else { (s.1, s.2) }, "{s:?} → {l:?}");
+    }
+    // The same shard as a scene dataset made before the column: refused, naming the file.
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(
+        std::fs::File::open(file).unwrap(),
+    )
+    .unwrap()
+    .build()
+    .unwrap();
+    let older = tempfile::tempdir().unwrap().keep().join("older.parquet");
+    let mut writer = None;
+    for batch in reader {
+        let mut b = batch.unwrap();
+        b.remove_column(b.schema().index_of(suction_schema::scene_col::TIPS).unwrap());
+        let w = writer.get_or_insert_with(|| {
+            parquet::arrow::ArrowWriter::try_new(
+                std::fs::File::create(&older).unwrap(),
+                b.schema(),
+                None,
+            )
+            .unwrap()
+        });
+        w.write(&b).unwrap();
+    }
+    writer.unwrap().close().unwrap();
+    let e = rows(&older, Labels::TippedUnsealed { f_n }).unwrap_err().to_string();
+    assert!(e.contains("older.parquet") && e.contains("tips"), "{e}");
+    assert_eq!(rows(&older, Labels::Metric).unwrap().len(), stored.len());
+}

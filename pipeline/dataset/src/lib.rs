@@ -370,6 +370,8 @@ impl Dataset {
             camera_height_m: e.camera.height_m as f32,
             camera_tilt_deg: e.camera.tilt_deg as f32,
             noise_mm_at_1m: e.camera.render.noise_mm_at_1m as f32,
+            support_mm: e.support_mm as f32,
+            tips: e.tips,
         };
         (row, scene)
     }

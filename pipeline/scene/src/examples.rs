@@ -13,7 +13,9 @@
 //! 4. each candidate labelled on the **true** scene ([`crate::field::SceneField`]: every
 //!    object and the table): the metric's seal test and QP at every rotation, and the lift of
 //!    the object under the centre line at its mass ([`SceneExample::lift_share`],
-//!    [`SceneExample::lifted_fraction`]).
+//!    [`SceneExample::lifted_fraction`]), and whether the cup's push tips it
+//!    ([`SceneExample::tips`]: [`crate::support`] on the contacts the scene's physics finds
+//!    where the objects lie).
 //!
 //! A candidate whose centre line meets the table on the true scene (cropped at an object's
 //! edge from a noisy cloud) lifts nothing; it is labelled as unsealed (`F_N`, share 0) and
@@ -120,6 +122,10 @@ pub struct ScenesConfig {
     /// Upward acceleration of the lift the labels load the cup with (m/s²): the picking
     /// benchmark's full speed.
     pub lift_accel_m_s2: f64,
+    /// How far inside the object's support polygon the resultant of its weight and the
+    /// cup's push must fall for it not to tip (m; [`crate::support`]): the picking
+    /// benchmark's `support_margin_m`.
+    pub support_margin_m: f64,
 }
 
 impl Default for ScenesConfig {
@@ -131,6 +137,7 @@ impl Default for ScenesConfig {
             camera: CameraRanges::default(),
             crop: CropConfig::default(),
             lift_accel_m_s2: 10.0,
+            support_margin_m: crate::support::SUPPORT_MARGIN_M,
         }
     }
 }
@@ -177,6 +184,11 @@ impl ScenesConfig {
                 "lift_accel_m_s2",
                 self.lift_accel_m_s2.is_finite() && self.lift_accel_m_s2 >= 0.0,
                 "non-negative",
+            ),
+            (
+                "support_margin_m",
+                self.support_margin_m.is_finite() && self.support_margin_m.abs() <= 0.05,
+                "within [-0.05, 0.05] m",
             ),
         ];
         checks.into_iter().find(|(_, ok, _)| !ok).map(|(name, _, p)| (name, p.to_string()))
@@ -251,6 +263,13 @@ pub struct SceneExample {
     pub lift_share: f64,
     /// Share of rotations that seal and hold that load at their own quality and ring.
     pub lifted_fraction: f64,
+    /// How far inside the object's support polygon the resultant of its weight and the cup's
+    /// approach force at the candidate falls (mm; [`crate::support::support_inside`]):
+    /// negative outside, minus infinity when nothing holds it from below, NaN on the table.
+    pub support_mm: f64,
+    /// Whether that push tips the object before the seal forms (`support_mm` short of
+    /// [`ScenesConfig::support_margin_m`]): the grasp fails whatever its quality.
+    pub tips: bool,
 }
 
 /// Seed of scene `index` of a dataset with seed `dataset_seed` (its `attempt`-th draw, when
@@ -269,6 +288,8 @@ struct TrueScene {
     level: u8,
     loaded: crate::LoadedScene,
     mesh_of: Vec<usize>,
+    /// Per object, where it is held from below ([`crate::physics::Physics::support_points`]).
+    support: Vec<Vec<Vec2>>,
 }
 
 /// One view of a scene as the source sees it before labelling.
@@ -283,6 +304,8 @@ pub struct SceneView {
     pub loaded: crate::LoadedScene,
     /// Each object's mesh (index into the source's meshes).
     pub mesh_of: Vec<usize>,
+    /// Each object's support contacts (top view, world xy; [`crate::support`]).
+    pub support: Vec<Vec<Vec2>>,
     /// The camera's view.
     pub rendered: crate::Rendered,
     /// The settings the candidates were cropped with (`suction plan` with a config whose
@@ -453,7 +476,19 @@ impl SceneSource {
                 })
                 .collect(),
         };
-        Ok(TrueScene { seed, level, loaded, mesh_of })
+        // The objects where they lie, stepped once: the contacts say what holds each one up.
+        let shapes: Vec<_> =
+            mesh_of.iter().map(|&k| self.meshes[k].collision_shape(&scene_cfg.physics)).collect();
+        let bodies: Vec<crate::physics::Body> = loaded
+            .objects
+            .iter()
+            .zip(&shapes)
+            .map(|(o, shape)| crate::physics::Body { shape, pose: o.pose, mass_kg: o.mass_kg })
+            .collect();
+        let mut physics = crate::physics::Physics::new(loaded.table, &bodies, &scene_cfg.physics);
+        physics.find_contacts();
+        let support = (0..loaded.objects.len()).map(|k| physics.support_points(k)).collect();
+        Ok(TrueScene { seed, level, loaded, mesh_of, support })
     }
 
     /// View `v` of the scene with seed `seed`, rendered, with up to `want` of the planner's
@@ -500,6 +535,7 @@ impl SceneSource {
                     .collect(),
             },
             mesh_of: s.mesh_of.clone(),
+            support: s.support.clone(),
             rendered,
             crop,
             cropped,
@@ -547,6 +583,14 @@ impl SceneSource {
                     self.cfg.lift_accel_m_s2,
                 );
                 let object = l.object.map(|k| &v.loaded.objects[k]);
+                let support_mm = match l.object.and_then(|k| field.object(k)) {
+                    Some(o) => {
+                        let xy = Vec2::new(at.x, at.y);
+                        let f = self.metric.approach_force_n;
+                        1000.0 * crate::support::support_inside(o, &v.support[o.index], xy, f)
+                    }
+                    None => f64::NAN,
+                };
                 SceneExample {
                     scene_seed: v.seed,
                     level: v.level,
@@ -565,6 +609,8 @@ impl SceneSource {
                     com_cup: l.com_cup,
                     lift_share: l.lift_share,
                     lifted_fraction: l.lifted_fraction,
+                    support_mm,
+                    tips: support_mm < 1000.0 * self.cfg.support_margin_m,
                 }
             })
             .collect();

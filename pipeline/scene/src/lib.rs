@@ -14,7 +14,8 @@
 //!   the picking benchmark's execution model probe).
 //! - [`examples`]: the dataset's scene source: a seeded scene, rendered by a camera drawn from
 //!   configured ranges, the planner's own candidates and patches, each labelled on the true
-//!   scene with the metric and the lift at the object's mass.
+//!   scene with the metric, the lift at the object's mass and whether the push tips it.
+//! - [`support`]: the support rule: whether the cup's push tips the object it lands on.
 //!
 //! Every draw derives from the scene's seed, so the same seed gives the same bytes.
 
@@ -25,6 +26,7 @@ mod generate;
 pub mod masses;
 pub mod physics;
 mod render;
+pub mod support;
 
 pub use error::SceneError;
 pub use generate::{

@@ -225,6 +225,13 @@ impl Physics {
         steps as f64 * self.cfg.dt_s
     }
 
+    /// Steps once, so that the narrow phase knows which bodies touch (what
+    /// [`Self::support_points`] reads) without letting them settle: bodies placed at rest
+    /// move by about g·dt² (under a millimetre).
+    pub fn find_contacts(&mut self) {
+        self.world.step();
+    }
+
     /// The pose of body `k`, `None` once removed.
     pub fn pose(&self, k: usize) -> Option<Pose> {
         let (h, _) = (*self.bodies.get(k)?)?;

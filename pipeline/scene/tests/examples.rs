@@ -49,6 +49,9 @@ fn a_scene_is_a_pure_function_of_its_seed() {
             (0.8..=1.2).contains(&e.camera.height_m) && (0.0..=20.0).contains(&e.camera.tilt_deg)
         );
         assert_eq!(e.patch.len(), suction_grasp::patch::PATCH_LEN);
+        // The support is known exactly where the candidate lands on an object.
+        assert_eq!(e.support_mm.is_nan(), e.object.is_none(), "{e:?}");
+        assert_eq!(e.tips, e.support_mm < 2.0, "{e:?}");
     }
 }
 
@@ -136,4 +139,60 @@ fn bad_settings_name_the_setting() {
             .err()
             .expect("refused");
     assert!(e.to_string().contains("level_weights"), "{e}");
+}
+
+/// A block of `size` (m), centred on its origin.
+fn block(name: &str, size: [f64; 3]) -> MeshModel {
+    let h = Vector::new(size[0], size[1], size[2]) / 2.0;
+    MeshModel::new(suction_mesh::procedural::cuboid(h, 4).into_mesh(name)).unwrap()
+}
+
+#[test]
+fn a_push_on_a_planks_overhang_tips_it_where_it_lies_and_one_over_its_support_does_not() {
+    use suction_scene::physics::{Body, Physics, PhysicsConfig, collision_shape};
+    use suction_scene::support::{SUPPORT_MARGIN_M, support_inside};
+    let cfg = PhysicsConfig::default();
+    let (cube, plank) = (block("cube", [0.06, 0.06, 0.06]), block("plank", [0.2, 0.05, 0.01]));
+    let at = |m: &MeshModel, z: f64| {
+        Pose::new(Quat::IDENTITY, Vector::new(0.0, 0.0, z) - m.center_of_mass)
+    };
+    let placed = [(&cube, at(&cube, 0.03), 0.5), (&plank, at(&plank, 0.065), 0.05)];
+    let shapes: Vec<_> = placed.iter().map(|(m, _, _)| collision_shape(m, &cfg)).collect();
+    let bodies: Vec<Body> = placed
+        .iter()
+        .zip(&shapes)
+        .map(|((_, pose, kg), shape)| Body { shape, pose: *pose, mass_kg: *kg })
+        .collect();
+    // Not settled: the scene source reads the contacts where the scene generator left them.
+    let mut physics = Physics::new(Table::default(), &bodies, &cfg);
+    physics.find_contacts();
+    let on_plank = physics.support_points(1);
+    let obj = TrueObject::new(1, &plank, placed[1].1, 0.05);
+    let f = MetricConfig::default().approach_force_n;
+    let over_support = support_inside(&obj, &on_plank, Vec2::new(0.0, 0.0), f);
+    let overhang = support_inside(&obj, &on_plank, Vec2::new(0.08, 0.0), f);
+    assert!(over_support > SUPPORT_MARGIN_M, "{over_support}");
+    assert!(overhang < -0.02, "{overhang}");
+    // Nothing under it: it tips wherever it is pushed.
+    assert_eq!(support_inside(&obj, &[], Vec2::new(0.0, 0.0), f), f64::NEG_INFINITY);
+    // The cube on the table holds a push anywhere over its top.
+    let cube_obj = TrueObject::new(0, &cube, placed[0].1, 0.5);
+    let corner = support_inside(&cube_obj, &physics.support_points(0), Vec2::new(0.025, 0.025), f);
+    assert!(corner > SUPPORT_MARGIN_M, "{corner}");
+}
+
+#[test]
+fn candidates_in_piles_tip_more_often_than_on_objects_alone() {
+    // Level 1: objects alone on the table, held from below by their whole base (a ball by a
+    // small patch: pushed on its side it rolls); Level 3: piles, where objects lie on others.
+    let share = |level: usize| {
+        let mut w = [0.0; 6];
+        w[level - 1] = 1.0;
+        let source = builtin_source(w, 200);
+        let e: Vec<_> = (0..4).flat_map(|i| source.scene(5, i).unwrap()).collect();
+        e.iter().filter(|e| e.tips).count() as f64 / e.len() as f64
+    };
+    let (alone, piles) = (share(1), share(3));
+    eprintln!("tipping share: level 1 {alone:.3}, level 3 {piles:.3}");
+    assert!(piles > alone && piles > 0.0, "level 1 {alone}, level 3 {piles}");
 }

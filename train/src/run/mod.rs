@@ -21,7 +21,8 @@ use crate::calibration::Calibration;
 use crate::card::{EpochLog, ModelCard, append_logs, convergence};
 use crate::config::{Head, TrainConfig};
 use crate::data::{
-    Examples, Normalization, Rows, ShardSet, Stream, read_meshes, read_rows, train_batches,
+    Examples, Labels, Normalization, Rows, ShardSet, Stream, read_labelled, read_meshes,
+    train_batches,
 };
 use crate::evaluation::{ScoredRow, by_object, held_out_metrics};
 use crate::infer::{device, predict_views, predictions, raw_outputs, seal_probabilities};
@@ -190,7 +191,8 @@ struct Held {
 
 impl Held {
     fn read(cfg: &TrainConfig, data: &Path, shards: &ShardSet) -> Result<Self, TrainError> {
-        let test = read_rows(&shards.files, Rows::Test, cfg.eval_examples)?;
+        let labels = Labels::of(&cfg.recipe, shards.metric.normal_force() as f32);
+        let test = read_labelled(&shards.files, Rows::Test, cfg.eval_examples, labels)?;
         if test.is_empty() {
             return Err(TrainError::NoRows {
                 data: data.into(),
@@ -199,7 +201,7 @@ impl Held {
         }
         let fraction = cfg.recipe.validation_fraction;
         let val = if fraction > 0.0 {
-            read_rows(&shards.files, Rows::Validation { fraction }, cfg.eval_examples)?
+            read_labelled(&shards.files, Rows::Validation { fraction }, cfg.eval_examples, labels)?
         } else {
             Examples::default()
         };
@@ -243,7 +245,9 @@ impl<'a> Job<'a> {
         let norm = match resumed {
             Some(s) => s.normalization,
             None => {
-                Normalization::fit(&read_rows(&shards.files, train_rows, 20_000)?, &recipe, f_n)
+                let labels = Labels::of(&recipe, f_n);
+                let sample = read_labelled(&shards.files, train_rows, 20_000, labels)?;
+                Normalization::fit(&sample, &recipe, f_n)
             }
         };
         let vs = VarStore::new(device);
@@ -314,6 +318,7 @@ impl<'a> Job<'a> {
             limit: cfg.examples_per_epoch,
             validation_fraction: recipe.validation_fraction,
             augment: recipe.augment,
+            labels: Labels::of(&recipe, self.f_n),
         });
         let (mut loss_sum, mut batches, mut examples) = (0.0, 0u64, 0u64);
         let mut params: Vec<Tensor> =
@@ -445,7 +450,9 @@ impl<'a> Job<'a> {
         let opts = cfg.eval_options(f_n);
         let (baselines, objects) = if cfg.class_thresholds.is_empty() {
             let train_rows = Rows::Train { validation_fraction: recipe.validation_fraction };
-            let train_mean = read_rows(&shards.files, train_rows, 20_000)?.mean_quality();
+            let labels = Labels::of(&recipe, f_n);
+            let train_mean =
+                read_labelled(&shards.files, train_rows, 20_000, labels)?.mean_quality();
             let rows = ScoredRow::of(eval, &test_pred, test_seal.as_deref());
             let meshes = read_meshes(&shards.files, Rows::Test, cfg.eval_examples)?;
             (

@@ -7,7 +7,7 @@ use crate::TrainError;
 use crate::baselines::scores_of;
 use crate::card::{ModelCard, TreesCard};
 use crate::config::TreeSettings;
-use crate::data::{Examples, Rows, ShardSet, read_rows};
+use crate::data::{Examples, Labels, Rows, ShardSet, read_labelled};
 use crate::metrics::{evaluate, sure_pick};
 use crate::trees::{TREES_FILE, Trees};
 use std::path::Path;
@@ -42,7 +42,8 @@ pub(crate) fn fit(
         )));
     }
     let rows = Rows::Train { validation_fraction: card.config.recipe.validation_fraction };
-    let all = read_rows(&shards.files, rows, 2 * settings.rows as u64)?;
+    let labels = Labels::of(&card.config.recipe, shards.metric.normal_force() as f32);
+    let all = read_labelled(&shards.files, rows, 2 * settings.rows as u64, labels)?;
     let mut ex = Examples::default();
     for i in (0..all.len()).step_by(2) {
         ex.patches.extend_from_slice(&all.patches[i * PATCH_LEN..(i + 1) * PATCH_LEN]);
