@@ -288,7 +288,8 @@ struct TrueScene {
     level: u8,
     loaded: crate::LoadedScene,
     mesh_of: Vec<usize>,
-    /// Per object, where it is held from below ([`crate::physics::Physics::support_points`]).
+    /// Per object, its support polygon: the hull of where it is held from below
+    /// ([`crate::physics::Physics::support_points`]).
     support: Vec<Vec<Vec2>>,
 }
 
@@ -304,7 +305,7 @@ pub struct SceneView {
     pub loaded: crate::LoadedScene,
     /// Each object's mesh (index into the source's meshes).
     pub mesh_of: Vec<usize>,
-    /// Each object's support contacts (top view, world xy; [`crate::support`]).
+    /// Each object's support polygon (top view, world xy; [`crate::support`]).
     pub support: Vec<Vec<Vec2>>,
     /// The camera's view.
     pub rendered: crate::Rendered,
@@ -487,7 +488,9 @@ impl SceneSource {
             .collect();
         let mut physics = crate::physics::Physics::new(loaded.table, &bodies, &scene_cfg.physics);
         physics.find_contacts();
-        let support = (0..loaded.objects.len()).map(|k| physics.support_points(k)).collect();
+        let support = (0..loaded.objects.len())
+            .map(|k| crate::support::convex_hull_2d(&physics.support_points(k)))
+            .collect();
         Ok(TrueScene { seed, level, loaded, mesh_of, support })
     }
 

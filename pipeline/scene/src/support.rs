@@ -60,24 +60,25 @@ pub fn inside_distance(hull: &[Vec2], q: Vec2) -> f64 {
     }
 }
 
-/// How far (m) inside the support polygon of `object` (the hull of `support`) the resultant
-/// of its weight and a push of `approach_force_n` down at `xy` falls: negative outside,
-/// minus infinity when nothing holds it from below.
+/// How far (m) inside the support polygon `hull` of `object` (the [`convex_hull_2d`] of its
+/// support points, made once per object however many pushes are tested) the resultant of its
+/// weight and a push of `approach_force_n` down at `xy` falls: negative outside, minus
+/// infinity when nothing holds it from below.
 pub fn support_inside(
     object: &TrueObject<'_>,
-    support: &[Vec2],
+    hull: &[Vec2],
     xy: Vec2,
     approach_force_n: f64,
 ) -> f64 {
-    let hull = convex_hull_2d(support);
     let w = object.mass_kg * suction_grasp::hold::G;
     let com = object.center_of_mass().truncate();
     let resultant = (com * w + xy * approach_force_n) / (w + approach_force_n);
-    inside_distance(&hull, resultant)
+    inside_distance(hull, resultant)
 }
 
-/// Whether pushing `object` at `xy` tips it: [`support_inside`] falls short of `margin_m`.
-/// Returns how far short (m; infinite when nothing supports it).
+/// Whether pushing `object` at `xy` tips it, given its support points `support`:
+/// [`support_inside`] falls short of `margin_m`. Returns how far short (m; infinite when
+/// nothing supports it).
 pub fn tips(
     object: &TrueObject<'_>,
     support: &[Vec2],
@@ -85,7 +86,7 @@ pub fn tips(
     approach_force_n: f64,
     margin_m: f64,
 ) -> Option<f64> {
-    let inside = support_inside(object, support, xy, approach_force_n);
+    let inside = support_inside(object, &convex_hull_2d(support), xy, approach_force_n);
     (inside < margin_m).then_some(margin_m - inside)
 }
 

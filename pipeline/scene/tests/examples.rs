@@ -150,7 +150,7 @@ fn block(name: &str, size: [f64; 3]) -> MeshModel {
 #[test]
 fn a_push_on_a_planks_overhang_tips_it_where_it_lies_and_one_over_its_support_does_not() {
     use suction_scene::physics::{Body, Physics, PhysicsConfig, collision_shape};
-    use suction_scene::support::{SUPPORT_MARGIN_M, support_inside};
+    use suction_scene::support::{SUPPORT_MARGIN_M, convex_hull_2d, support_inside};
     let cfg = PhysicsConfig::default();
     let (cube, plank) = (block("cube", [0.06, 0.06, 0.06]), block("plank", [0.2, 0.05, 0.01]));
     let at = |m: &MeshModel, z: f64| {
@@ -166,7 +166,7 @@ fn a_push_on_a_planks_overhang_tips_it_where_it_lies_and_one_over_its_support_do
     // Not settled: the scene source reads the contacts where the scene generator left them.
     let mut physics = Physics::new(Table::default(), &bodies, &cfg);
     physics.find_contacts();
-    let on_plank = physics.support_points(1);
+    let on_plank = convex_hull_2d(&physics.support_points(1));
     let obj = TrueObject::new(1, &plank, placed[1].1, 0.05);
     let f = MetricConfig::default().approach_force_n;
     let over_support = support_inside(&obj, &on_plank, Vec2::new(0.0, 0.0), f);
@@ -177,7 +177,8 @@ fn a_push_on_a_planks_overhang_tips_it_where_it_lies_and_one_over_its_support_do
     assert_eq!(support_inside(&obj, &[], Vec2::new(0.0, 0.0), f), f64::NEG_INFINITY);
     // The cube on the table holds a push anywhere over its top.
     let cube_obj = TrueObject::new(0, &cube, placed[0].1, 0.5);
-    let corner = support_inside(&cube_obj, &physics.support_points(0), Vec2::new(0.025, 0.025), f);
+    let on_table = convex_hull_2d(&physics.support_points(0));
+    let corner = support_inside(&cube_obj, &on_table, Vec2::new(0.025, 0.025), f);
     assert!(corner > SUPPORT_MARGIN_M, "{corner}");
 }
 
