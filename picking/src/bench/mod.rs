@@ -227,32 +227,53 @@ impl Bench {
             .join(format!("episode-{episode:03}.json"))
     }
 
-    /// The scene of (level, episode), generated on first use and shared by every planner.
+    /// The scene of (level, episode), generated on first use and shared by every planner. A
+    /// scene already in the folder that holds an object failing the premise is refused: it was
+    /// drawn before the premise covered its level (a folder extended to a new level by a build
+    /// that checked only the levels it was created with).
     pub fn scene(&self, level: u8, episode: u64) -> Result<SceneFile, BenchError> {
         let path = self
             .dir
             .join("scenes")
             .join(format!("level-{level}"))
             .join(format!("scene-{episode:03}.json"));
+        let scene_error = |e: suction_scene::SceneError| {
+            BenchError::File(FileError::format(path.clone(), e.to_string()))
+        };
+        let in_half = |n: &String| self.config.objects.contains(n);
         if path.exists() {
-            return SceneFile::read(&path)
-                .map_err(|e| BenchError::File(FileError::format(path, e.to_string())));
+            let scene = SceneFile::read(&path).map_err(scene_error)?;
+            if self.config.premise {
+                let names: Vec<String> =
+                    scene.objects.iter().map(|o| o.mesh.clone()).filter(in_half).collect();
+                let rows = self.premise_covering(&names)?;
+                let fails = |m: &str| rows.iter().any(|r| r.object == m && !r.passes);
+                if let Some(o) = scene.objects.iter().find(|o| fails(&o.mesh)) {
+                    return Err(BenchError::File(FileError::format(
+                        path,
+                        format!(
+                            "holds {}, which fails the premise check (premise.csv): the scene was drawn before the premise covered level {level}; use another --out",
+                            o.mesh
+                        ),
+                    )));
+                }
+            }
+            return Ok(scene);
         }
         let lv = Level::from_number(level).expect("checked in create");
         let meshes =
             if lv.typical() { &self.config.typical_meshes } else { &self.config.basic_meshes };
-        let seed = self.config.seed.wrapping_mul(1_000_003) ^ ((level as u64) << 40) ^ episode;
-        let mut cfg = GenerateConfig::new(lv, seed, meshes);
-        cfg.masses = self.config.masses.clone();
-        let scene_error = |e: suction_scene::SceneError| {
-            BenchError::File(FileError::format(path.clone(), e.to_string()))
-        };
         let class = class_meshes(lv, meshes).map_err(scene_error)?;
         let failing: Vec<String> = if self.config.premise {
-            self.premise()?.into_iter().filter(|r| !r.passes).map(|r| r.object).collect()
+            let names: Vec<String> = class.iter().map(|m| m.name.clone()).filter(in_half).collect();
+            let rows = self.premise_covering(&names)?;
+            rows.into_iter().filter(|r| !r.passes).map(|r| r.object).collect()
         } else {
             Vec::new()
         };
+        let seed = self.config.seed.wrapping_mul(1_000_003) ^ ((level as u64) << 40) ^ episode;
+        let mut cfg = GenerateConfig::new(lv, seed, meshes);
+        cfg.masses = self.config.masses.clone();
         cfg.exclude = class
             .iter()
             .map(|m| m.name.clone())
@@ -268,20 +289,36 @@ impl Bench {
     /// The premise check ([`crate::premise`]) of every object the benchmark may draw (both
     /// classes of its levels, in its object half), computed once and kept in `premise.json`.
     pub fn premise(&self) -> Result<Vec<PremiseRow>, BenchError> {
-        let path = self.dir.join("premise.json");
-        if let Ok(bytes) = std::fs::read(&path)
-            && let Ok(rows) = serde_json::from_slice::<Vec<PremiseRow>>(&bytes)
-        {
-            return Ok(rows);
+        let mut names = Vec::new();
+        for (lv, meshes) in classes(&self.config) {
+            let class = class_meshes(lv, meshes)
+                .map_err(|e| BenchError::File(FileError::format(meshes, e.to_string())))?;
+            names.extend(
+                class.into_iter().map(|m| m.name).filter(|n| self.config.objects.contains(n)),
+            );
         }
-        let rows: Vec<PremiseRow> =
-            class_models(&self.config, |n| self.config.objects.contains(n))?
-                .iter()
-                .map(|model| {
-                    let kg = self.config.masses.of(model).0;
-                    check_object(model, kg, &self.config.episode.exec)
-                })
-                .collect();
+        self.premise_covering(&names)
+    }
+
+    /// The premise rows of `premise.json`, with those of any object of `names` it lacks (a
+    /// level added to the folder since) computed and added.
+    fn premise_covering(&self, names: &[String]) -> Result<Vec<PremiseRow>, BenchError> {
+        let path = self.dir.join("premise.json");
+        let cached: Option<Vec<PremiseRow>> =
+            std::fs::read(&path).ok().and_then(|bytes| serde_json::from_slice(&bytes).ok());
+        let has = |rows: &[PremiseRow], n: &str| rows.iter().any(|r| r.object == n);
+        if let Some(rows) = &cached
+            && names.iter().all(|n| has(rows, n))
+        {
+            return Ok(rows.clone());
+        }
+        let mut rows = cached.unwrap_or_default();
+        let missing =
+            class_models(&self.config, |n| self.config.objects.contains(n) && !has(&rows, n))?;
+        rows.extend(missing.iter().map(|model| {
+            let kg = self.config.masses.of(model).0;
+            check_object(model, kg, &self.config.episode.exec)
+        }));
         let json = serde_json::to_string_pretty(&rows).expect("serializable") + "\n";
         write(&path, json.as_bytes())?;
         write(&self.dir.join("premise.csv"), &crate::premise::csv(&rows))?;
@@ -620,6 +657,51 @@ mod tests {
     }
 
     #[test]
+    fn a_level_added_later_gets_its_premise_and_scenes_drawn_without_it_are_refused() {
+        let d = tempfile::tempdir().unwrap();
+        let folder = |name: &str, meshes: &[&str]| {
+            let p = d.path().join(name);
+            std::fs::create_dir_all(&p).unwrap();
+            let obj = suction_mesh::procedural::builtin("box_60x60x60").unwrap().to_obj();
+            for m in meshes {
+                std::fs::write(p.join(format!("{m}.obj")), &obj).unwrap();
+            }
+            p.display().to_string()
+        };
+        let mut config = BenchConfig::new(vec![1], vec![PlannerKind::Random], 1);
+        config.basic_meshes = folder("basic", &["plain"]);
+        config.typical_meshes = folder("typical", &["light", "heavy"]);
+        config.objects = suction_mesh::split::Half::All;
+        // No vacuum cup lifts 5 kg: the premise fails it.
+        config.masses.0.insert("heavy".into(), 5.0);
+        let out = d.path().join("bench");
+        let bench = Bench::create(&out, config.clone()).unwrap();
+        bench.scene(1, 0).unwrap();
+        let checked = |b: &Bench| -> Vec<(String, bool)> {
+            b.premise().unwrap().into_iter().map(|r| (r.object, r.passes)).collect()
+        };
+        assert_eq!(checked(&bench), vec![("plain".to_string(), true)]);
+        // Extended to a typical level, the folder's premise covers its objects too.
+        let bench = Bench::create(&out, BenchConfig { levels: vec![1, 4], ..config }).unwrap();
+        let scene = bench.scene(4, 0).unwrap();
+        assert!(!scene.objects.is_empty());
+        assert!(scene.objects.iter().all(|o| o.mesh == "light"), "{:?}", scene.objects);
+        let rows = checked(&bench);
+        assert!(rows.contains(&("heavy".to_string(), false)), "{rows:?}");
+        assert!(rows.contains(&("light".to_string(), true)), "{rows:?}");
+        // A scene that holds a failing object (drawn before the premise covered its level)
+        // is refused, by name.
+        let mut unchecked = scene.clone();
+        unchecked.objects[0].mesh = "heavy".into();
+        unchecked.write(&out.join("scenes/level-4/scene-001.json")).unwrap();
+        let e = bench.scene(4, 1).unwrap_err().to_string();
+        assert!(
+            e.contains("scene-001.json") && e.contains("heavy") && e.contains("premise"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn a_benchmark_extends_to_more_episodes_but_refuses_other_settings() {
         let dir = tempfile::tempdir().unwrap();
         let config = BenchConfig::new(vec![1], vec![PlannerKind::CnnbCl], 2);
@@ -690,8 +772,9 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let config = BenchConfig::new(vec![1], vec![PlannerKind::CnnbCl], 1);
         // What a rule-version-3 build wrote: no stop table (one share for every planner).
-        let text =
-            toml::to_string(&config).unwrap().replace("planner_rules = 4", "planner_rules = 3");
+        let text = toml::to_string(&config)
+            .unwrap()
+            .replace(&format!("planner_rules = {PLANNER_RULES}"), "planner_rules = 3");
         let old: String = text
             .split("\n[")
             .filter(|t| !t.starts_with("episode.give_up_share_of]"))
