@@ -137,11 +137,18 @@ pub struct Args {
     /// acceleration, limits and margin. Not the paper's; off by default.
     #[arg(long, help_heading = "Algorithm")]
     load_check: bool,
+    /// The failure memory's radius (mm; default the cup radius; 0 turns it off): with
+    /// --state, candidates this close to a grasp that failed since the last success rank
+    /// after the others, so the next try lands elsewhere. Not the paper's.
+    #[arg(long, value_name = "MM", help_heading = "Algorithm")]
+    avoid_failed_mm: Option<f64>,
 
-    /// The feedback state file: the strategy and attempt carry over between calls.
+    /// The feedback state file: the strategy, the attempt and where the grasps that failed
+    /// since the last success were carry over between calls.
     #[arg(long, value_name = "FILE", help_heading = "Feedback")]
     state: Option<PathBuf>,
-    /// Record the last trial's result in --state and exit (no planning).
+    /// Record the last trial's result (at the grasp the last plan selected) in --state and
+    /// exit (no planning).
     #[arg(long, value_enum, requires = "state", help_heading = "Feedback")]
     feedback: Option<Feedback>,
 
@@ -210,6 +217,7 @@ impl Args {
             table_z_m: self.table_z,
             centre_on_point: self.centre_on_point,
             load_check: self.load_check,
+            avoid_failed_mm: self.avoid_failed_mm,
         }
     }
 
@@ -295,6 +303,7 @@ pub fn run(a: Args) -> Result<()> {
         suction_plan::plan(&cloud, extrinsics.as_ref(), scorer.as_mut(), &mut planning, &cfg)?;
     if let Some(p) = &a.state {
         state.attempts = planning.attempts;
+        state.last_selected = planning.last_selected;
         state.save(p)?;
     }
     let plan = &planned.plan;

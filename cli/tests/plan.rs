@@ -81,8 +81,12 @@ fn generate_render_plan_and_feedback() {
     assert!(first.contains("(nearest-center)"), "{first}");
     let fb = ok(&["plan", "--feedback", "failed", "--state", &state]);
     assert!(fb.contains("next strategy: highest"), "{fb}");
+    // The state remembers where the failed grasp was, and the next plan ranks it last.
+    let saved: serde_json::Value = serde_json::from_slice(&bytes("loop.json")).unwrap();
+    assert_eq!(saved["failed_at"].as_array().map(Vec::len), Some(1), "{saved}");
     let second = ok(&["plan", "--cloud", &p(d, "s/cloud.ply"), "--state", &state]);
     assert!(second.contains("(highest)"), "{second}");
+    assert!(second.contains("failed since the last success"), "{second}");
 }
 
 #[test]

@@ -287,7 +287,10 @@ pub fn run_episode(
         if first_plan.is_none() {
             first_plan = Some(planned);
         }
-        state.record(if trial.success() { Outcome::Success } else { Outcome::Failed });
+        state.record_at(
+            if trial.success() { Outcome::Success } else { Outcome::Failed },
+            Some(position),
+        );
         if trial.success() {
             streak = 0;
             let k = trial.object.expect("a success has an object");

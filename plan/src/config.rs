@@ -118,6 +118,13 @@ pub struct PlanConfig {
     /// label has no mass in it, so a scorer ranks grasps the cup seals on but cannot lift by.
     /// `[load_check]` in a config file; `suction plan --load-check`.
     pub load_check: Option<LoadCheck>,
+    /// Not the paper's: the failure memory. Candidates within this distance (mm, 3-D) of a
+    /// grasp that failed since the last success ([`crate::FeedbackState::failed_at`]) rank
+    /// after every other candidate predicted to seal, and the strategy chooses among the
+    /// others while any is in the top k. `None`: the cup radius; 0 turns it off. The paper's
+    /// strategies alone retry the same spot: the top k of a smoothed ranking lie within a few
+    /// millimetres of each other (`docs/experiments.md`, "the failure memory").
+    pub avoid_failed_mm: Option<f64>,
 }
 
 impl Default for PlanConfig {
@@ -144,6 +151,7 @@ impl Default for PlanConfig {
             sure_tolerance_n: SURE_PICK_TOLERANCE_N,
             centre_on_surface: c.centre_on_surface,
             load_check: None,
+            avoid_failed_mm: None,
         }
     }
 }
@@ -172,6 +180,11 @@ impl PlanConfig {
         self.smoothing_radius_mm.unwrap_or(self.radius_mm / 2.0) / 1000.0
     }
 
+    /// The failure memory's radius in metres (0: off).
+    pub fn avoid_failed_m(&self) -> f64 {
+        self.avoid_failed_mm.unwrap_or(self.radius_mm) / 1000.0
+    }
+
     /// Rejects settings the steps cannot work with.
     pub fn validate(&self) -> Result<(), PlanError> {
         self.crop().validate()?;
@@ -198,6 +211,11 @@ impl PlanConfig {
             && !(s.is_finite() && s >= 0.0)
         {
             return bad("smoothing-mm", s.to_string(), "must be 0 (off) or positive");
+        }
+        if let Some(a) = self.avoid_failed_mm
+            && !(a.is_finite() && a >= 0.0)
+        {
+            return bad("avoid-failed-mm", a.to_string(), "must be 0 (off) or positive");
         }
         if let Some((name, v, problem)) = self.load_check.as_ref().and_then(LoadCheck::invalid) {
             return bad(name, v.to_string(), problem);
@@ -236,6 +254,8 @@ pub struct Overrides {
     /// Turn on the load check ([`PlanConfig::load_check`]) with its defaults, unless the config
     /// already sets it.
     pub load_check: bool,
+    /// [`PlanConfig::avoid_failed_mm`] (0 turns the failure memory off).
+    pub avoid_failed_mm: Option<f64>,
 }
 
 impl PlanConfig {
@@ -267,6 +287,9 @@ impl PlanConfig {
         }
         if o.load_check && self.load_check.is_none() {
             self.load_check = Some(LoadCheck::default());
+        }
+        if o.avoid_failed_mm.is_some() {
+            self.avoid_failed_mm = o.avoid_failed_mm;
         }
         self.validate()?;
         Ok(self)

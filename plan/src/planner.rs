@@ -10,7 +10,8 @@ use crate::load::{Lift, Load, LoadCheck, estimate};
 use crate::preprocess::Preprocessed;
 use crate::score::Scorer;
 use crate::select::{
-    FeedbackState, SureScores, first_passing, select, smooth, sure_order, top_k, top_k_first,
+    FeedbackState, SureScores, first_passing, near_failure, select, smooth, sure_order,
+    top_k_tiered,
 };
 use parry3d_f64::glamx::DVec3;
 use serde::{Deserialize, Serialize};
@@ -76,6 +77,10 @@ pub struct Counts {
     pub clusters: usize,
     /// Scene points (world frame, table included) patches were cropped from.
     pub scene_points: usize,
+    /// Scored candidates ranked last by the failure memory (near a grasp that failed since the
+    /// last success).
+    #[serde(default)]
+    pub near_failure: usize,
 }
 
 /// Milliseconds per step.
@@ -331,28 +336,50 @@ pub fn plan(
         let normals = patch_normals(&patches, &table_mm, radius);
         lifts(&check, &pre, &candidates, &normals, &quality, cfg)
     });
-    let top = match (&cfg.load_check, &lift) {
-        (Some(check), Some(lift)) => {
-            // A candidate the cup could lift but that is predicted not to seal (a score past
-            // F_N / 2, the seal head's even odds) is no better a bet than one it cannot lift.
-            let seals = (cfg.f_n / 2.0) as f32;
-            let first: Vec<bool> = lift
-                .iter()
-                .zip(&smoothed)
-                .map(|(l, &s)| s < seals && l.is_some_and(|l| l.breaks.is_none()))
-                .collect();
-            if first.iter().any(|&f| f) {
-                top_k_first(&smoothed, &quality, &first, cfg.top_k)
-            } else {
-                warnings.push(format!(
-                    "no candidate predicted to seal passed the load check (the cup holding the estimated load within {:.0} % of its vacuum, friction and bending limits); ranked without it",
-                    100.0 * check.margin
-                ));
-                top_k(&smoothed, &quality, cfg.top_k)
-            }
+    // The ranking's gates, each moving a candidate behind those that pass it, in this order:
+    // the load check (when some candidate predicted to seal passes it), the seal threshold,
+    // and the failure memory. Without a failure and without the load check this is the plain
+    // ranking by smoothed score (the seal threshold is a threshold on that score).
+    // A candidate the cup could lift but that is predicted not to seal (a score past F_N / 2,
+    // the seal head's even odds) is no better a bet than one it cannot lift.
+    let seals = (cfg.f_n / 2.0) as f32;
+    let lifts_ok: Option<Vec<bool>> = lift.as_ref().map(|lift| {
+        lift.iter()
+            .zip(&smoothed)
+            .map(|(l, &s)| s < seals && l.is_some_and(|l| l.breaks.is_none()))
+            .collect()
+    });
+    let lifts_ok = match (lifts_ok, &cfg.load_check) {
+        (Some(ok), _) if ok.iter().any(|&f| f) => Some(ok),
+        (Some(_), Some(check)) => {
+            warnings.push(format!(
+                "no candidate predicted to seal passed the load check (the cup holding the estimated load within {:.0} % of its vacuum, friction and bending limits); ranked without it",
+                100.0 * check.margin
+            ));
+            None
         }
-        _ => top_k(&smoothed, &quality, cfg.top_k),
+        _ => None,
     };
+    let near = near_failure(&positions, &state.failed_at, cfg.avoid_failed_m());
+    let avoided = near.iter().filter(|&&n| n).count();
+    if avoided > 0 {
+        warnings.push(format!(
+            "{avoided} candidates within {:.0} mm of the {} grasps that failed since the last success ranked after the others",
+            1000.0 * cfg.avoid_failed_m(),
+            state.failed_at.len()
+        ));
+    }
+    let tier: Vec<u8> = (0..candidates.len())
+        .map(|i| {
+            let heavy = lifts_ok.as_ref().is_some_and(|ok| !ok[i]);
+            4 * u8::from(heavy) + 2 * u8::from(smoothed[i] >= seals) + u8::from(near[i])
+        })
+        .collect();
+    let ranked = top_k_tiered(&smoothed, &quality, &tier, cfg.top_k);
+    // The strategy chooses among the top k away from the failures while any is there.
+    let fresh: Vec<usize> = ranked.iter().copied().filter(|&i| !near[i]).collect();
+    let top = ranked;
+    let pool = if fresh.is_empty() { top.clone() } else { fresh };
     let strategy = state.strategy();
     let clusters_of: Vec<usize> = candidates.iter().map(|c| c.cluster).collect();
     let check = cfg.check_below_n.map(|_| patch_check(&top, &patches, &table_mm, radius));
@@ -371,7 +398,7 @@ pub fn plan(
         // The checked sure pick, as `suction-train` measures it: the sure pick's candidates,
         // surest first, and the first that passes the check.
         (Strategy::Surest, Some(s), true) => {
-            let order = sure_order(s.score, s.seal, &top, s.tolerance);
+            let order = sure_order(s.score, s.seal, &pool, s.tolerance);
             let (i, passed) = first_passing(&order, passes).expect("top k is not empty");
             if !passed {
                 warnings.push(format!(
@@ -383,14 +410,14 @@ pub fn plan(
             i
         }
         _ => {
-            let passed: Vec<usize> = top.iter().copied().filter(|&i| passes(i)).collect();
+            let passed: Vec<usize> = pool.iter().copied().filter(|&i| passes(i)).collect();
             let eligible = if passed.is_empty() {
                 warnings.push(format!(
                     "none of the top {} passed the patch check (analytic quality < {} N); chose among all of them",
-                    top.len(),
+                    pool.len(),
                     cfg.check_below_n.expect("only a check fails candidates")
                 ));
-                top.clone()
+                pool.clone()
             } else {
                 passed
             };
@@ -403,6 +430,7 @@ pub fn plan(
     t.select = ms(step);
     t.total = ms(start);
     state.attempts += 1;
+    state.last_selected = Some(positions[selected].to_array());
 
     let world_to_camera = pre.camera_to_world.inverse();
     let grasp = |rank: usize, i: usize| {
@@ -443,6 +471,7 @@ pub fn plan(
             scored: candidates.len(),
             clusters: pre.clusters.len(),
             scene_points: pre.scene.len(),
+            near_failure: avoided,
         },
         timings_ms: t,
         camera_to_world: pre.camera_to_world.to_rows(),

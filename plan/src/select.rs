@@ -5,7 +5,9 @@
 //! The feedback loop lives in [`FeedbackState`], a small JSON file a robot loop or script keeps
 //! between calls: `suction plan --state s.json` plans with its current strategy, `suction plan
 //! --feedback failed --state s.json` records a failure and moves to the next strategy in
-//! priority order (a success keeps the strategy that worked).
+//! priority order (a success keeps the strategy that worked). It also remembers where the grasps
+//! that failed since the last success were ([`FeedbackState::failed_at`]), so that the next plan
+//! tries elsewhere first ([`near_failure`], [`crate::config::PlanConfig::avoid_failed_mm`]).
 
 use crate::config::Strategy;
 use crate::error::PlanError;
@@ -49,10 +51,17 @@ pub fn top_k(smoothed: &[f32], raw: &[f32], k: usize) -> Vec<usize> {
 /// [`top_k`] with the candidates where `first` holds ranked before all the others (the load
 /// check: a grasp the cup cannot lift by comes after every one it can).
 pub fn top_k_first(smoothed: &[f32], raw: &[f32], first: &[bool], k: usize) -> Vec<usize> {
+    let tier: Vec<u8> = first.iter().map(|&f| u8::from(!f)).collect();
+    top_k_tiered(smoothed, raw, &tier, k)
+}
+
+/// [`top_k`] by tier first (lower first), then by smoothed score: the planner's gates (the load
+/// check, the seal threshold, the failure memory) each move a candidate behind those that pass.
+pub fn top_k_tiered(smoothed: &[f32], raw: &[f32], tier: &[u8], k: usize) -> Vec<usize> {
     let mut idx: Vec<usize> = (0..smoothed.len()).collect();
     idx.sort_by(|&a, &b| {
-        first[b]
-            .cmp(&first[a])
+        tier[a]
+            .cmp(&tier[b])
             .then(smoothed[a].total_cmp(&smoothed[b]))
             .then(raw[a].total_cmp(&raw[b]))
             .then(a.cmp(&b))
@@ -134,6 +143,21 @@ pub fn select(
     }
 }
 
+/// Which of `positions` lie within `radius` metres (3-D) of a grasp in `failed` (world frame,
+/// metres): the spots the failure memory ranks last. A seal that broke or an object that tipped
+/// at one spot usually does so again a few millimetres away, whatever the strategy (in the
+/// picking benchmark most repeated failures landed within 10 mm of the one before,
+/// `docs/experiments.md`, "the failure memory"). `radius <= 0` marks none.
+pub fn near_failure(positions: &[DVec3], failed: &[[f64; 3]], radius: f64) -> Vec<bool> {
+    let r2 = radius * radius;
+    positions
+        .iter()
+        .map(|p| {
+            radius > 0.0 && failed.iter().any(|f| p.distance_squared(DVec3::from_array(*f)) < r2)
+        })
+        .collect()
+}
+
 /// The result of a trial, as the robot reports it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -153,6 +177,9 @@ pub struct Trial {
     pub strategy: Strategy,
     /// What happened.
     pub outcome: Outcome,
+    /// Where (world frame, m): the grasp the plan selected, or the one the caller executed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position_world: Option<[f64; 3]>,
 }
 
 /// The planner's memory between trials (`--state FILE`).
@@ -166,12 +193,27 @@ pub struct FeedbackState {
     pub attempts: u64,
     /// Results reported so far.
     pub history: Vec<Trial>,
+    /// The grasp the last plan selected (world frame, m): where the result reported next
+    /// happened, unless [`FeedbackState::record_at`] names another.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub last_selected: Option<[f64; 3]>,
+    /// Where the grasps that failed since the last success were (world frame, m). A success
+    /// clears it: the scene has changed.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub failed_at: Vec<[f64; 3]>,
 }
 
 impl FeedbackState {
     /// A fresh state starting at the first strategy of `order`.
     pub fn new(order: Vec<Strategy>) -> Self {
-        Self { order, current: 0, attempts: 0, history: Vec::new() }
+        Self {
+            order,
+            current: 0,
+            attempts: 0,
+            history: Vec::new(),
+            last_selected: None,
+            failed_at: Vec::new(),
+        }
     }
 
     /// The strategy the next plan uses.
@@ -179,13 +221,26 @@ impl FeedbackState {
         self.order[self.current % self.order.len()]
     }
 
-    /// Records a trial's result: a failure moves to the next strategy in priority order
-    /// (wrapping around); a success keeps the current one.
+    /// Records a trial's result at the last plan's selected grasp: a failure moves to the next
+    /// strategy in priority order (wrapping around) and is remembered where it happened; a
+    /// success keeps the current strategy and forgets the failures.
     pub fn record(&mut self, outcome: Outcome) {
+        let at = self.last_selected;
+        self.record_at(outcome, at);
+    }
+
+    /// [`FeedbackState::record`] of a trial at `position_world` (world frame, m; `None`:
+    /// nowhere known, so nothing is remembered).
+    pub fn record_at(&mut self, outcome: Outcome, position_world: Option<[f64; 3]>) {
         let attempt = self.attempts.saturating_sub(1);
-        self.history.push(Trial { attempt, strategy: self.strategy(), outcome });
-        if outcome == Outcome::Failed {
-            self.current = (self.current + 1) % self.order.len();
+        self.history.push(Trial { attempt, strategy: self.strategy(), outcome, position_world });
+        self.last_selected = None;
+        match outcome {
+            Outcome::Failed => {
+                self.current = (self.current + 1) % self.order.len();
+                self.failed_at.extend(position_world);
+            }
+            Outcome::Success => self.failed_at.clear(),
         }
     }
 
@@ -246,6 +301,34 @@ mod tests {
         s.record(Outcome::Failed);
         assert_eq!(s.strategy(), Strategy::NearestCenter, "wraps around");
         assert_eq!(s.history.len(), 4);
+    }
+
+    #[test]
+    fn failures_are_remembered_where_they_happened_until_a_success() {
+        let mut s = FeedbackState::new(Strategy::ORDER.to_vec());
+        s.last_selected = Some([0.1, 0.0, 0.05]);
+        s.record(Outcome::Failed);
+        s.record_at(Outcome::Failed, Some([0.2, 0.0, 0.05]));
+        s.record(Outcome::Failed); // no plan since: nowhere known
+        assert_eq!(s.failed_at, vec![[0.1, 0.0, 0.05], [0.2, 0.0, 0.05]]);
+        assert_eq!(s.history[0].position_world, Some([0.1, 0.0, 0.05]));
+        let pos = [DVec3::new(0.105, 0.0, 0.05), DVec3::new(0.15, 0.0, 0.05)];
+        assert_eq!(near_failure(&pos, &s.failed_at, 0.01), vec![true, false]);
+        assert_eq!(near_failure(&pos, &s.failed_at, 0.0), vec![false, false], "0 is off");
+        // A state file written before the memory existed still reads.
+        let old = r#"{"order":["highest"],"current":0,"attempts":3,"history":[{"attempt":2,"strategy":"highest","outcome":"failed"}]}"#;
+        let o: FeedbackState = serde_json::from_str(old).unwrap();
+        assert!(o.failed_at.is_empty() && o.history[0].position_world.is_none());
+        s.last_selected = Some([0.3, 0.0, 0.05]);
+        s.record(Outcome::Success);
+        assert!(s.failed_at.is_empty() && s.last_selected.is_none(), "a success forgets");
+    }
+
+    #[test]
+    fn tiers_rank_before_scores() {
+        let smoothed = [0.1, 0.2, 0.3, 0.4];
+        assert_eq!(top_k_tiered(&smoothed, &smoothed, &[1, 0, 2, 0], 4), vec![1, 3, 0, 2]);
+        assert_eq!(top_k_tiered(&smoothed, &smoothed, &[0; 4], 2), top_k(&smoothed, &smoothed, 2));
     }
 
     #[test]

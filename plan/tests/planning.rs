@@ -188,6 +188,42 @@ fn after_a_failure_the_next_plan_uses_the_next_strategy() {
 }
 
 #[test]
+fn after_a_failure_the_next_plan_tries_elsewhere_until_a_success() {
+    let r = rendered_box();
+    // One strategy, so that only the failure memory can move the next grasp.
+    let cfg = PlanConfig { strategies: vec![Strategy::Highest], ..PlanConfig::default() };
+    let dir = tempfile::tempdir().unwrap();
+    let state_path = dir.path().join("state.json");
+    let mut fit = PlaneFit { f_n: cfg.f_n };
+    let mut state = FeedbackState::new(cfg.strategies.clone());
+    let first = plan(&r.cloud, None, &mut fit, &mut state, &cfg).unwrap().plan;
+    // What `suction plan --feedback failed --state` does between two plans.
+    state.save(&state_path).unwrap();
+    let mut state = FeedbackState::load(&state_path, cfg.strategies.clone()).unwrap();
+    state.record(Outcome::Failed);
+    assert_eq!(state.failed_at, vec![first.selected.position_world]);
+    let at = DVec3::from_array(first.selected.position_world);
+    let away = |p: &suction_plan::Plan| {
+        p.top.iter().map(|g| DVec3::from_array(g.position_world).distance(at)).fold(1.0, f64::min)
+    };
+    let mut retry = state.clone();
+    let second = plan(&r.cloud, None, &mut fit, &mut retry, &cfg).unwrap().plan;
+    assert!(away(&second) >= cfg.avoid_failed_m(), "{} m from the failed grasp", away(&second));
+    assert!(second.counts.near_failure > 0, "{:?}", second.counts);
+    assert!(second.warnings.iter().any(|w| w.contains("failed since the last success")));
+    // Off, nothing is ranked away from it.
+    let off = PlanConfig { avoid_failed_mm: Some(0.0), ..cfg.clone() };
+    let mut plain = state.clone();
+    let third = plan(&r.cloud, None, &mut fit, &mut plain, &off).unwrap().plan;
+    assert_eq!(third.counts.near_failure, 0);
+    assert!(away(&third) < off.radius_mm / 1000.0, "the box's best spot is where it failed");
+    // A success forgets the failures.
+    retry.record(Outcome::Success);
+    let fourth = plan(&r.cloud, None, &mut fit, &mut retry, &cfg).unwrap().plan;
+    assert_eq!(fourth.counts.near_failure, 0);
+}
+
+#[test]
 fn bad_input_gets_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = PlanConfig::default();

@@ -17,9 +17,11 @@ pub const CONFIG_FILE: &str = "bench.toml";
 /// `suction_plan::candidates::Cropper::crop_on_surface`; 3: `cnnb-cl-load`'s check adds the
 /// cup's vacuum, friction and torsion limits on the patch's surface to the bending limit,
 /// `suction_plan::load::LoadCheck::lift`; 4: the CNN planners stop at half of `F_N` by
-/// default, [`crate::episode::MODEL_GIVE_UP_SHARE`]). A folder of another version is refused,
+/// default, [`crate::episode::MODEL_GIVE_UP_SHARE`]; 5: every planner remembers where its grasps
+/// failed since the last success and tries elsewhere first,
+/// [`suction_plan::PlanConfig::avoid_failed_mm`]). A folder of another version is refused,
 /// so its episodes never mix with this build's.
-pub const PLANNER_RULES: u32 = 4;
+pub const PLANNER_RULES: u32 = 5;
 
 /// The first rule version whose `bench.toml` states `[episode.give_up_share_of]`: an older
 /// file without the table ran every planner at `give_up_share`.
