@@ -375,10 +375,9 @@ pub fn plan(
             4 * u8::from(heavy) + 2 * u8::from(smoothed[i] >= seals) + u8::from(near[i])
         })
         .collect();
-    let ranked = top_k_tiered(&smoothed, &quality, &tier, cfg.top_k);
+    let top = top_k_tiered(&smoothed, &quality, &tier, cfg.top_k);
     // The strategy chooses among the top k away from the failures while any is there.
-    let fresh: Vec<usize> = ranked.iter().copied().filter(|&i| !near[i]).collect();
-    let top = ranked;
+    let fresh: Vec<usize> = top.iter().copied().filter(|&i| !near[i]).collect();
     let pool = if fresh.is_empty() { top.clone() } else { fresh };
     let strategy = state.strategy();
     let clusters_of: Vec<usize> = candidates.iter().map(|c| c.cluster).collect();

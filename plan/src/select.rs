@@ -146,7 +146,7 @@ pub fn select(
 /// Which of `positions` lie within `radius` metres (3-D) of a grasp in `failed` (world frame,
 /// metres): the spots the failure memory ranks last. A seal that broke or an object that tipped
 /// at one spot usually does so again a few millimetres away, whatever the strategy (in the
-/// picking benchmark most repeated failures landed within 10 mm of the one before,
+/// picking benchmark most repeated failures landed within 15 mm of the one before,
 /// `docs/experiments.md`, "the failure memory"). `radius <= 0` marks none.
 pub fn near_failure(positions: &[DVec3], failed: &[[f64; 3]], radius: f64) -> Vec<bool> {
     let r2 = radius * radius;
