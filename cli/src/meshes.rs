@@ -1,9 +1,10 @@
-//! `suction meshes …`: list and check a mesh library, export the built-in set, fetch YCB.
+//! `suction meshes …`: list and check a mesh library, export the built-in set, write a family of
+//! random primitives, fetch YCB.
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Subcommand;
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use suction_mesh::{LoadOptions, MeshLibrary, MeshSet, procedural, ycb};
 
 #[derive(Subcommand)]
@@ -22,6 +23,23 @@ pub enum Command {
     Export {
         /// Destination folder.
         dir: PathBuf,
+    },
+    /// Write COUNT primitives of random kind and size as OBJ files: boxes, cylinders, capsules,
+    /// spheres, ellipsoids, cones and rounded boxes of 12–150 mm, each drawn from (seed, index),
+    /// named `family<seed>_<index>_<kind and size>`. Put them in a mesh folder beside others to
+    /// train on more shapes than the fixed built-in set (the benchmark's basic levels use the
+    /// built-ins, never a family).
+    ///
+    /// Example: suction meshes family meshes/family --count 400 --seed 1
+    Family {
+        /// Destination folder.
+        dir: PathBuf,
+        /// How many primitives.
+        #[arg(long, default_value_t = 200)]
+        count: usize,
+        /// The family's seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
     },
     /// Download the YCB google_16k meshes of the paper-like list (30 objects) from the
     /// official YCB source into DEST (skips objects already there).
@@ -64,17 +82,13 @@ pub fn run(cmd: Command) -> Result<()> {
             }
             Ok(())
         }
-        Command::Export { dir } => {
-            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-            for m in procedural::builtin_set() {
-                let path = dir.join(format!("{}.obj", m.name));
-                let tmp = path.with_extension("obj.tmp");
-                std::fs::write(&tmp, m.to_obj())
-                    .with_context(|| format!("writing {}", tmp.display()))?;
-                std::fs::rename(&tmp, &path)
-                    .with_context(|| format!("writing {}", path.display()))?;
-                eprintln!("wrote {}", path.display());
+        Command::Export { dir } => write_objs(&dir, procedural::builtin_set(), true),
+        Command::Family { dir, count, seed } => {
+            if count == 0 {
+                bail!("--count 0: a family needs at least one primitive");
             }
+            write_objs(&dir, procedural::family(seed, count), false)?;
+            eprintln!("wrote {count} primitives of family {seed} into {}", dir.display());
             Ok(())
         }
         Command::FetchYcb { dest, base_url } => {
@@ -90,4 +104,19 @@ pub fn run(cmd: Command) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// Writes each mesh as `dir/<name>.obj` (to a temporary file, then renamed).
+fn write_objs(dir: &Path, meshes: Vec<suction_mesh::Mesh>, each: bool) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    for m in meshes {
+        let path = dir.join(format!("{}.obj", m.name));
+        let tmp = path.with_extension("obj.tmp");
+        std::fs::write(&tmp, m.to_obj()).with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
+        if each {
+            eprintln!("wrote {}", path.display());
+        }
+    }
+    Ok(())
 }

@@ -229,3 +229,17 @@ fn explain_prints_text_and_json() {
     assert_eq!(v["evaluation"]["quality"], 35.0);
     assert_eq!(v["evaluation"]["rotations"][0]["failure"]["check"], "vertex_miss");
 }
+
+#[test]
+fn a_family_of_random_primitives_is_written_and_loads_as_a_mesh_folder() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path().join("family").display().to_string();
+    let (ok, log) = run(&["meshes", "family", &dir, "--count", "3", "--seed", "2"]);
+    assert!(ok && log.contains("wrote 3 primitives of family 2"), "{log}");
+    let (ok, list) = run(&["meshes", "list", "--meshes", &dir]);
+    assert!(ok, "{list}");
+    let rows: Vec<&str> = list.lines().filter(|l| l.starts_with("family2_")).collect();
+    assert_eq!(rows.len(), 3, "{list}");
+    let (ok, log) = run(&["meshes", "family", &dir, "--count", "0"]);
+    assert!(!ok && log.contains("--count 0"), "{log}");
+}

@@ -7,9 +7,16 @@
 //!
 //! The set is fixed: the same names and the same vertices on every machine. A shape's hash is
 //! the SHA-256 of its OBJ text ([`Mesh::to_obj`]); `suction meshes export` writes those files.
+//!
+//! Beside it, [`family`] draws any number of primitives of random size (boxes, cylinders,
+//! capsules, spheres, ellipsoids, cones, rounded boxes), each from (seed, index): training data
+//! with more shapes than the fixed set, as Dex-Net's thousands of objects give it (`suction
+//! meshes family`).
 
 use crate::validate::validate;
 use crate::{Mesh, Point, sha256_hex};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use std::collections::HashMap;
 use std::f64::consts::{PI, TAU};
 
@@ -237,6 +244,71 @@ pub fn builtin_set() -> Vec<Mesh> {
     BUILTINS.iter().map(|(n, f)| f().into_mesh(n)).collect()
 }
 
+/// `count` primitives of random kind and size, member `i` drawn from `(seed, i)` alone (so a
+/// longer family starts with the shorter one). Named `family<seed>_<i>_<kind and size in mm>`,
+/// e.g. `family7_012_capsule_r23_l95`. Sizes span what a suction gripper picks (12 to 150 mm;
+/// [`FAMILY_KINDS`] lists the kinds and ranges). Tessellations differ from the fixed set's, so a
+/// member of the same size as a built-in still has another hash.
+pub fn family(seed: u64, count: usize) -> Vec<Mesh> {
+    (0..count).map(|i| family_member(seed, i)).collect()
+}
+
+/// The kinds [`family`] draws from with equal odds, and their size ranges (mm, whole
+/// millimetres).
+pub const FAMILY_KINDS: [&str; 7] = [
+    "box: sides 20–150, height 15–100",
+    "cylinder: radius 12–60, height 15–150",
+    "capsule: radius 12–40, straight length 20–140",
+    "sphere: radius 15–60",
+    "ellipsoid: semi-axes 20–70 ≥ 15–a ≥ 12–b",
+    "cone: radius 25–60, height 30–100",
+    "rounded box: sides 40–120, edge radius 4 to a quarter of the smallest side",
+];
+
+/// Member `index` of [`family`]`(seed, …)`.
+pub fn family_member(seed: u64, index: usize) -> Mesh {
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(seed ^ (index as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let kind = rng.random_range(0..FAMILY_KINDS.len());
+    let mut mm = |lo: f64, hi: f64| rng.random_range(lo..=hi).round();
+    let m = |x: f64| x / 1000.0;
+    let (name, shape) = match kind {
+        0 => {
+            let (x, y, z) = (mm(20.0, 150.0), mm(20.0, 150.0), mm(15.0, 100.0));
+            (format!("box_{x}x{y}x{z}"), cuboid(v(m(x) / 2.0, m(y) / 2.0, m(z) / 2.0), 12))
+        }
+        1 => {
+            let (r, h) = (mm(12.0, 60.0), mm(15.0, 150.0));
+            (format!("cylinder_r{r}_h{h}"), cylinder(m(r), m(h), 72, 8, 6))
+        }
+        2 => {
+            let (r, l) = (mm(12.0, 40.0), mm(20.0, 140.0));
+            (format!("capsule_r{r}_l{l}"), capsule(m(r), m(l), 72, 32))
+        }
+        3 => {
+            let r = mm(15.0, 60.0);
+            (format!("sphere_r{r}"), sphere(m(r), 72, 36))
+        }
+        4 => {
+            let a = mm(20.0, 70.0);
+            let b = mm(15.0, a.max(15.0));
+            let c = mm(12.0, b.max(12.0));
+            (format!("ellipsoid_{}x{}x{}", a, b, c), ellipsoid(m(a), m(b), m(c), 72, 36))
+        }
+        5 => {
+            let (r, h) = (mm(25.0, 60.0), mm(30.0, 100.0));
+            (format!("cone_r{r}_h{h}"), cone(m(r), m(h), 72, 16))
+        }
+        _ => {
+            let (x, y, z) = (mm(40.0, 120.0), mm(40.0, 120.0), mm(40.0, 120.0));
+            let rho = mm(4.0, (x.min(y).min(z) / 4.0).max(4.0));
+            let h = v(m(x) / 2.0, m(y) / 2.0, m(z) / 2.0);
+            (format!("rounded_box_{x}x{y}x{z}_r{rho}"), rounded_box(h, m(rho), 24))
+        }
+    };
+    shape.into_mesh(&format!("family{seed}_{index:03}_{name}"))
+}
+
 type Builder = fn() -> Shape;
 
 const fn v(x: f64, y: f64, z: f64) -> Point {
@@ -292,6 +364,31 @@ mod tests {
             let ext = hi - lo;
             assert!(ext.max_element() <= 0.21 && ext.min_element() >= 0.015, "{}: {ext}", m.name);
         }
+    }
+
+    #[test]
+    fn a_family_is_reproducible_valid_sized_and_varied() {
+        let a = family(7, 60);
+        assert_eq!(
+            a.iter().map(|m| &m.sha256).collect::<Vec<_>>(),
+            family(7, 60).iter().map(|m| &m.sha256).collect::<Vec<_>>(),
+            "same seed, same meshes"
+        );
+        assert_eq!(family(7, 10)[9].sha256, a[9].sha256, "a member depends on (seed, index) alone");
+        assert_ne!(family(8, 1)[0].sha256, a[0].sha256, "another seed, another family");
+        let builtin: Vec<String> = builtin_set().into_iter().map(|m| m.sha256).collect();
+        let mut kinds = std::collections::BTreeSet::new();
+        for m in &a {
+            assert!(m.warnings.is_empty(), "{}: {:?}", m.name, m.warnings);
+            assert!(!builtin.contains(&m.sha256), "{} equals a built-in", m.name);
+            let (lo, hi) = m.bounds();
+            let ext = hi - lo;
+            assert!(ext.max_element() <= 0.221 && ext.min_element() >= 0.0119, "{}: {ext}", m.name);
+            kinds.insert(m.name.split('_').nth(2).unwrap().to_string());
+        }
+        assert_eq!(kinds.len(), 7, "every kind drawn in 60: {kinds:?}");
+        let names: std::collections::BTreeSet<&str> = a.iter().map(|m| m.name.as_str()).collect();
+        assert_eq!(names.len(), a.len(), "names are unique");
     }
 
     #[test]
