@@ -2,7 +2,7 @@
 //! five fail in a row. Every draw derives from the episode's seed and the attempt number.
 
 use crate::PickError;
-use crate::execute::{ExecConfig, Failure, execute};
+use crate::execute::{ExecConfig, Failure, execute, position_offset};
 use crate::field::{SceneField, TrueObject};
 use crate::planners::{PlannerKind, rotation_at, scorer};
 use serde::{Deserialize, Serialize};
@@ -84,6 +84,12 @@ impl EpisodeConfig {
             if !(share > 0.0 && share <= 1.0) {
                 return Some(format!("{name} = {share}: a share of F_N, in (0, 1]"));
             }
+        }
+        let e = self.exec.position_error_mm;
+        if !(e.is_finite() && (0.0..=50.0).contains(&e)) {
+            return Some(format!(
+                "exec.position_error_mm = {e}: a standard deviation in mm, 0 to 50"
+            ));
         }
         self.give_up_share_of.keys().find(|k| PlannerKind::parse(k).is_none()).map(|k| {
             let names: Vec<&str> = PlannerKind::ALL.iter().map(|p| p.name()).collect();
@@ -243,11 +249,13 @@ pub fn run_episode(
                 Err(e) => return Err(e.into()),
             };
             let rotation = rotation_at(scene.seed ^ episode, a, cfg.exec.metric.rotations);
+            // Where the robot lands: the aimed centre, off by its positioning error.
+            let off = position_offset(cfg.exec.position_error_mm, scene.seed ^ episode, a);
             let support = |k: usize| physics.support_points(k);
             // The ceiling executes the oracle's candidates in its order on the true scene and
             // takes the first that succeeds.
             let ceiling = (kind == PlannerKind::Ceiling)
-                .then(|| first_success(&planned.scored, &field, &support, rotation, &cfg.exec))
+                .then(|| first_success(&planned.scored, &field, &support, rotation, off, &cfg.exec))
                 .flatten();
             // A classifier predicts a level, not newtons: it never gives up.
             let in_newtons = kind.predicts_quality() && !s.name().contains("classifier");
@@ -266,7 +274,7 @@ pub fn run_episode(
                 None => {
                     let sel = &planned.plan.selected;
                     let p = sel.position_world;
-                    let xy = Vec2::new(p[0], p[1]);
+                    let xy = Vec2::new(p[0], p[1]) + off;
                     let trial = execute(&field, &support, xy, rotation, kind.feedback(), &cfg.exec);
                     (p, sel.quality, trial)
                 }
@@ -320,20 +328,22 @@ pub fn run_episode(
 }
 
 /// The ceiling's choice: the first of `scored`'s candidates, in order of their (oracle)
-/// quality, that succeeds when executed at `rotation` with force–torque feedback, and its
-/// trial; `None` when none does.
+/// quality, that succeeds when executed at `rotation` with force–torque feedback and the
+/// attempt's positioning error `offset` (the same robot, wherever it aims), and its trial;
+/// `None` when none does.
 pub fn first_success(
     scored: &Scored,
     field: &SceneField<'_>,
     support: &dyn Fn(usize) -> Vec<Vec2>,
     rotation: u32,
+    offset: Vec2,
     exec: &ExecConfig,
 ) -> Option<(usize, crate::Trial)> {
     let mut order: Vec<usize> = (0..scored.candidates.len()).collect();
     order.sort_by(|&a, &b| scored.quality[a].total_cmp(&scored.quality[b]).then(a.cmp(&b)));
     order.into_iter().find_map(|i| {
         let p = scored.candidates[i].position;
-        let trial = execute(field, support, Vec2::new(p.x, p.y), rotation, true, exec);
+        let trial = execute(field, support, Vec2::new(p.x, p.y) + offset, rotation, true, exec);
         trial.success().then_some((i, trial))
     })
 }
@@ -406,5 +416,23 @@ mod tests {
         assert!(cfg.problem().unwrap().contains("give_up_share_of.cnnb-cl = 1.5"));
         let cfg = EpisodeConfig { give_up_share: 0.0, ..Default::default() };
         assert!(cfg.problem().unwrap().starts_with("give_up_share = 0"));
+        let cfg: EpisodeConfig = toml::from_str("[exec]\nposition_error_mm = -1.0\n").unwrap();
+        assert!(cfg.problem().unwrap().contains("position_error_mm = -1"), "{:?}", cfg.problem());
+    }
+
+    #[test]
+    fn the_positioning_error_is_seeded_per_attempt_and_has_its_spread() {
+        assert_eq!(position_offset(0.0, 7, 3), Vec2::ZERO, "0 aims exactly");
+        assert_eq!(position_offset(1.0, 7, 3), position_offset(1.0, 7, 3));
+        assert_ne!(position_offset(1.0, 7, 3), position_offset(1.0, 7, 4));
+        assert_ne!(position_offset(1.0, 7, 3), position_offset(1.0, 8, 3));
+        let n = 4000;
+        let var: f64 =
+            (0..n).map(|a| position_offset(2.0, 1, a).length_squared()).sum::<f64>() / n as f64;
+        // x and y each of σ = 2 mm: a mean square of 2σ² = 8 mm².
+        assert!((var * 1e6 - 8.0).abs() < 0.6, "mean square {} mm²", var * 1e6);
+        // Unset, a config reads as before and writes no key.
+        let cfg = EpisodeConfig::default();
+        assert!(!toml::to_string(&cfg).unwrap().contains("position_error_mm"));
     }
 }

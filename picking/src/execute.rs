@@ -50,6 +50,33 @@ pub struct ExecConfig {
     pub support_margin_m: f64,
     /// Eq. 4.
     pub speed: SpeedConfig,
+    /// The robot's positioning error (mm): each attempt's grasp centre is moved in the table
+    /// plane by a Gaussian offset of this standard deviation in x and in y
+    /// ([`position_offset`], seeded by the episode and the attempt) before it is executed. 0,
+    /// the default, executes exactly where the planner aimed; a hand–eye calibration is
+    /// seldom better than a millimetre, and some grasps hold only within one
+    /// (`docs/experiments.md`, "Why CNNB-CL fails on the capsule").
+    #[serde(skip_serializing_if = "is_zero")]
+    pub position_error_mm: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
+/// The offset (m, table plane) [`ExecConfig::position_error_mm`] gives attempt `attempt` of
+/// the episode seeded `seed`; zero when the error is 0.
+pub fn position_offset(sigma_mm: f64, seed: u64, attempt: u64) -> Vec2 {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    if sigma_mm <= 0.0 {
+        return Vec2::ZERO;
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+        seed ^ 0x0FF5_E7E5 ^ (attempt + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+    );
+    let n = Normal::new(0.0, sigma_mm / 1000.0).expect("a positive standard deviation");
+    Vec2::new(n.sample(&mut rng), n.sample(&mut rng))
 }
 
 impl Default for ExecConfig {
@@ -62,6 +89,7 @@ impl Default for ExecConfig {
             lift_accel_max: 10.0,
             support_margin_m: suction_scene::support::SUPPORT_MARGIN_M,
             speed: SpeedConfig::default(),
+            position_error_mm: 0.0,
         }
     }
 }

@@ -177,9 +177,10 @@ pub fn rank_scene(
     let (truth, sealed_fraction) = labels.into_iter().unzip();
     let rotation = rotation_at(scene.seed ^ episode, 0, metric.rotations);
     let support = |k: usize| physics.support_points(k);
+    let off = crate::execute::position_offset(cfg.exec.position_error_mm, scene.seed ^ episode, 0);
     for v in &mut views {
         let p = positions[v.selected];
-        let xy = Vec2::new(p.x, p.y);
+        let xy = Vec2::new(p.x, p.y) + off;
         let feedback = PlannerKind::CnnbCl.feedback();
         v.trial = Some(execute(&field, &support, xy, rotation, feedback, &cfg.exec));
     }
