@@ -131,7 +131,8 @@ pub enum Stop {
     AttemptLimit,
     /// `max_failure_streak` failures in a row.
     FailureStreak,
-    /// The planner found no candidate (nothing it could see).
+    /// The planner found no candidate, or the camera no object above the table (nothing it
+    /// could see).
     NoCandidates,
     /// The planner's own best prediction says no grasp left seals (a quality planner only).
     NothingGraspable,
@@ -246,6 +247,11 @@ pub fn run_episode(
             ) {
                 Ok(p) => p,
                 Err(suction_plan::PlanError::NoCandidates { .. }) => break Stop::NoCandidates,
+                // What is left shows too few points to be an object (a thin part seen edge-on,
+                // an object pushed behind another): the camera sees nothing to grasp either.
+                Err(suction_plan::PlanError::Sensor(
+                    suction_plan::SensorError::NoObjects { .. },
+                )) => break Stop::NoCandidates,
                 Err(e) => return Err(e.into()),
             };
             let rotation = rotation_at(scene.seed ^ episode, a, cfg.exec.metric.rotations);
