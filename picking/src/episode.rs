@@ -249,9 +249,9 @@ pub fn run_episode(
                 Err(suction_plan::PlanError::NoCandidates { .. }) => break Stop::NoCandidates,
                 // What is left shows too few points to be an object (a thin part seen edge-on,
                 // an object pushed behind another): the camera sees nothing to grasp either.
-                Err(suction_plan::PlanError::Sensor(
-                    suction_plan::SensorError::NoObjects { .. },
-                )) => break Stop::NoCandidates,
+                Err(suction_plan::PlanError::Sensor(suction_plan::SensorError::NoObjects {
+                    ..
+                })) => break Stop::NoCandidates,
                 Err(e) => return Err(e.into()),
             };
             let rotation = rotation_at(scene.seed ^ episode, a, cfg.exec.metric.rotations);
