@@ -208,3 +208,20 @@ fn premise_of_the_paper_objects() {
         );
     }
 }
+
+#[test]
+fn an_episode_whose_camera_sees_no_object_ends_without_an_attempt() {
+    // One box far outside the camera's view: the depth image holds the table alone.
+    let mut scene = hand_made_scene();
+    scene.objects.truncate(1);
+    scene.objects[0].pose =
+        Pose::new(scene.objects[0].pose.rotation(), Vector::new(3.0, 0.0, 0.015));
+    let mut cfg = EpisodeConfig::default();
+    cfg.plan.candidates = 300;
+    let r =
+        run_episode(&scene, 0, PlannerKind::PatchMetric, None, &mut ShapeCache::default(), &cfg)
+            .expect("an empty view ends the episode, not the run")
+            .record;
+    assert!(r.attempts.is_empty(), "{r:#?}");
+    assert_eq!(r.stop, suction_picking::episode::Stop::NoCandidates);
+}
