@@ -349,16 +349,15 @@ pub fn plan(
             .map(|(l, &s)| s < seals && l.is_some_and(|l| l.breaks.is_none()))
             .collect()
     });
-    let lifts_ok = match (lifts_ok, &cfg.load_check) {
-        (Some(ok), _) if ok.iter().any(|&f| f) => Some(ok),
-        (Some(_), Some(check)) => {
+    let lifts_ok = match (&cfg.load_check, lifts_ok) {
+        (Some(check), Some(ok)) if !ok.iter().any(|&f| f) => {
             warnings.push(format!(
                 "no candidate predicted to seal passed the load check (the cup holding the estimated load within {:.0} % of its vacuum, friction and bending limits); ranked without it",
                 100.0 * check.margin
             ));
             None
         }
-        _ => None,
+        (_, ok) => ok,
     };
     let near = near_failure(&positions, &state.failed_at, cfg.avoid_failed_m());
     let avoided = near.iter().filter(|&&n| n).count();

@@ -45,14 +45,7 @@ pub fn smooth(positions: &[DVec3], scores: &[f32], radius: f64) -> Vec<f32> {
 /// Step 2.9: indices of the `k` best (lowest) smoothed scores; ties by the raw score, then by
 /// index, so the order is deterministic.
 pub fn top_k(smoothed: &[f32], raw: &[f32], k: usize) -> Vec<usize> {
-    top_k_first(smoothed, raw, &vec![true; smoothed.len()], k)
-}
-
-/// [`top_k`] with the candidates where `first` holds ranked before all the others (the load
-/// check: a grasp the cup cannot lift by comes after every one it can).
-pub fn top_k_first(smoothed: &[f32], raw: &[f32], first: &[bool], k: usize) -> Vec<usize> {
-    let tier: Vec<u8> = first.iter().map(|&f| u8::from(!f)).collect();
-    top_k_tiered(smoothed, raw, &tier, k)
+    top_k_tiered(smoothed, raw, &vec![0; smoothed.len()], k)
 }
 
 /// [`top_k`] by tier first (lower first), then by smoothed score: the planner's gates (the load
