@@ -109,6 +109,8 @@ build-torch: venv
 	cp -f $(SUCTION) $(SUCTION_TORCH).tmp && mv -f $(SUCTION_TORCH).tmp $(SUCTION_TORCH)
 
 MODEL_RUN := $(or $(MODEL),runs/$(PRESET))
+# A trained run, or an ensemble of runs (`suction-train ensemble`).
+HAS_MODEL = $(or $(wildcard $(MODEL_RUN)/model.json),$(wildcard $(MODEL_RUN)/ensemble.json))
 # The YCB meshes of picking levels 4–6: `make meshes`' download, else the shared copy.
 YCB ?= $(if $(wildcard meshes/ycb),meshes/ycb,../shared/meshes/ycb)
 PLAN_DIR  := $(or $(OUT),plan-demo)
@@ -117,7 +119,7 @@ plan-demo: build-torch
 	$(TORCH_ENV) $(SUCTION_TORCH) scene generate --level 1 --seed 6 --out $(PLAN_DIR)/scene.json
 	$(TORCH_ENV) $(SUCTION_TORCH) scene render $(PLAN_DIR)/scene.json --out $(PLAN_DIR)/scene
 	$(TORCH_ENV) $(SUCTION_TORCH) plan --cloud $(PLAN_DIR)/scene/cloud.ply \
-	  $(if $(wildcard $(MODEL_RUN)/model.json),--model $(MODEL_RUN),--scorer plane-fit) \
+	  $(if $(HAS_MODEL),--model $(MODEL_RUN),--scorer plane-fit) \
 	  --radius-mm 20 --out $(PLAN_DIR)/plan.json --png $(PLAN_DIR)/plan.png
 
 # A level-1 scene (Kinect-like, about 26,000 points), 2,000 scored candidates, 20 runs per scorer.
@@ -126,7 +128,7 @@ bench-plan: build-torch
 	$(TORCH_ENV) $(SUCTION_TORCH) scene render target/bench-plan/scene.json --out target/bench-plan/scene
 	for s in random plane-fit patch-metric; do \
 	  $(TORCH_ENV) $(SUCTION_TORCH) plan --cloud target/bench-plan/scene/cloud.ply --scorer $$s --repeat 20 || exit 1; done
-	if [ -f $(MODEL_RUN)/model.json ]; then \
+	if [ -n "$(HAS_MODEL)" ]; then \
 	  $(TORCH_ENV) $(SUCTION_TORCH) plan --cloud target/bench-plan/scene/cloud.ply --model $(MODEL_RUN) --device cpu --repeat 20; \
 	else echo "no trained model at $(MODEL_RUN) (MODEL=...): model scoring skipped"; fi
 
@@ -139,11 +141,11 @@ bench-picking: build-eval
 	$(TORCH_ENV) target/release/suction-eval picking --levels $(or $(LEVELS),1-6) \
 	  --episodes $(or $(EPISODES),20) --out $(PICK_OUT) --typical-meshes $(YCB) \
 	  $(if $(OBJECTS),--objects $(OBJECTS)) $(if $(filter 0,$(PREMISE)),--no-premise) \
-	  $$(if [ -f $(MODEL_RUN)/model.json ]; then echo --model $(MODEL_RUN); \
+	  $$(if [ -n "$(HAS_MODEL)" ]; then echo --model $(MODEL_RUN); \
 	     else echo "no trained model at $(MODEL_RUN) (MODEL=...): CNN planners left out" >&2; fi)
 
 bench-ranking: build-eval
-	@[ -f $(MODEL_RUN)/model.json ] || { echo "no trained model at $(MODEL_RUN): pass MODEL=RUN" >&2; exit 1; }
+	@[ -n "$(HAS_MODEL)" ] || { echo "no trained model at $(MODEL_RUN): pass MODEL=RUN" >&2; exit 1; }
 	$(TORCH_ENV) target/release/suction-eval ranking --levels $(or $(LEVELS),1-6) \
 	  --scenes $(or $(EPISODES),10) --out $(PICK_OUT) --typical-meshes $(YCB) \
 	  $(if $(OBJECTS),--objects $(OBJECTS)) --model $(MODEL_RUN)

@@ -66,7 +66,8 @@ pub struct Args {
     #[arg(long, help_heading = "Input")]
     table_z: Option<f64>,
 
-    /// A training run folder (model.json + model.safetensors from `suction-train train`).
+    /// A training run folder (model.json + model.safetensors from `suction-train train`), or
+    /// an ensemble of runs (`suction-train ensemble`).
     #[arg(long, value_name = "RUN", help_heading = "Scoring")]
     model: Option<PathBuf>,
     /// How candidates are scored; default: model with --model, else plane-fit.
@@ -195,6 +196,7 @@ struct Output<'a> {
 #[derive(serde::Serialize, Clone)]
 struct ModelRef {
     run: String,
+    /// SHA-256 of the weights (of an ensemble's `ensemble.json`, which holds its members').
     sha256: String,
     /// The views each score was averaged over.
     symmetries: u8,
@@ -326,12 +328,18 @@ pub fn run(a: Args) -> Result<()> {
 }
 
 /// Checks a run folder without libtorch, so a wrong path fails the same way in every build.
+/// Returns the model card and the file that identifies the weights: `model.safetensors`, or
+/// an ensemble's `ensemble.json` (which holds the SHA-256 of every member's weights).
 fn check_run(run: &Path) -> Result<(PathBuf, PathBuf)> {
     if !run.is_dir() {
         bail!(
             "{}: no such run folder (train one with `make train`, or pass --scorer plane-fit)",
             run.display()
         );
+    }
+    let ensemble = run.join("ensemble.json");
+    if ensemble.is_file() {
+        return Ok((ensemble.clone(), ensemble));
     }
     let (card, weights) = (run.join("model.json"), run.join("model.safetensors"));
     for f in [&card, &weights] {

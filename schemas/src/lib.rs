@@ -134,6 +134,13 @@ pub mod scene_col {
     /// `bool`: the push tips the object before the seal forms (`support_mm` short of the
     /// config's margin). Scene datasets made before it lack the column.
     pub const TIPS: &str = "tips";
+    /// `f32`: `quality` averaged over the centre and four points `scenes.robust_offset_mm`
+    /// around it (N; NaN when that is 0): the label under a robot's positioning error.
+    /// Scene datasets made before it lack the column.
+    pub const ROBUST_QUALITY: &str = "robust_quality";
+    /// `f32`: `sealed_fraction` averaged over the same points (NaN when off). Scene datasets
+    /// made before it lack the column.
+    pub const ROBUST_SEALED_FRACTION: &str = "robust_sealed_fraction";
 }
 
 /// The scene source's columns of one row.
@@ -167,6 +174,10 @@ pub struct SceneColumns {
     pub support_mm: f32,
     /// See [`scene_col::TIPS`] (`false` when the dataset predates it).
     pub tips: bool,
+    /// See [`scene_col::ROBUST_QUALITY`] (NaN when off or the dataset predates it).
+    pub robust_quality: f32,
+    /// See [`scene_col::ROBUST_SEALED_FRACTION`] (NaN when off or the dataset predates it).
+    pub robust_sealed_fraction: f32,
 }
 
 impl SceneColumns {
@@ -189,6 +200,8 @@ impl SceneColumns {
             noise_mm_at_1m: f32::NAN,
             support_mm: f32::NAN,
             tips: false,
+            robust_quality: f32::NAN,
+            robust_sealed_fraction: f32::NAN,
         }
     }
 }
@@ -211,11 +224,18 @@ pub fn scene_fields() -> Vec<Field> {
         Field::new(NOISE_MM_AT_1M, DataType::Float32, false),
         Field::new(SUPPORT_MM, DataType::Float32, false),
         Field::new(TIPS, DataType::Boolean, false),
+        Field::new(ROBUST_QUALITY, DataType::Float32, false),
+        Field::new(ROBUST_SEALED_FRACTION, DataType::Float32, false),
     ]
 }
 
 /// The scene columns a dataset made before them lacks; reading gives their defaults.
-const LATER_SCENE_FIELDS: [&str; 2] = [scene_col::SUPPORT_MM, scene_col::TIPS];
+const LATER_SCENE_FIELDS: [&str; 4] = [
+    scene_col::SUPPORT_MM,
+    scene_col::TIPS,
+    scene_col::ROBUST_QUALITY,
+    scene_col::ROBUST_SEALED_FRACTION,
+];
 
 /// `batch` (of [`rows_to_batch`]) with the scene columns of its rows appended.
 pub fn with_scene_columns(
@@ -260,6 +280,8 @@ pub fn with_scene_columns(
         f32s(|r| r.noise_mm_at_1m),
         f32s(|r| r.support_mm),
         Arc::new(BooleanArray::from_iter(scene.iter().map(|r| Some(r.tips)))),
+        f32s(|r| r.robust_quality),
+        f32s(|r| r.robust_sealed_fraction),
     ];
     let mut fields: Vec<Field> =
         batch.schema().fields().iter().map(|f| f.as_ref().clone()).collect();
@@ -310,6 +332,8 @@ pub fn batch_to_scene_columns(
     let camera = column(batch, CAMERA)?.as_string::<i32>().clone();
     let support = batch.column_by_name(SUPPORT_MM).map(|c| c.as_primitive::<Float32Type>());
     let tips = batch.column_by_name(TIPS).map(|c| c.as_boolean());
+    let later = |n| batch.column_by_name(n).map(|c| c.as_primitive::<Float32Type>());
+    let (robust_q, robust_s) = (later(ROBUST_QUALITY), later(ROBUST_SEALED_FRACTION));
     Ok(Some(
         (0..batch.num_rows())
             .map(|i| SceneColumns {
@@ -327,6 +351,8 @@ pub fn batch_to_scene_columns(
                 noise_mm_at_1m: noise.value(i),
                 support_mm: support.map_or(f32::NAN, |c| c.value(i)),
                 tips: tips.is_some_and(|c| c.value(i)),
+                robust_quality: robust_q.map_or(f32::NAN, |c| c.value(i)),
+                robust_sealed_fraction: robust_s.map_or(f32::NAN, |c| c.value(i)),
             })
             .collect(),
     ))
@@ -719,6 +745,8 @@ mod tests {
                 noise_mm_at_1m: 1.5,
                 support_mm: 4.0 - 3.0 * i as f32,
                 tips: i >= 1,
+                robust_quality: 2.0 + i as f32,
+                robust_sealed_fraction: 0.2 * i as f32,
             })
             .collect();
         let both = with_scene_columns(batch, &scene).unwrap();
@@ -733,6 +761,9 @@ mod tests {
         }
         let read = batch_to_scene_columns(&older).unwrap().unwrap();
         assert!(read.iter().all(|r| r.support_mm.is_nan() && !r.tips));
+        assert!(
+            read.iter().all(|r| r.robust_quality.is_nan() && r.robust_sealed_fraction.is_nan())
+        );
         assert_eq!(read[3].lift_share, scene[3].lift_share);
     }
 

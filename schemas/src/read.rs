@@ -5,7 +5,7 @@
 
 use crate::{PATCH_LEN, Split, col};
 use arrow_array::cast::AsArray;
-use arrow_array::types::{Float32Type, Float64Type, UInt64Type};
+use arrow_array::types::{Float32Type, Float64Type, UInt32Type, UInt64Type};
 use arrow_array::{Array, RecordBatch};
 use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::{ParquetRecordBatchReader, ParquetRecordBatchReaderBuilder};
@@ -104,6 +104,19 @@ impl Columns {
         c.as_primitive_opt::<Float32Type>()
             .map(|a| &a.values()[..])
             .ok_or_else(|| self.fail(name, "not float32"))
+    }
+
+    /// A `uint32` column.
+    pub fn u32(&self, name: &str) -> Result<&[u32], ReadError> {
+        let c = self.column(name)?;
+        c.as_primitive_opt::<UInt32Type>()
+            .map(|a| &a.values()[..])
+            .ok_or_else(|| self.fail(name, "not uint32"))
+    }
+
+    /// A `float32` column, `None` when the batch lacks it (a column added to a format later).
+    pub fn f32_opt(&self, name: &str) -> Result<Option<&[f32]>, ReadError> {
+        if self.has(name) { self.f32(name).map(Some) } else { Ok(None) }
     }
 
     /// A `uint64` column.

@@ -62,7 +62,8 @@ pub(crate) enum Command {
     /// Score every row of a shard with a trained model; writes CSV
     /// `example_id,quality,predicted`.
     Score {
-        /// The run folder (with model.json and model.safetensors).
+        /// The run folder (with model.json and model.safetensors), or an ensemble folder
+        /// (`suction-train ensemble`).
         #[arg(long)]
         model: PathBuf,
         /// A shard file.
@@ -84,7 +85,8 @@ pub(crate) enum Command {
     ///
     /// Example: suction-train evaluate --model runs/ycb --data shards/ycb-seed7 --rows all
     Evaluate {
-        /// The run folder (with model.json and model.safetensors).
+        /// The run folder (with model.json and model.safetensors), or an ensemble folder
+        /// (`suction-train ensemble`).
         #[arg(long)]
         model: PathBuf,
         /// The dataset folder (a finished one, with _manifest.json).
@@ -155,6 +157,26 @@ pub(crate) enum Command {
         /// Where the model runs: auto (a GPU when libtorch sees one), cpu or cuda.
         #[arg(long, default_value = "auto")]
         device: DeviceChoice,
+    },
+    /// Make an ensemble of trained runs: a folder every model-reading command accepts
+    /// (`evaluate`, `suction plan --model`, `suction-eval picking` and `ranking`), which
+    /// scores each patch with every member (its calibration and trees included) and takes
+    /// the mean.
+    ///
+    /// The members must be regressors reading the same input, trained on the same dataset
+    /// (the same recipe with other seeds is the intended use). The folder holds only
+    /// ensemble.json: the members' paths relative to it and the SHA-256 of their weights (a
+    /// member trained again is refused, not silently mixed in). Scoring takes about as many
+    /// times as long as there are members.
+    ///
+    /// Example: suction-train ensemble --out runs/ens3 runs/seed0 runs/seed1 runs/seed2
+    Ensemble {
+        /// The ensemble's folder (made if missing; must not hold a trained run).
+        #[arg(long)]
+        out: PathBuf,
+        /// The member run folders (two or more).
+        #[arg(required = true, num_args = 2..)]
+        runs: Vec<PathBuf>,
     },
     /// Training throughput and the time to score 2,000 candidates, for c = 1, 2, 4, 8.
     Bench {

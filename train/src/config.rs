@@ -299,6 +299,13 @@ pub struct Recipe {
     /// of the object source never tip. A scene dataset made before the column is refused.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub tipped_as_unsealed: bool,
+    /// Learn the scene source's `robust_quality` and `robust_sealed_fraction` (the metric
+    /// averaged over a robot's positioning error, `scenes.robust_offset_mm`) in place of
+    /// `quality` and `sealed_fraction` on scene rows, in training and in the held-out
+    /// metrics ([`crate::data::Labels`]); object-source rows keep the metric's. A scene row
+    /// without them (made with the offset 0, or before the columns) is refused.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub robust_labels: bool,
 }
 
 /// Rows of the ranking pool ([`Recipe::rank_pool`]) have a true quality below this (N).
@@ -353,6 +360,7 @@ impl Default for Recipe {
             calibrate: false,
             score_symmetries: 1,
             tipped_as_unsealed: false,
+            robust_labels: false,
         }
     }
 }
@@ -380,6 +388,7 @@ impl Recipe {
             calibrate: true,
             score_symmetries: 1,
             tipped_as_unsealed: false,
+            robust_labels: false,
         }
     }
 }
@@ -621,6 +630,12 @@ impl TrainConfig {
             return Err(InvalidConfig::new(
                 "recipe.calibrate",
                 "needs a validation split to fit on (validation_fraction > 0)",
+            ));
+        }
+        if r.robust_labels && r.tipped_as_unsealed {
+            return Err(InvalidConfig::new(
+                "recipe.robust_labels",
+                "cannot be combined with recipe.tipped_as_unsealed: choose one label",
             ));
         }
         if !crate::input::VIEW_COUNTS.contains(&r.score_symmetries) {

@@ -93,7 +93,8 @@ impl Rows {
     }
 }
 
-/// Which label the trainer learns for a row ([`Recipe::tipped_as_unsealed`]).
+/// Which label the trainer learns for a row ([`Recipe::tipped_as_unsealed`],
+/// [`Recipe::robust_labels`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Labels {
     /// The metric's `quality` and `sealed_fraction`, as stored.
@@ -105,12 +106,21 @@ pub enum Labels {
         /// The labels' normal force (N).
         f_n: f32,
     },
+    /// On scene rows, the metric averaged over a robot's positioning error (the scene
+    /// source's `robust_quality` and `robust_sealed_fraction`); the metric's elsewhere.
+    Robust,
 }
 
 impl Labels {
     /// The labels `recipe` trains on, for a dataset whose normal force is `f_n`.
     pub fn of(recipe: &Recipe, f_n: f32) -> Self {
-        if recipe.tipped_as_unsealed { Self::TippedUnsealed { f_n } } else { Self::Metric }
+        if recipe.robust_labels {
+            Self::Robust
+        } else if recipe.tipped_as_unsealed {
+            Self::TippedUnsealed { f_n }
+        } else {
+            Self::Metric
+        }
     }
 }
 
@@ -204,6 +214,8 @@ pub fn for_each_labelled_row(
         col::SEALED_FRACTION,
         scene_col::LEVEL,
         scene_col::TIPS,
+        scene_col::ROBUST_QUALITY,
+        scene_col::ROBUST_SEALED_FRACTION,
     ];
     for batch in suction_schema::read::ShardReader::open(file, &cols, 2048)? {
         let b = batch?;
@@ -215,14 +227,29 @@ pub fn for_each_labelled_row(
         if untipped && tips.is_none() && b.has(scene_col::LEVEL) {
             return Err(TrainError::NoTips { path: file.into() });
         }
+        let robust = match labels {
+            Labels::Robust if b.has(scene_col::LEVEL) => Some((
+                b.u32(scene_col::LEVEL)?,
+                b.f32_opt(scene_col::ROBUST_QUALITY)?,
+                b.f32_opt(scene_col::ROBUST_SEALED_FRACTION)?,
+            )),
+            _ => None,
+        };
         for i in 0..b.len() {
             let id = ids[i];
             if !rows.keeps(splits[i] == Split::Test, id) {
                 continue;
             }
             let tipped = tips.as_ref().is_some_and(|t| t[i]);
-            let (quality, sealed_fraction) = match labels {
-                Labels::TippedUnsealed { f_n } if tipped => (f_n, 0.0),
+            let (quality, sealed_fraction) = match (labels, &robust) {
+                (Labels::TippedUnsealed { f_n }, _) if tipped => (f_n, 0.0),
+                // Level 0: an object-source row of a mixed dataset.
+                (Labels::Robust, Some((level, rq, rs))) if level[i] > 0 => {
+                    match (rq.map(|c| c[i]), rs.map(|c| c[i])) {
+                        (Some(q), Some(s)) if q.is_finite() && s.is_finite() => (q, s),
+                        _ => return Err(TrainError::NoRobust { path: file.into() }),
+                    }
+                }
                 _ => (quality[i], sealed[i]),
             };
             let row = Row {

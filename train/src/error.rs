@@ -35,6 +35,18 @@ pub enum TrainError {
         /// The shard.
         path: PathBuf,
     },
+    /// `recipe.robust_labels` on a scene shard without robust labels.
+    #[error(
+        "{}: recipe.robust_labels needs the scene source's `robust_quality` and \
+         `robust_sealed_fraction`, which this shard lacks (made with scenes.robust_offset_mm = \
+         0, or before the columns)\nhint: generate the dataset with scenes.robust_offset_mm > 0, \
+         or train with recipe.robust_labels = false",
+        path.display()
+    )]
+    NoRobust {
+        /// The shard.
+        path: PathBuf,
+    },
     /// The dataset holds none of the rows asked for.
     #[error("{}: {what}", data.display())]
     NoRows {
@@ -77,6 +89,14 @@ pub enum TrainError {
     NotARegressor {
         /// The run folder.
         run: PathBuf,
+    },
+    /// An ensemble folder ([`crate::ensemble`]) that cannot be read or made.
+    #[error("{}: not a usable ensemble: {why}", dir.display())]
+    Ensemble {
+        /// The ensemble's folder.
+        dir: PathBuf,
+        /// What is wrong.
+        why: String,
     },
     /// Fitting, reading or checking a model's trees ([`trees`]) failed.
     #[error("trees: {0}")]

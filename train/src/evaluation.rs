@@ -40,6 +40,10 @@ pub struct Evaluation {
     /// network alone.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trees_weight: Option<f32>,
+    /// Trained runs averaged ([`crate::ensemble`]; 1: one run). An ensemble is scored as a
+    /// whole: no `uncalibrated`, `without_trees` or `heads`.
+    #[serde(default = "one_run", skip_serializing_if = "is_one_run")]
+    pub members: usize,
     /// With trees: the network alone (calibrated) on the same rows.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub without_trees: Option<Metrics>,
@@ -310,15 +314,23 @@ pub fn evaluate_run(
         return Err(TrainError::NoRows { data: data.into(), what: "no rows selected" });
     }
     let opts = scorer.card.config.eval_options(f_n);
-    let (mut pred, mut seal) = scorer.score_with_seal_uncalibrated(&ex.patches);
-    let uncalibrated = scorer.calibration().map(|_| evaluate(&pred, &ex.truth(), &opts));
-    scorer.calibrate(&mut pred);
-    let without_trees = scorer.trees().map(|_| {
-        let mut m = evaluate(&pred, &ex.truth(), &opts);
-        m.sure_pick = seal.as_ref().map(|s| sure_pick(&pred, s, None, &ex.truth(), &opts));
-        m
-    });
-    scorer.mix_trees(&ex.patches, &mut pred, seal.as_mut());
+    let ensemble = scorer.members() > 1;
+    let (mut pred, mut seal, uncalibrated, without_trees);
+    if ensemble {
+        // An ensemble scores as a whole: the means of its members' finished predictions.
+        (pred, seal) = scorer.score_with_seal(&ex.patches);
+        (uncalibrated, without_trees) = (None, None);
+    } else {
+        (pred, seal) = scorer.score_with_seal_uncalibrated(&ex.patches);
+        uncalibrated = scorer.calibration().map(|_| evaluate(&pred, &ex.truth(), &opts));
+        scorer.calibrate(&mut pred);
+        without_trees = scorer.trees().map(|_| {
+            let mut m = evaluate(&pred, &ex.truth(), &opts);
+            m.sure_pick = seal.as_ref().map(|s| sure_pick(&pred, s, None, &ex.truth(), &opts));
+            m
+        });
+        scorer.mix_trees(&ex.patches, &mut pred, seal.as_mut());
+    }
     let mut metrics = evaluate(&pred, &ex.truth(), &opts);
     let ms_per_2000 = time_scoring(&scorer, &ex.patches, 2000, 5);
     // The mean predictor answers with the mean of the data the model was trained on.
@@ -332,7 +344,7 @@ pub fn evaluate_run(
     metrics.sure_pick = seal
         .as_ref()
         .map(|s| sure_pick(&pred, s, scores_of(&baselines, "patch-metric"), &ex.truth(), &opts));
-    let heads = if heads { scorer.seal_heads(&ex.patches) } else { None }
+    let heads = if heads && !ensemble { scorer.seal_heads(&ex.patches) } else { None }
         .map(|h| head_oracle(&h, &scorer.card.normalization, &ex, &opts));
     let predictions = ScoredRow::of(&ex, &pred, seal.as_deref());
     let objects = by_object(&read_meshes(&shards.files, rows, limit)?, &predictions, &opts);
@@ -349,6 +361,7 @@ pub fn evaluate_run(
         ms_per_2000,
         symmetries: scorer.symmetries(),
         trees_weight: scorer.trees_weight(),
+        members: scorer.members(),
         without_trees,
         baselines,
         heads,
@@ -359,6 +372,14 @@ pub fn evaluate_run(
 
 fn one() -> u8 {
     1
+}
+
+fn one_run() -> usize {
+    1
+}
+
+fn is_one_run(n: &usize) -> bool {
+    *n == 1
 }
 
 /// The file name `suction-train evaluate` gives an evaluation of `run` on `data` by default.
@@ -540,10 +561,13 @@ impl Evaluation {
     /// the network alone beside it), before calibration, the baselines; with `heads`, the
     /// model with one head replaced by the truth; and the objects behind its mistakes.
     pub fn report(&self, data: &Path) -> String {
-        let name = match self.trees_weight {
+        let mut name = match self.trees_weight {
             Some(w) => format!("model + trees (network weight {w})"),
             None => "model".into(),
         };
+        if self.members > 1 {
+            name = format!("ensemble of {}: {name}", self.members);
+        }
         let mut others: Vec<(String, &Metrics)> = self
             .without_trees
             .iter()

@@ -144,7 +144,9 @@ pub struct Scorer {
     device: Device,
     symmetries: u8,
     trees: Option<crate::trees::Trees>,
-    /// The model card.
+    /// The other members of an ensemble ([`crate::ensemble`]); empty for one run.
+    others: Vec<Scorer>,
+    /// The model card (an ensemble's first member's).
     pub card: ModelCard,
 }
 
@@ -152,27 +154,61 @@ impl Scorer {
     /// Loads `model.json` and `model.safetensors` from a run folder. It scores as its
     /// recipe says: averaged over `[recipe] score_symmetries` views (1 for models made
     /// before that field); and mixed with the run's trees when the folder has
-    /// `trees.json` (`suction-train trees`; [`crate::trees`]).
+    /// `trees.json` (`suction-train trees`; [`crate::trees`]). An ensemble folder
+    /// ([`crate::ensemble`]) loads every member so, and scores the mean of theirs.
     pub fn load(run: &Path, device: Device) -> Result<Self, TrainError> {
-        let mut scorer = Self::load_network(run, device)?;
-        scorer.trees = crate::trees::Trees::load_from_run(run)?;
-        Ok(scorer)
+        Self::load_with(run, device, true)
     }
 
     /// [`Scorer::load`] without the run's trees: the network alone, and `trees.json` (tens
-    /// of megabytes) is not read at all.
+    /// of megabytes) is not read at all. For an ensemble, every member's network alone.
     pub fn load_network(run: &Path, device: Device) -> Result<Self, TrainError> {
+        Self::load_with(run, device, false)
+    }
+
+    fn load_with(run: &Path, device: Device, trees: bool) -> Result<Self, TrainError> {
+        use crate::ensemble::{EnsembleFile, check_members, is_ensemble};
+        if !is_ensemble(run) {
+            return Self::load_run(run, device, trees);
+        }
+        let dirs = EnsembleFile::read(run)?.member_dirs(run)?;
+        let mut members =
+            dirs.iter().map(|d| Self::load_run(d, device, trees)).collect::<Result<Vec<_>, _>>()?;
+        let cards: Vec<ModelCard> = members.iter().map(|m| m.card.clone()).collect();
+        check_members(run, &dirs, &cards)?;
+        let mut first = members.remove(0);
+        first.others = members;
+        Ok(first)
+    }
+
+    fn load_run(run: &Path, device: Device, trees: bool) -> Result<Self, TrainError> {
+        let mut scorer = Self::load_single_network(run, device)?;
+        if trees {
+            scorer.trees = crate::trees::Trees::load_from_run(run)?;
+        }
+        Ok(scorer)
+    }
+
+    fn load_single_network(run: &Path, device: Device) -> Result<Self, TrainError> {
         let card = ModelCard::read(run)?;
         let mut vs = VarStore::new(device);
         let net = GraspNet::for_config(&vs.root(), &card.config);
         vs.load(run.join("model.safetensors")).map_err(TrainError::Torch)?;
         let symmetries = card.config.recipe.score_symmetries;
-        Ok(Self { _vs: vs, net, norm: card.normalization, device, symmetries, trees: None, card })
+        let norm = card.normalization;
+        Ok(Self { _vs: vs, net, norm, device, symmetries, trees: None, others: vec![], card })
     }
 
-    /// Scores with the network alone, leaving out the run's trees if it has them.
+    /// How many trained runs score: 1, or an ensemble's members.
+    pub fn members(&self) -> usize {
+        1 + self.others.len()
+    }
+
+    /// Scores with the network alone, leaving out the run's trees if it has them (every
+    /// member's, for an ensemble).
     pub fn without_trees(mut self) -> Self {
         self.trees = None;
+        self.others = self.others.into_iter().map(Self::without_trees).collect();
         self
     }
 
@@ -190,9 +226,10 @@ impl Scorer {
     /// `score_symmetries` (1: off; 2: and its mirror; 4: the quarter turns; 8: all), which
     /// the label does not change (see [`crate::input::apply_symmetry`]): a steadier ranking
     /// for `n` times the scoring time. A classifier's levels are not averaged: it always
-    /// scores once.
+    /// scores once. For an ensemble, every member.
     pub fn with_symmetries(mut self, n: u8) -> Self {
         self.symmetries = n;
+        self.others = self.others.into_iter().map(|m| m.with_symmetries(n)).collect();
         self
     }
 
@@ -216,7 +253,27 @@ impl Scorer {
 
     /// [`Scorer::score`] and, for a seal-head model, each patch's seal probability `p̂` over
     /// the same views (what [`crate::metrics::surest_within`] picks by), from one pass.
+    /// An ensemble's are the means of its members' (each calibrated and mixed with its own
+    /// trees); the seal probability only when every member has a seal head.
     pub fn score_with_seal(&self, patches: &[f32]) -> (Vec<f32>, Option<Vec<f32>>) {
+        let (mut pred, mut seal) = self.score_one_run(patches);
+        if self.others.is_empty() {
+            return (pred, seal);
+        }
+        for m in &self.others {
+            let (p, s) = m.score_one_run(patches);
+            pred.iter_mut().zip(p).for_each(|(a, b)| *a += b);
+            seal = seal.zip(s).map(|(mut a, b)| {
+                a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+                a
+            });
+        }
+        let k = self.members() as f32;
+        pred.iter_mut().chain(seal.iter_mut().flatten()).for_each(|v| *v /= k);
+        (pred, seal)
+    }
+
+    fn score_one_run(&self, patches: &[f32]) -> (Vec<f32>, Option<Vec<f32>>) {
         let (mut pred, mut seal) = self.score_with_seal_uncalibrated(patches);
         self.calibrate(&mut pred);
         self.mix_trees(patches, &mut pred, seal.as_mut());
@@ -239,7 +296,10 @@ impl Scorer {
     }
 
     /// [`Scorer::score`] before the calibration (and without the trees): the mean over the
-    /// symmetric views of the network's own predictions.
+    /// symmetric views of the network's own predictions. This and the other stages
+    /// ([`Scorer::calibrate`], [`Scorer::mix_trees`], [`Scorer::seal_heads`]) are those of one
+    /// run: of an ensemble, its first member's; an ensemble scores as a whole only
+    /// ([`Scorer::score_with_seal`]).
     pub fn score_uncalibrated(&self, patches: &[f32]) -> Vec<f32> {
         self.score_with_seal_uncalibrated(patches).0
     }
@@ -270,10 +330,14 @@ impl Scorer {
 /// benchmark's CNN planners score through this.
 impl suction_plan::score::Scorer for Scorer {
     fn name(&self) -> String {
-        match self.trees_weight() {
+        let one = match self.trees_weight() {
             _ if self.is_classifier() => "model (classifier: predicted quality class)".into(),
             Some(w) => format!("model + trees (weight {w})"),
             None => "model".into(),
+        };
+        match self.members() {
+            1 => one,
+            n => format!("ensemble of {n}: {one}"),
         }
     }
 

@@ -14,6 +14,7 @@
 //! - [`calibration`]: the monotone map that puts the predictions back on the labels' scale.
 //! - [`trees`]: gradient-boosted trees on hand features, mixed into a model's scores.
 //! - [`infer`]: a saved model scoring patches.
+//! - [`ensemble`]: several trained runs scored as one model (the mean of their predictions).
 //! - [`evaluation`]: a model beside the baselines on any dataset, and the table.
 
 #![deny(missing_docs)]
@@ -25,6 +26,7 @@ pub mod calibration;
 pub mod card;
 pub mod config;
 pub mod data;
+pub mod ensemble;
 mod error;
 pub mod evaluation;
 pub mod infer;

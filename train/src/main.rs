@@ -154,6 +154,18 @@ fn run(cli: Cli) -> Result<()> {
             let n = suction_train::evaluation::score_shard(&model, &shard, &out, device(dev)?)?;
             eprintln!("scored {n} rows into {}", out.display());
         }
+        Command::Ensemble { out, runs } => {
+            let file = suction_train::ensemble::create(&out, &runs)?;
+            // Loading it once checks what `create` cannot: that every member's weights load.
+            suction_train::Scorer::load(&out, tch::Device::Cpu)
+                .with_context(|| format!("loading the ensemble {}", out.display()))?;
+            eprintln!(
+                "wrote {} ({} members); score it with --model {}",
+                out.join(suction_train::ensemble::ENSEMBLE_FILE).display(),
+                file.members.len(),
+                out.display()
+            );
+        }
         Command::Bench { repeats, steps } => {
             print(suction_train::bench::table(repeats, steps, tch::Device::cuda_if_available()))?;
         }

@@ -692,3 +692,104 @@ fn tipped_scene_rows_are_learnt_as_unsealed_and_a_scene_shard_without_tips_is_re
     assert!(e.contains("older.parquet") && e.contains("tips"), "{e}");
     assert_eq!(rows(&older, Labels::Metric).unwrap().len(), stored.len());
 }
+
+#[test]
+fn an_ensemble_scores_the_mean_of_its_members_and_refuses_a_member_trained_again() {
+    let (a, b, ens) =
+        (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let cfg = TrainConfig { epochs: 2, ..tiny() };
+    train(&cfg, dataset(), a.path(), TrainOptions::default(), |_| {}).unwrap().unwrap();
+    let other = TrainConfig { seed: cfg.seed + 1, ..cfg.clone() };
+    train(&other, dataset(), b.path(), TrainOptions::default(), |_| {}).unwrap().unwrap();
+    let dir = ens.path().join("ens");
+    let runs = [a.path().to_path_buf(), b.path().to_path_buf()];
+    let file = suction_train::ensemble::create(&dir, &runs).unwrap();
+    assert!(file.members.iter().all(|m| m.run.starts_with("..")), "relative: {file:?}");
+
+    let shards = suction_train::data::ShardSet::open(dataset()).unwrap();
+    let eval = suction_train::data::read_test(&shards.files, 0).unwrap();
+    let one = |p: &Path| suction_train::Scorer::load(p, Device::Cpu).unwrap();
+    let (sa, pa) = one(a.path()).score_with_seal(&eval.patches);
+    let (sb, pb) = one(b.path()).score_with_seal(&eval.patches);
+    assert_ne!(sa, sb, "two seeds must score differently, or the test tests nothing");
+    let ensemble = one(&dir);
+    assert_eq!(ensemble.members(), 2);
+    let (s, p) = ensemble.score_with_seal(&eval.patches);
+    for (i, v) in s.iter().enumerate() {
+        assert!((v - 0.5 * (sa[i] + sb[i])).abs() < 1e-5, "row {i}: {v} vs {} {}", sa[i], sb[i]);
+    }
+    let (p, pa, pb) = (p.unwrap(), pa.unwrap(), pb.unwrap());
+    assert!(p.iter().zip(pa.iter().zip(&pb)).all(|(v, (x, y))| (v - 0.5 * (x + y)).abs() < 1e-6));
+
+    // `evaluate` scores it as a whole.
+    let ev = suction_train::evaluation::evaluate_run(
+        &dir,
+        dataset(),
+        suction_train::data::Rows::Test,
+        0,
+        Device::Cpu,
+        None,
+        true,
+        true,
+    )
+    .unwrap();
+    assert_eq!(ev.members, 2);
+    assert!(ev.uncalibrated.is_none() && ev.heads.is_none());
+    let direct = suction_train::metrics::evaluate(&s, &eval.truth(), &cfg.eval_options(35.0));
+    assert!((ev.metrics.mse - direct.mse).abs() < 1e-6 * direct.mse.max(1.0));
+    assert!(ev.report(dataset()).contains("ensemble of 2"));
+
+    // A member trained again (here: given the other's weights) is refused by name, and an
+    // ensemble is no member.
+    std::fs::copy(a.path().join("model.safetensors"), b.path().join("model.safetensors")).unwrap();
+    let e = suction_train::Scorer::load(&dir, Device::Cpu).err().unwrap().to_string();
+    assert!(e.contains("weights changed") && e.contains("ens"), "{e}");
+    let nested =
+        suction_train::ensemble::create(&ens.path().join("x"), &[dir.clone(), runs[0].clone()]);
+    assert!(nested.is_err(), "an ensemble made a member");
+}
+
+#[test]
+fn robust_labels_replace_the_metrics_on_scene_rows_and_a_shard_without_them_is_refused() {
+    use suction_train::data::{Labels, Rows, ShardSet, for_each_labelled_row};
+    let mut cfg = suction_dataset::DatasetConfig::preset("scenes").unwrap();
+    cfg.name = "tiny-robust".into();
+    cfg.meshes = suction_dataset::DatasetConfig::preset("tiny").unwrap().meshes;
+    (cfg.examples, cfg.rows_per_shard, cfg.row_group_rows) = (120, 120, 120);
+    let scenes = cfg.scenes.as_mut().unwrap();
+    (scenes.level_weights, scenes.examples_per_scene) = ([1.0, 0.0, 1.0, 0.0, 0.0, 0.0], 60);
+    let plain = ShardSet::open(&suction_dataset::testing::cached_dataset(cfg.clone())).unwrap();
+    cfg.scenes.as_mut().unwrap().robust_offset_mm = 1.0;
+    cfg.name = "tiny-robust-on".into();
+    let robust = ShardSet::open(&suction_dataset::testing::cached_dataset(cfg)).unwrap();
+    let rows = |file: &Path, labels| {
+        let mut out = Vec::new();
+        for_each_labelled_row(file, Rows::All, labels, |r| {
+            out.push((r.quality, r.sealed_fraction));
+            true
+        })
+        .map(|_| out)
+    };
+    let (stored, learnt) = (
+        rows(&robust.files[0], Labels::Metric).unwrap(),
+        rows(&robust.files[0], Labels::Robust).unwrap(),
+    );
+    // The metric's columns are those of the dataset made without the offset.
+    assert_eq!(stored, rows(&plain.files[0], Labels::Metric).unwrap());
+    use suction_schema::scene_col::{ROBUST_QUALITY, ROBUST_SEALED_FRACTION};
+    let mut columns = Vec::new();
+    let cols = [ROBUST_QUALITY, ROBUST_SEALED_FRACTION];
+    for b in suction_schema::read::ShardReader::open(&robust.files[0], &cols, 2048).unwrap() {
+        let b = b.unwrap();
+        let (q, s) = (b.f32(ROBUST_QUALITY).unwrap(), b.f32(ROBUST_SEALED_FRACTION).unwrap());
+        columns.extend(q.iter().copied().zip(s.iter().copied()));
+    }
+    assert_eq!(learnt, columns);
+    assert!(stored.iter().zip(&learnt).any(|(s, l)| s != l), "some candidate lies near an edge");
+    let e = rows(&plain.files[0], Labels::Robust).unwrap_err().to_string();
+    assert!(e.contains("robust_offset_mm") && e.contains(".parquet"), "{e}");
+    // The recipe asks for one label.
+    let mut t = tiny();
+    (t.recipe.robust_labels, t.recipe.tipped_as_unsealed) = (true, true);
+    assert!(t.validate().unwrap_err().to_string().contains("robust_labels"));
+}

@@ -372,6 +372,8 @@ impl Dataset {
             noise_mm_at_1m: e.camera.render.noise_mm_at_1m as f32,
             support_mm: e.support_mm as f32,
             tips: e.tips,
+            robust_quality: e.robust_quality as f32,
+            robust_sealed_fraction: e.robust_sealed_fraction as f32,
         };
         (row, scene)
     }

@@ -126,6 +126,22 @@ pub struct ScenesConfig {
     /// cup's push must fall for it not to tip (m; [`crate::support`]): the picking
     /// benchmark's `support_margin_m`.
     pub support_margin_m: f64,
+    /// A robot's positioning error the `robust_*` labels average over (mm; 0: off, the
+    /// columns NaN). Each candidate is then labelled again at [`ROBUST_OFFSETS`] points
+    /// this far from its centre, on the diagonals (a ring at `√2 σ` has the second moment
+    /// of a Gaussian error of `σ` per axis); `robust_quality` and `robust_sealed_fraction`
+    /// are the means over the centre and them. A ridge that seals only within a millimetre
+    /// of its crest gets the label a robot that misses by a millimetre meets. Costs
+    /// `ROBUST_OFFSETS` more labels per candidate.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub robust_offset_mm: f64,
+}
+
+/// Points around each candidate the `robust_*` labels add ([`ScenesConfig::robust_offset_mm`]).
+pub const ROBUST_OFFSETS: usize = 4;
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for ScenesConfig {
@@ -138,6 +154,7 @@ impl Default for ScenesConfig {
             crop: CropConfig::default(),
             lift_accel_m_s2: 10.0,
             support_margin_m: crate::support::SUPPORT_MARGIN_M,
+            robust_offset_mm: 0.0,
         }
     }
 }
@@ -189,6 +206,11 @@ impl ScenesConfig {
                 "support_margin_m",
                 self.support_margin_m.is_finite() && self.support_margin_m.abs() <= 0.05,
                 "within [-0.05, 0.05] m",
+            ),
+            (
+                "robust_offset_mm",
+                (0.0..=10.0).contains(&self.robust_offset_mm),
+                "within [0, 10] mm (0: off)",
             ),
         ];
         checks.into_iter().find(|(_, ok, _)| !ok).map(|(name, _, p)| (name, p.to_string()))
@@ -270,6 +292,11 @@ pub struct SceneExample {
     /// Whether that push tips the object before the seal forms (`support_mm` short of
     /// [`ScenesConfig::support_margin_m`]): the grasp fails whatever its quality.
     pub tips: bool,
+    /// `quality` averaged over the centre and [`ROBUST_OFFSETS`] points
+    /// [`ScenesConfig::robust_offset_mm`] away (N; NaN when that is 0).
+    pub robust_quality: f64,
+    /// `sealed_fraction` averaged over the same points (NaN when off).
+    pub robust_sealed_fraction: f64,
 }
 
 /// Seed of scene `index` of a dataset with seed `dataset_seed` (its `attempt`-th draw, when
@@ -594,6 +621,8 @@ impl SceneSource {
                     }
                     None => f64::NAN,
                 };
+                let (robust_quality, robust_sealed_fraction) =
+                    self.robust(&field, Vec2::new(at.x, at.y), &l);
                 SceneExample {
                     scene_seed: v.seed,
                     level: v.level,
@@ -614,11 +643,49 @@ impl SceneSource {
                     lifted_fraction: l.lifted_fraction,
                     support_mm,
                     tips: support_mm < 1000.0 * self.cfg.support_margin_m,
+                    robust_quality,
+                    robust_sealed_fraction,
                 }
             })
             .collect();
         out.extend(made);
     }
+
+    /// The `robust_*` labels of the candidate at `xy` whose own label is `centre`
+    /// ([`robust_label`]); NaN when [`ScenesConfig::robust_offset_mm`] is 0.
+    fn robust(&self, field: &SceneField<'_>, xy: Vec2, centre: &Label) -> (f64, f64) {
+        let d = self.cfg.robust_offset_mm / 1000.0;
+        if d <= 0.0 {
+            return (f64::NAN, f64::NAN);
+        }
+        robust_label(field, xy, centre, d, self.radius, &self.metric, self.cfg.lift_accel_m_s2)
+    }
+}
+
+/// The means of `quality` and `sealed_fraction` over the grasp at `xy` (whose [`label`] is
+/// `centre`) and the [`ROBUST_OFFSETS`] grasps `offset_m` from it on the diagonals: the
+/// label a robot meets that misses `xy` by about that much
+/// ([`ScenesConfig::robust_offset_mm`]).
+pub fn robust_label(
+    field: &SceneField<'_>,
+    xy: Vec2,
+    centre: &Label,
+    offset_m: f64,
+    radius: Radius,
+    metric: &MetricConfig,
+    lift_accel: f64,
+) -> (f64, f64) {
+    let (mut q, mut s) = (centre.quality, centre.sealed_fraction);
+    for k in 0..ROBUST_OFFSETS {
+        let a =
+            std::f64::consts::FRAC_PI_4 + k as f64 * std::f64::consts::TAU / ROBUST_OFFSETS as f64;
+        let l =
+            label(field, xy + offset_m * Vec2::new(a.cos(), a.sin()), radius, metric, lift_accel);
+        q += l.quality;
+        s += l.sealed_fraction;
+    }
+    let n = (ROBUST_OFFSETS + 1) as f64;
+    (q / n, s / n)
 }
 
 /// A grasp's label on the true scene ([`label`]).

@@ -197,3 +197,57 @@ fn candidates_in_piles_tip_more_often_than_on_objects_alone() {
     eprintln!("tipping share: level 1 {alone:.3}, level 3 {piles:.3}");
     assert!(piles > alone && piles > 0.0, "level 1 {alone}, level 3 {piles}");
 }
+
+#[test]
+fn the_robust_label_is_the_metric_on_a_flat_top_and_far_worse_on_a_capsules_crest() {
+    use suction_scene::examples::robust_label;
+    let metric = MetricConfig::default();
+    let r = Radius::from_mm(20.0);
+    let capsule = model("capsule_r25_l120");
+    // Lying along x, centred at the origin: its crest is the line y = 0 at z = 50 mm.
+    let lying = capsule.rest_on_table(Quat::from_rotation_y(std::f64::consts::FRAC_PI_2));
+    let field = SceneField {
+        objects: vec![TrueObject::new(0, &capsule, lying, 0.3)],
+        table: Table::default(),
+    };
+    let crest = label(&field, Vec2::ZERO, r, &metric, 10.0);
+    let (q, s) = robust_label(&field, Vec2::ZERO, &crest, 0.001, r, &metric, 10.0);
+    let off = label(&field, Vec2::new(0.0, 0.0007), r, &metric, 10.0);
+    assert!(crest.quality < 2.0 && crest.sealed_fraction == 1.0, "{crest:?}");
+    assert!(off.quality > crest.quality + 10.0, "0.7 mm off the crest: {off:?}");
+    assert!(q > crest.quality + 10.0 && s < 0.8, "robust {q} N, sealed {s}; crest {crest:?}");
+    // The middle of a box's flat top: a millimetre changes nothing.
+    let boxed = model("box_120x80x30");
+    let field = SceneField {
+        objects: vec![TrueObject::new(0, &boxed, flat_box(0.0), 0.3)],
+        table: Table::default(),
+    };
+    let top = label(&field, Vec2::ZERO, r, &metric, 10.0);
+    let (q, s) = robust_label(&field, Vec2::ZERO, &top, 0.001, r, &metric, 10.0);
+    assert!((q - top.quality).abs() < 1e-6 && s == top.sealed_fraction, "{q} {s} vs {top:?}");
+}
+
+#[test]
+fn the_robust_columns_are_off_by_default_and_leave_every_other_label_unchanged() {
+    let plain = builtin_source([1.0, 0.0, 0.0, 0.0, 0.0, 1.0], 30);
+    let cfg = ScenesConfig {
+        level_weights: [1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+        examples_per_scene: 30,
+        robust_offset_mm: 1.0,
+        ..Default::default()
+    };
+    let robust = SceneSource::builtin(cfg, MetricConfig::default(), Radius::from_mm(20.0)).unwrap();
+    let (a, b) = (plain.scene(3, 1).unwrap(), robust.scene(3, 1).unwrap());
+    assert_eq!(a.len(), b.len());
+    let f_n = MetricConfig::default().normal_force();
+    for (x, y) in a.iter().zip(&b) {
+        assert!(x.robust_quality.is_nan() && x.robust_sealed_fraction.is_nan());
+        assert_eq!(
+            (x.patch.clone(), x.quality, x.sealed_fraction),
+            (y.patch.clone(), y.quality, y.sealed_fraction)
+        );
+        assert!((0.0..=f_n).contains(&y.robust_quality), "{y:?}");
+        assert!((0.0..=1.0).contains(&y.robust_sealed_fraction), "{y:?}");
+    }
+    assert!(b.iter().any(|e| e.robust_quality != e.quality), "some candidate lies near an edge");
+}
