@@ -34,9 +34,12 @@ pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, Ev
     let trained = super::trained_meshes(&network);
     let mut kinds: std::collections::BTreeMap<&'static str, usize> = Default::default();
     let mut trees = suction_train::trees::Trees::load_from_run(&study.model)?;
-    let mut mixed = match trees {
-        Some(_) => Some(load_model(&study.model, dev, suction_train::Scorer::load)?),
-        None => None,
+    // An ensemble has no trees of its own; its members' mix is scored when they have them.
+    let mut mixed = if trees.is_some() || suction_train::ensemble::is_ensemble(&study.model) {
+        let m = load_model(&study.model, dev, suction_train::Scorer::load)?;
+        m.trees_weight().is_some().then_some(m)
+    } else {
+        None
     };
     let bench = open_or_create(&study.out, || study.scenes.config(Vec::new()))?;
     let cfg = bench.config.episode.clone();
@@ -44,8 +47,10 @@ pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, Ev
     let mut plane = PlaneFit { f_n };
     let mut patch = PatchMetric { metric: cfg.exec.metric.clone() };
     let mut scorers: Vec<&mut dyn Scorer> = vec![&mut network];
-    if let (Some(m), Some(t)) = (mixed.as_mut(), trees.as_mut()) {
+    if let Some(m) = mixed.as_mut() {
         scorers.push(m);
+    }
+    if let Some(t) = trees.as_mut() {
         scorers.push(t);
     }
     scorers.push(&mut plane);
