@@ -134,6 +134,9 @@ pub fn create(dir: &Path, runs: &[PathBuf]) -> Result<EnsembleFile, TrainError> 
     if dir.join("model.json").exists() {
         return Err(invalid(dir, "holds a trained run; choose another folder"));
     }
+    if let Some(r) = runs.iter().find(|r| is_ensemble(r)) {
+        return Err(invalid(dir, format!("{}: an ensemble itself; name its members", r.display())));
+    }
     let cards = runs.iter().map(|r| ModelCard::read(r)).collect::<Result<Vec<_>, _>>()?;
     check_members(dir, runs, &cards)?;
     std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
@@ -141,9 +144,6 @@ pub fn create(dir: &Path, runs: &[PathBuf]) -> Result<EnsembleFile, TrainError> 
     let members = runs
         .iter()
         .map(|r| {
-            if is_ensemble(r) {
-                return Err(invalid(dir, format!("{}: an ensemble itself", r.display())));
-            }
             let weights = r.join(WEIGHTS_FILE);
             let weights_sha256 =
                 suction_schema::sha256_file(&weights).map_err(|e| TrainError::io(&weights, e))?;
@@ -151,7 +151,7 @@ pub fn create(dir: &Path, runs: &[PathBuf]) -> Result<EnsembleFile, TrainError> 
             let rel = pathdiff::diff_paths(&abs, &abs_dir).unwrap_or(abs);
             Ok(Member { run: rel.display().to_string(), weights_sha256 })
         })
-        .collect::<Result<Vec<_>, _>>()?;
+        .collect::<Result<Vec<_>, TrainError>>()?;
     let file = EnsembleFile {
         about: "An ensemble of trained runs (suction-train ensemble): every prediction is the \
                 mean of the members' (each with its own calibration and trees)."

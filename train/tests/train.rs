@@ -746,7 +746,7 @@ fn an_ensemble_scores_the_mean_of_its_members_and_refuses_a_member_trained_again
     assert!(e.contains("weights changed") && e.contains("ens"), "{e}");
     let nested =
         suction_train::ensemble::create(&ens.path().join("x"), &[dir.clone(), runs[0].clone()]);
-    assert!(nested.is_err(), "an ensemble made a member");
+    assert!(nested.unwrap_err().to_string().contains("an ensemble itself"), "a nested ensemble");
 }
 
 #[test]
