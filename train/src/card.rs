@@ -128,6 +128,9 @@ pub struct ModelCard {
     pub output: String,
 }
 
+/// The weights file of a trained run, beside its card.
+pub const WEIGHTS_FILE: &str = "model.safetensors";
+
 impl ModelCard {
     /// Reads `run/model.json`.
     pub fn read(run: &Path) -> Result<Self, TrainError> {

@@ -1,7 +1,7 @@
 //! Ensembles: several trained runs scored as one model, each prediction the mean of theirs.
 //!
-//! Trainings of one recipe on one dataset with other seeds make different mistakes on objects
-//! they never saw; the mean of their predictions ranks better than any one of them
+//! The mean of several trainings' predictions is better than any one of them only where they
+//! make different mistakes: three seeds of the `scenes-mix` recipe on one dataset do not
 //! (`docs/experiments.md`, "An ensemble of three trainings"). An ensemble is a folder holding
 //! [`ENSEMBLE_FILE`], which names its member runs (paths relative to the folder) and the
 //! SHA-256 of each member's weights, so that a member trained again is refused rather than
@@ -14,15 +14,12 @@
 //! first member's model card stands for the ensemble's (its config, its dataset).
 
 use crate::TrainError;
-use crate::card::ModelCard;
+use crate::card::{ModelCard, WEIGHTS_FILE};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// The file that makes a folder an ensemble.
 pub const ENSEMBLE_FILE: &str = "ensemble.json";
-
-/// The weights file of a trained run.
-pub const WEIGHTS_FILE: &str = "model.safetensors";
 
 /// `ensemble.json`: the member runs, in order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -193,7 +193,7 @@ impl Scorer {
         let card = ModelCard::read(run)?;
         let mut vs = VarStore::new(device);
         let net = GraspNet::for_config(&vs.root(), &card.config);
-        vs.load(run.join("model.safetensors")).map_err(TrainError::Torch)?;
+        vs.load(run.join(crate::card::WEIGHTS_FILE)).map_err(TrainError::Torch)?;
         let symmetries = card.config.recipe.score_symmetries;
         let norm = card.normalization;
         Ok(Self { _vs: vs, net, norm, device, symmetries, trees: None, others: vec![], card })

@@ -152,6 +152,27 @@ fn dataset() -> &'static Path {
     DIR.get_or_init(|| suction_dataset::testing::tiny_dataset(4_000))
 }
 
+/// `suction-train evaluate` on the tiny dataset's test rows (up to `limit`, 0 all), with the
+/// run's trees if `trees`, and with `--heads` if `heads`.
+fn evaluate_test(
+    run: &Path,
+    limit: u64,
+    heads: bool,
+    trees: bool,
+) -> suction_train::evaluation::Evaluation {
+    suction_train::evaluation::evaluate_run(
+        run,
+        dataset(),
+        suction_train::data::Rows::Test,
+        limit,
+        Device::Cpu,
+        None,
+        heads,
+        trees,
+    )
+    .unwrap()
+}
+
 fn tiny() -> TrainConfig {
     TrainConfig { threads: 1, ..TrainConfig::preset("tiny").unwrap() }
 }
@@ -226,17 +247,7 @@ fn a_tiny_dataset_trains_clearly_better_than_the_mean() {
     assert!(oracle.true_seal.seal_auc > 0.99, "{}", oracle.true_seal.seal_auc);
     // `evaluate --heads --predictions` writes each row's seal probability beside its label and
     // prediction, row for row the seal head's.
-    let ev = suction_train::evaluation::evaluate_run(
-        out.path(),
-        dataset(),
-        suction_train::data::Rows::Test,
-        0,
-        Device::Cpu,
-        None,
-        true,
-        true,
-    )
-    .unwrap();
+    let ev = evaluate_test(out.path(), 0, true, true);
     // The per-object breakdown reads the shards' mesh column in the rows' order: every row
     // and every group's pick belongs to exactly one object, and the seal head's p̂ is there.
     let objects = &ev.objects;
@@ -569,19 +580,7 @@ fn trees_fitted_beside_a_model_are_mixed_into_every_score_and_can_be_left_out() 
     assert_eq!((network.trees_weight(), network.score(&test.patches)), (None, cnn.clone()));
 
     // `evaluate` scores the mix and the network alone beside it; `--no-trees` the network.
-    let eval = |trees| {
-        suction_train::evaluation::evaluate_run(
-            run.path(),
-            dataset(),
-            suction_train::data::Rows::Test,
-            0,
-            Device::Cpu,
-            None,
-            false,
-            trees,
-        )
-        .unwrap()
-    };
+    let eval = |trees| evaluate_test(run.path(), 0, false, trees);
     let (with, without) = (eval(true), eval(false));
     assert_eq!(with.trees_weight, Some(0.8));
     assert_eq!(without.trees_weight, None);
@@ -612,17 +611,7 @@ fn a_config_with_trees_fits_them_after_the_network_and_records_the_mix_in_the_ca
         mix.metrics
     );
     // The card's two rows are what scoring the run's test rows gives, with and without them.
-    let ev = suction_train::evaluation::evaluate_run(
-        run.path(),
-        dataset(),
-        suction_train::data::Rows::Test,
-        cfg.eval_examples,
-        Device::Cpu,
-        None,
-        false,
-        true,
-    )
-    .unwrap();
+    let ev = evaluate_test(run.path(), cfg.eval_examples, false, true);
     assert_eq!(ev.trees_weight, Some(0.8));
     assert_eq!(ev.metrics.mse, mix.metrics.mse);
     assert_eq!(ev.without_trees.unwrap().mse, card.metrics.mse);
@@ -722,17 +711,7 @@ fn an_ensemble_scores_the_mean_of_its_members_and_refuses_a_member_trained_again
     assert!(p.iter().zip(pa.iter().zip(&pb)).all(|(v, (x, y))| (v - 0.5 * (x + y)).abs() < 1e-6));
 
     // `evaluate` scores it as a whole.
-    let ev = suction_train::evaluation::evaluate_run(
-        &dir,
-        dataset(),
-        suction_train::data::Rows::Test,
-        0,
-        Device::Cpu,
-        None,
-        true,
-        true,
-    )
-    .unwrap();
+    let ev = evaluate_test(&dir, 0, true, true);
     assert_eq!(ev.members, 2);
     assert!(ev.uncalibrated.is_none() && ev.heads.is_none());
     let direct = suction_train::metrics::evaluate(&s, &eval.truth(), &cfg.eval_options(35.0));

@@ -466,7 +466,7 @@ impl<'a> Job<'a> {
             let check = scores_of(&baselines, "patch-metric");
             sure_pick(&test_pred, seal, check, &eval.truth(), &opts)
         });
-        self.vs.save(out.join("model.safetensors")).map_err(TrainError::Torch)?;
+        self.vs.save(out.join(crate::card::WEIGHTS_FILE)).map_err(TrainError::Torch)?;
         let card = ModelCard {
             model: cfg.model,
             parameters: parameter_count(&self.vs),
