@@ -159,9 +159,12 @@ verify: build
 stats: build
 	$(SUCTION) stats --data $(DATA)
 
+# The YCB meshes, the built-in shapes as OBJ files and 60 random primitives (the family the
+# `scenes-mix` recipe is measured with; `suction meshes family --help`).
 meshes: build
 	$(SUCTION) meshes fetch-ycb --dest meshes/ycb
 	$(SUCTION) meshes export meshes/procedural
+	$(SUCTION) meshes family meshes/family --count 60 --seed 1
 
 # The project's Python: torch (libtorch for tch), pyarrow (integration tests read the shards
 # with it), numpy, pandas. About 5 GB, 2 minutes; torch's part one package at a time (.ci/pip-staged.py).

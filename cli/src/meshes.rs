@@ -28,14 +28,15 @@ pub enum Command {
     /// spheres, ellipsoids, cones and rounded boxes of 12–150 mm, each drawn from (seed, index),
     /// named `family<seed>_<index>_<kind and size>`. Put them in a mesh folder beside others to
     /// train on more shapes than the fixed built-in set (the benchmark's basic levels use the
-    /// built-ins, never a family).
+    /// built-ins, never a family). `make meshes` writes the defaults' 60 into meshes/family,
+    /// the family the `scenes-mix` recipe was measured with.
     ///
-    /// Example: suction meshes family meshes/family --count 400 --seed 1
+    /// Example: suction meshes family meshes/family --count 60 --seed 1
     Family {
         /// Destination folder.
         dir: PathBuf,
         /// How many primitives.
-        #[arg(long, default_value_t = 200)]
+        #[arg(long, default_value_t = 60)]
         count: usize,
         /// The family's seed.
         #[arg(long, default_value_t = 1)]

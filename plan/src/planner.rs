@@ -10,8 +10,8 @@ use crate::load::{Lift, Load, LoadCheck, estimate};
 use crate::preprocess::Preprocessed;
 use crate::score::Scorer;
 use crate::select::{
-    FeedbackState, SureScores, first_passing, near_failure, select, smooth, sure_order,
-    top_k_tiered,
+    FeedbackState, SureScores, first_passing, near_failure, select, smooth, strategy_pool,
+    sure_order, top_k_tiered,
 };
 use parry3d_f64::glamx::DVec3;
 use serde::{Deserialize, Serialize};
@@ -368,16 +368,13 @@ pub fn plan(
             state.failed_at.len()
         ));
     }
+    let heavy: Vec<bool> =
+        (0..candidates.len()).map(|i| lifts_ok.as_ref().is_some_and(|ok| !ok[i])).collect();
     let tier: Vec<u8> = (0..candidates.len())
-        .map(|i| {
-            let heavy = lifts_ok.as_ref().is_some_and(|ok| !ok[i]);
-            4 * u8::from(heavy) + 2 * u8::from(smoothed[i] >= seals) + u8::from(near[i])
-        })
+        .map(|i| 4 * u8::from(heavy[i]) + 2 * u8::from(smoothed[i] >= seals) + u8::from(near[i]))
         .collect();
     let top = top_k_tiered(&smoothed, &quality, &tier, cfg.top_k);
-    // The strategy chooses among the top k away from the failures while any is there.
-    let fresh: Vec<usize> = top.iter().copied().filter(|&i| !near[i]).collect();
-    let pool = if fresh.is_empty() { top.clone() } else { fresh };
+    let pool = strategy_pool(&top, &heavy, &near);
     let strategy = state.strategy();
     let clusters_of: Vec<usize> = candidates.iter().map(|c| c.cluster).collect();
     let check = cfg.check_below_n.map(|_| patch_check(&top, &patches, &table_mm, radius));

@@ -63,6 +63,20 @@ pub fn top_k_tiered(smoothed: &[f32], raw: &[f32], tier: &[u8], k: usize) -> Vec
     idx
 }
 
+/// The candidates of `top` the strategy chooses among: those that pass the load check
+/// (`heavy[i]` false) while any of `top` does, and of those the ones away from the failures
+/// (`near[i]` false) while any is. The ranking's gates order the top k; this keeps a
+/// strategy that does not take the first (nearest-centre, highest, random) from choosing a
+/// candidate a gate moved back while one that passes it is there.
+pub fn strategy_pool(top: &[usize], heavy: &[bool], near: &[bool]) -> Vec<usize> {
+    let keep = |pool: Vec<usize>, out: &dyn Fn(usize) -> bool| {
+        let kept: Vec<usize> = pool.iter().copied().filter(|&i| !out(i)).collect();
+        if kept.is_empty() { pool } else { kept }
+    };
+    let light = keep(top.to_vec(), &|i| heavy[i]);
+    keep(light, &|i| near[i])
+}
+
 /// What [`Strategy::Surest`] needs: each candidate's score (N, lower is better; the planner's
 /// smoothed score), its seal probability, and the tolerance (N) within which two scores count
 /// as equally good.
@@ -266,6 +280,16 @@ impl FeedbackState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_strategy_chooses_among_the_candidates_that_pass_the_gates_while_any_does() {
+        let top = [0, 1, 2, 3];
+        let (heavy, near) = ([false, false, true, true], [true, false, false, false]);
+        assert_eq!(strategy_pool(&top, &heavy, &near), vec![1], "light and fresh");
+        assert_eq!(strategy_pool(&top, &heavy, &[true, true, false, false]), vec![0, 1]);
+        assert_eq!(strategy_pool(&top, &[true; 4], &near), vec![1, 2, 3], "all heavy");
+        assert_eq!(strategy_pool(&top, &[false; 4], &[false; 4]), top.to_vec());
+    }
 
     #[test]
     fn smoothing_averages_neighbours_and_zero_disables_it() {

@@ -539,9 +539,16 @@ impl TrainConfig {
                 })
             }
             // For the `scenes-mix` dataset (half scene examples, half object examples): the
-            // `default` network, recipe, budget and trees, so that a comparison with a
-            // `default` model on an object dataset isolates the data.
-            "scenes-mix" => Some(Self { name: name.into(), ..Self::preset("default")? }),
+            // `default` network, budget and trees, and the scene rows' robust labels, which
+            // that dataset's preset makes (train/README.md, "Robust labels, with more shapes").
+            "scenes-mix" => {
+                let default = Self::preset("default")?;
+                Some(Self {
+                    name: name.into(),
+                    recipe: Recipe { robust_labels: true, ..default.recipe },
+                    ..default
+                })
+            }
             "tiny" => Some(Self {
                 model: ModelConfig::new(1, 3, 2),
                 epochs: 4,
@@ -799,6 +806,14 @@ mod tests {
         cfg.trees.as_mut().unwrap().weight = 1.5;
         let err = cfg.validate().unwrap_err().to_string();
         assert!(err.contains("trees.weight"), "{err}");
+    }
+
+    #[test]
+    fn only_the_scenes_mix_preset_learns_the_robust_labels() {
+        for name in PRESETS {
+            let cfg = TrainConfig::preset(name).unwrap();
+            assert_eq!(cfg.recipe.robust_labels, name == "scenes-mix", "{name}");
+        }
     }
 
     #[test]

@@ -737,6 +737,7 @@ fn robust_labels_replace_the_metrics_on_scene_rows_and_a_shard_without_them_is_r
     (cfg.examples, cfg.rows_per_shard, cfg.row_group_rows) = (120, 120, 120);
     let scenes = cfg.scenes.as_mut().unwrap();
     (scenes.level_weights, scenes.examples_per_scene) = ([1.0, 0.0, 1.0, 0.0, 0.0, 0.0], 60);
+    scenes.robust_offset_mm = 0.0;
     let plain = ShardSet::open(&suction_dataset::testing::cached_dataset(cfg.clone())).unwrap();
     cfg.scenes.as_mut().unwrap().robust_offset_mm = 1.0;
     cfg.name = "tiny-robust-on".into();

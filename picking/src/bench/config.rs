@@ -19,9 +19,11 @@ pub const CONFIG_FILE: &str = "bench.toml";
 /// `suction_plan::load::LoadCheck::lift`; 4: the CNN planners stop at half of `F_N` by
 /// default, [`crate::episode::MODEL_GIVE_UP_SHARE`]; 5: every planner remembers where its grasps
 /// failed since the last success and tries elsewhere first,
-/// [`suction_plan::PlanConfig::avoid_failed_mm`]). A folder of another version is refused,
-/// so its episodes never mix with this build's.
-pub const PLANNER_RULES: u32 = 5;
+/// [`suction_plan::PlanConfig::avoid_failed_mm`]; 6: the strategy chooses among the top k's
+/// candidates that pass the load check while any does, `suction_plan::select::strategy_pool`,
+/// which changes `cnnb-cl-load` alone). A folder of another version is refused, so its
+/// episodes never mix with this build's.
+pub const PLANNER_RULES: u32 = 6;
 
 /// The first rule version whose `bench.toml` states `[episode.give_up_share_of]`: an older
 /// file without the table ran every planner at `give_up_share`.

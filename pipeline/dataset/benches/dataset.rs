@@ -3,7 +3,8 @@
 //! `make bench-dataset`; `BENCH_DATASET_EXAMPLES` sets the examples per row (default 40,000).
 //! Rows: the `default` preset (built-in meshes), the `paper` preset on the YCB meshes of
 //! `../shared/meshes/ycb` when present, and the `scenes` preset (the scene source: rendered
-//! scenes at Levels 1–6, the planner's candidates) on the built-in meshes and on YCB.
+//! scenes at Levels 1–6, the planner's candidates, with robust labels) on the built-in meshes
+//! (also without the robust labels, for their cost) and on YCB.
 
 #![allow(clippy::print_stdout, missing_docs)]
 
@@ -44,7 +45,11 @@ fn main() {
     row("default (built-in meshes)", DatasetConfig::preset("default").unwrap(), n);
     let mut scenes = DatasetConfig::preset("scenes").unwrap();
     scenes.meshes = DatasetConfig::preset("default").unwrap().meshes;
+    let mut plain = scenes.clone();
     row("scenes (built-in meshes)", scenes, n);
+    // What the robust labels (four more labels per candidate) cost.
+    plain.scenes.as_mut().expect("a scene preset").robust_offset_mm = 0.0;
+    row("scenes without robust labels (built-in meshes)", plain, n);
     let ycb = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/meshes/ycb");
     if ycb.is_dir() {
         let mut cfg = DatasetConfig::preset("paper").unwrap();

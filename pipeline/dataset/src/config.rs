@@ -153,8 +153,9 @@ impl DatasetConfig {
     /// `meshes/ycb`), `default` (the same on the built-in procedural meshes), `tiny` (the
     /// same physics, 3,000 examples in shards of 1,000 rows, for tests) or `scenes` (2.3 M
     /// scene examples of the paper's meshes: the planner's candidates on rendered scenes at
-    /// Levels 1–6, [`ScenesConfig`]'s defaults) or `scenes-mix` (the same with half of its
-    /// slots the `paper` preset's object examples: the training mix).
+    /// Levels 1–6, [`ScenesConfig`]'s defaults with the robust labels of a 1 mm positioning
+    /// error) or `scenes-mix` (the same with half of its slots the `paper` preset's object
+    /// examples: the training mix).
     pub fn preset(name: &str) -> Option<Self> {
         let base = Self {
             name: name.into(),
@@ -192,7 +193,10 @@ impl DatasetConfig {
                     exclude: ycb::PAPER_EXCLUDED.iter().map(|s| s.to_string()).collect(),
                 },
                 source: Source::Scenes,
-                scenes: Some(ScenesConfig::default()),
+                // Robust labels on: with random primitives among the meshes they raised the
+                // picking benchmark's success per attempt in three trainings (train/README.md,
+                // "Robust labels, with more shapes").
+                scenes: Some(ScenesConfig { robust_offset_mm: 1.0, ..ScenesConfig::default() }),
                 ..base
             }),
             // Half scenes, half the `paper` preset's object examples.
@@ -276,7 +280,13 @@ impl DatasetConfig {
     /// shares and why the mix.
     pub fn sources(&self) -> String {
         let objects = "the object source (one object alone under the generator's ray grid, the paper's Algorithm 1)";
-        let scenes = "the scene source (the planner's own candidates and patches on rendered scenes at Levels 1-6, camera drawn per scene, labelled on the true scene with the lift)";
+        let robust = match self.scenes_config().robust_offset_mm {
+            d if d > 0.0 => format!(", and again {d} mm around each for the robust labels"),
+            _ => String::new(),
+        };
+        let scenes = format!(
+            "the scene source (the planner's own candidates and patches on rendered scenes at Levels 1-6, camera drawn per scene, labelled on the true scene with the lift{robust})"
+        );
         match (self.source, self.object_share) {
             (Source::Objects, _) => format!("{objects}, 100 %"),
             (Source::Scenes, s) if s <= 0.0 => format!("{scenes}, 100 %"),
@@ -328,6 +338,19 @@ mod tests {
         }
         assert_eq!(DatasetConfig::preset("paper").unwrap().shard_count(), 230);
         assert!(DatasetConfig::preset("nope").is_none());
+    }
+
+    #[test]
+    fn the_scene_presets_make_robust_labels_and_the_card_sentence_says_so() {
+        for p in ["scenes", "scenes-mix"] {
+            let c = DatasetConfig::preset(p).unwrap();
+            assert_eq!(c.scenes_config().robust_offset_mm, 1.0, "{p}");
+            assert!(c.to_toml().contains("robust_offset_mm = 1.0"), "{p}");
+            assert!(c.sources().contains("1 mm around each for the robust labels"), "{p}");
+        }
+        let mut off = DatasetConfig::preset("scenes").unwrap();
+        off.scenes.as_mut().unwrap().robust_offset_mm = 0.0;
+        assert!(!off.sources().contains("robust") && !off.to_toml().contains("robust"));
     }
 
     #[test]
