@@ -151,6 +151,11 @@ impl PlannerKind {
         ) {
             cfg.smoothing_radius_mm = Some(0.0);
         }
+        // The ceiling stops only when every candidate is truly unsealed: ranked after those,
+        // the spots where it failed would end an episode that another rotation still clears.
+        if self == PlannerKind::Ceiling {
+            cfg.failed_rank_last = false;
+        }
         cfg
     }
 }
@@ -342,5 +347,13 @@ mod tests {
         let dense = LoadCheck { density_kg_m3: 800.0, ..LoadCheck::default() };
         let base = PlanConfig { load_check: Some(dense), ..base };
         assert_eq!(PlannerKind::CnnbClLoad.plan_config(&base).load_check, Some(dense));
+    }
+
+    #[test]
+    fn every_planner_but_the_ceiling_ranks_the_spots_where_it_failed_last() {
+        for kind in PlannerKind::ALL {
+            let cfg = kind.plan_config(&PlanConfig::default());
+            assert_eq!(cfg.failed_rank_last, kind != PlannerKind::Ceiling, "{}", kind.name());
+        }
     }
 }

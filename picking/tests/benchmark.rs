@@ -74,7 +74,13 @@ fn the_ceiling_never_does_worse_than_any_planner_on_a_hand_made_scene() {
                 "episode {e}: {} succeeds at its first attempt and the ceiling does not",
                 p.name()
             );
-            assert!(rate(&ceiling) >= rate(&r), "episode {e}: {} beats the ceiling", p.name());
+            // It clears at least as much. Its success per attempt bounds the planners that stop
+            // where it does: the oracle ranks the spots where it failed last and stops when
+            // only those are truly sealed, where the ceiling retries them at another rotation.
+            assert!(ceiling.picked >= r.picked, "episode {e}: {} clears more", p.name());
+            if p != PlannerKind::Oracle {
+                assert!(rate(&ceiling) >= rate(&r), "episode {e}: {} beats it", p.name());
+            }
         }
     }
 }

@@ -125,6 +125,13 @@ pub struct PlanConfig {
     /// strategies alone retry the same spot: the top k of a smoothed ranking lie within a few
     /// millimetres of each other (`docs/experiments.md`, "the failure memory").
     pub avoid_failed_mm: Option<f64>,
+    /// With the failure memory on: candidates near a failure rank after every candidate away
+    /// from the failures, predicted to seal or not, so that a planner whose only grasps
+    /// predicted to seal lie where it just failed chooses elsewhere, and a stop rule on the
+    /// chosen score ends the episode, instead of trying the same spot again (in the picking
+    /// benchmark 3 of CNNB-CL's 18 such retries succeeded, and none of the patch metric's 7). `false`: they rank after the others
+    /// predicted to seal only (`docs/experiments.md`, "Retrying where a grasp failed").
+    pub failed_rank_last: bool,
 }
 
 impl Default for PlanConfig {
@@ -152,6 +159,7 @@ impl Default for PlanConfig {
             centre_on_surface: c.centre_on_surface,
             load_check: None,
             avoid_failed_mm: None,
+            failed_rank_last: true,
         }
     }
 }

@@ -338,7 +338,7 @@ pub fn plan(
     });
     // The ranking's gates, each moving a candidate behind those that pass it, in this order:
     // the load check (when some candidate predicted to seal passes it), the seal threshold,
-    // and the failure memory. Without a failure and without the load check this is the plain
+    // and the failure memory (those two swapped with `failed_rank_last`). Without a failure and without the load check this is the plain
     // ranking by smoothed score (the seal threshold is a threshold on that score).
     // A candidate the cup could lift but that is predicted not to seal (a score past F_N / 2,
     // the seal head's even odds) is no better a bet than one it cannot lift.
@@ -371,7 +371,12 @@ pub fn plan(
     let heavy: Vec<bool> =
         (0..candidates.len()).map(|i| lifts_ok.as_ref().is_some_and(|ok| !ok[i])).collect();
     let tier: Vec<u8> = (0..candidates.len())
-        .map(|i| 4 * u8::from(heavy[i]) + 2 * u8::from(smoothed[i] >= seals) + u8::from(near[i]))
+        .map(|i| {
+            let (unsealed, near) = (u8::from(smoothed[i] >= seals), u8::from(near[i]));
+            let (second, third) =
+                if cfg.failed_rank_last { (near, unsealed) } else { (unsealed, near) };
+            4 * u8::from(heavy[i]) + 2 * second + third
+        })
         .collect();
     let top = top_k_tiered(&smoothed, &quality, &tier, cfg.top_k);
     let pool = strategy_pool(&top, &heavy, &near);

@@ -223,6 +223,61 @@ fn after_a_failure_the_next_plan_tries_elsewhere_until_a_success() {
     assert_eq!(fourth.counts.near_failure, 0);
 }
 
+/// Predicts a seal only within 5 mm of one point of the world (every other patch F_N).
+struct OneSpot {
+    at: DVec3,
+    f_n: f64,
+    near: Vec<bool>,
+    next: usize,
+}
+
+impl suction_plan::score::Scorer for OneSpot {
+    fn name(&self) -> String {
+        "one-spot".into()
+    }
+    fn prepare(
+        &mut self,
+        _pre: &suction_plan::preprocess::Preprocessed,
+        candidates: &[suction_plan::candidates::Candidate],
+    ) {
+        self.near = candidates.iter().map(|c| c.position.distance(self.at) < 0.005).collect();
+        self.next = 0;
+    }
+    fn score(&mut self, _: &[f32], _: Radius, table_mm: &[f32]) -> Result<Vec<f32>, PlanError> {
+        let near = &self.near[self.next..self.next + table_mm.len()];
+        self.next += table_mm.len();
+        Ok(near.iter().map(|&n| if n { 1.0 } else { self.f_n as f32 }).collect())
+    }
+}
+
+#[test]
+fn with_failed_rank_last_a_failed_spot_ranks_after_the_grasps_predicted_not_to_seal() {
+    let r = rendered_box();
+    // No smoothing, so that the one spot's scores stand as they are.
+    let cfg = PlanConfig {
+        strategies: vec![Strategy::Highest],
+        smoothing_radius_mm: Some(0.0),
+        failed_rank_last: false,
+        ..PlanConfig::default()
+    };
+    let mut state = FeedbackState::new(cfg.strategies.clone());
+    let first = plan(&r.cloud, None, &mut PlaneFit { f_n: cfg.f_n }, &mut state, &cfg).unwrap();
+    let at = DVec3::from_array(first.plan.selected.position_world);
+    let mut one = OneSpot { at, f_n: cfg.f_n, near: Vec::new(), next: 0 };
+    state.record(Outcome::Failed);
+    // By default the only spot predicted to seal is tried again, failure or not.
+    let again = plan(&r.cloud, None, &mut one, &mut state.clone(), &cfg).unwrap().plan;
+    assert!(DVec3::from_array(again.selected.position_world).distance(at) < 0.005);
+    assert!(f64::from(again.selected.quality) < cfg.f_n / 2.0);
+    // Ranked last, a grasp away from it is chosen, predicted not to seal: a stop rule on the
+    // chosen score ends there.
+    let last = PlanConfig { failed_rank_last: true, ..cfg.clone() };
+    let away = plan(&r.cloud, None, &mut one, &mut state.clone(), &last).unwrap().plan;
+    let d = DVec3::from_array(away.selected.position_world).distance(at);
+    assert!(d >= last.avoid_failed_m(), "{d} m from the failed grasp");
+    assert!(f64::from(away.selected.quality) >= cfg.f_n / 2.0, "{}", away.selected.quality);
+}
+
 #[test]
 fn bad_input_gets_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();

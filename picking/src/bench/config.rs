@@ -21,9 +21,11 @@ pub const CONFIG_FILE: &str = "bench.toml";
 /// failed since the last success and tries elsewhere first,
 /// [`suction_plan::PlanConfig::avoid_failed_mm`]; 6: the strategy chooses among the top k's
 /// candidates that pass the load check while any does, `suction_plan::select::strategy_pool`,
-/// which changes `cnnb-cl-load` alone). A folder of another version is refused, so its
-/// episodes never mix with this build's.
-pub const PLANNER_RULES: u32 = 6;
+/// which changes `cnnb-cl-load` alone; 7: a candidate near a failure ranks after every
+/// candidate away from the failures, predicted to seal or not,
+/// [`suction_plan::PlanConfig::failed_rank_last`]). A folder of another version is refused,
+/// so its episodes never mix with this build's.
+pub const PLANNER_RULES: u32 = 7;
 
 /// The first rule version whose `bench.toml` states `[episode.give_up_share_of]`: an older
 /// file without the table ran every planner at `give_up_share`.
