@@ -3,8 +3,8 @@
 //! `make bench-dataset`; `BENCH_DATASET_EXAMPLES` sets the examples per row (default 40,000).
 //! Rows: the `default` preset (built-in meshes), the `paper` preset on the YCB meshes of
 //! `../shared/meshes/ycb` when present, and the `scenes` preset (the scene source: rendered
-//! scenes at Levels 1–6, the planner's candidates, with robust labels) on the built-in meshes
-//! (also without the robust labels, for their cost) and on YCB.
+//! scenes at Levels 1–6, the planner's candidates) on the built-in meshes and on YCB, each
+//! also with the `scenes-mix` preset's robust labels (for their cost).
 
 #![allow(clippy::print_stdout, missing_docs)]
 
@@ -31,6 +31,13 @@ fn row(label: &str, mut cfg: DatasetConfig, n: u64) {
     );
 }
 
+/// The scene rows of the `scenes-mix` preset: four more labels per candidate.
+fn with_robust_labels(cfg: &DatasetConfig) -> DatasetConfig {
+    let mut cfg = cfg.clone();
+    cfg.scenes = DatasetConfig::preset("scenes-mix").unwrap().scenes;
+    cfg
+}
+
 fn main() {
     let n: u64 =
         std::env::var("BENCH_DATASET_EXAMPLES").ok().and_then(|s| s.parse().ok()).unwrap_or(40_000);
@@ -45,11 +52,9 @@ fn main() {
     row("default (built-in meshes)", DatasetConfig::preset("default").unwrap(), n);
     let mut scenes = DatasetConfig::preset("scenes").unwrap();
     scenes.meshes = DatasetConfig::preset("default").unwrap().meshes;
-    let mut plain = scenes.clone();
+    let robust = with_robust_labels(&scenes);
     row("scenes (built-in meshes)", scenes, n);
-    // What the robust labels (four more labels per candidate) cost.
-    plain.scenes.as_mut().expect("a scene preset").robust_offset_mm = 0.0;
-    row("scenes without robust labels (built-in meshes)", plain, n);
+    row("scenes with robust labels (built-in meshes)", robust, n);
     let ycb = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/meshes/ycb");
     if ycb.is_dir() {
         let mut cfg = DatasetConfig::preset("paper").unwrap();
@@ -57,7 +62,9 @@ fn main() {
         row("paper (30 YCB meshes)", cfg, n);
         let mut cfg = DatasetConfig::preset("scenes").unwrap();
         cfg.meshes.source = ycb.display().to_string();
+        let robust = with_robust_labels(&cfg);
         row("scenes (30 YCB meshes)", cfg, n);
+        row("scenes with robust labels (30 YCB meshes)", robust, n);
     } else {
         eprintln!("note: {} not found; the YCB row is skipped", ycb.display());
     }

@@ -153,9 +153,9 @@ impl DatasetConfig {
     /// `meshes/ycb`), `default` (the same on the built-in procedural meshes), `tiny` (the
     /// same physics, 3,000 examples in shards of 1,000 rows, for tests) or `scenes` (2.3 M
     /// scene examples of the paper's meshes: the planner's candidates on rendered scenes at
-    /// Levels 1–6, [`ScenesConfig`]'s defaults with the robust labels of a 1 mm positioning
-    /// error) or `scenes-mix` (the same with half of its slots the `paper` preset's object
-    /// examples: the training mix).
+    /// Levels 1–6, [`ScenesConfig`]'s defaults) or `scenes-mix` (the same with half of its
+    /// slots the `paper` preset's object examples and robust labels of a 1 mm positioning
+    /// error on the scene rows: the training mix).
     pub fn preset(name: &str) -> Option<Self> {
         let base = Self {
             name: name.into(),
@@ -193,16 +193,18 @@ impl DatasetConfig {
                     exclude: ycb::PAPER_EXCLUDED.iter().map(|s| s.to_string()).collect(),
                 },
                 source: Source::Scenes,
-                // Robust labels on: with random primitives among the meshes they raised the
-                // picking benchmark's success per attempt in three trainings (train/README.md,
-                // "Robust labels, with more shapes").
-                scenes: Some(ScenesConfig { robust_offset_mm: 1.0, ..ScenesConfig::default() }),
+                scenes: Some(ScenesConfig::default()),
                 ..base
             }),
-            // Half scenes, half the `paper` preset's object examples.
+            // Half scenes, half the `paper` preset's object examples, and the scene rows'
+            // robust labels: with random primitives among the meshes they raised the picking
+            // benchmark's success per attempt in three trainings (train/README.md, "Robust
+            // labels, with more shapes"). They cost a third of the scene source's speed, so
+            // the `scenes` preset leaves them out.
             "scenes-mix" => Some(Self {
                 name: name.into(),
                 object_share: 0.5,
+                scenes: Some(ScenesConfig { robust_offset_mm: 1.0, ..ScenesConfig::default() }),
                 ..Self::preset("scenes").expect("a preset")
             }),
             _ => None,
@@ -341,16 +343,13 @@ mod tests {
     }
 
     #[test]
-    fn the_scene_presets_make_robust_labels_and_the_card_sentence_says_so() {
-        for p in ["scenes", "scenes-mix"] {
-            let c = DatasetConfig::preset(p).unwrap();
-            assert_eq!(c.scenes_config().robust_offset_mm, 1.0, "{p}");
-            assert!(c.to_toml().contains("robust_offset_mm = 1.0"), "{p}");
-            assert!(c.sources().contains("1 mm around each for the robust labels"), "{p}");
-        }
-        let mut off = DatasetConfig::preset("scenes").unwrap();
-        off.scenes.as_mut().unwrap().robust_offset_mm = 0.0;
-        assert!(!off.sources().contains("robust") && !off.to_toml().contains("robust"));
+    fn the_training_mix_makes_robust_labels_and_the_card_sentence_says_so() {
+        let c = DatasetConfig::preset("scenes-mix").unwrap();
+        assert_eq!(c.scenes_config().robust_offset_mm, 1.0);
+        assert!(c.to_toml().contains("robust_offset_mm = 1.0"));
+        assert!(c.sources().contains("1 mm around each for the robust labels"));
+        let plain = DatasetConfig::preset("scenes").unwrap();
+        assert!(!plain.sources().contains("robust") && !plain.to_toml().contains("robust"));
     }
 
     #[test]
