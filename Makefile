@@ -148,7 +148,8 @@ bench-ranking: build-eval
 	@[ -n "$(HAS_MODEL)" ] || { echo "no trained model at $(MODEL_RUN): pass MODEL=RUN" >&2; exit 1; }
 	$(TORCH_ENV) target/release/suction-eval ranking --levels $(or $(LEVELS),1-6) \
 	  --scenes $(or $(EPISODES),10) --out $(PICK_OUT) --typical-meshes $(YCB) \
-	  $(if $(OBJECTS),--objects $(OBJECTS)) --model $(MODEL_RUN)
+	  $(if $(OBJECTS),--objects $(OBJECTS)) --model $(MODEL_RUN) \
+	  $(if $(ROBUST),--robust-labels-mm $(ROBUST))
 
 dataset: build
 	$(SUCTION) generate $(GEN_ARGS)

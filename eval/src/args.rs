@@ -149,9 +149,21 @@ pub(crate) struct RankingArgs {
     /// little-endian float32 values each in the dataset's layout, in candidates.csv's order.
     #[arg(long)]
     pub(crate) candidates: bool,
+    /// Label the candidates with the robust label instead of the metric's: its mean over the
+    /// candidate and four points this far away (mm, 0–10; the `scenes-mix` preset trains on
+    /// 1), written to OUT/ranking-robust/. About five times the labelling time.
+    #[arg(long, default_value_t = 0.0, value_parser = robust_mm)]
+    pub(crate) robust_labels_mm: f64,
     /// Where the model runs: cpu, cuda or auto.
     #[arg(long, default_value = "cpu")]
     pub(crate) device: suction_train::config::DeviceChoice,
+}
+
+fn robust_mm(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if (0.0..=10.0).contains(&v) => Ok(v),
+        _ => Err(format!("{s:?}: an offset in mm from 0 to 10")),
+    }
 }
 
 #[derive(Args)]

@@ -158,6 +158,7 @@ fn run(cli: Cli) -> Result<()> {
                 out: a.out,
                 candidates: a.candidates,
                 device: a.device,
+                robust_offset_mm: a.robust_labels_mm,
             };
             print(ranking::run(&study, &mut log)?)?;
         }

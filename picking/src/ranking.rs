@@ -49,9 +49,11 @@ pub struct SceneCandidates {
     pub patches: Vec<f32>,
     /// The table's height relative to each candidate's centre (mm).
     pub table_mm: Vec<f32>,
-    /// The label on the true scene (N; `F_N` where the centre line misses every object).
+    /// The label on the true scene (N; `F_N` where the centre line misses every object); with
+    /// a robust offset ([`rank_scene`]), the robust label: its mean over the candidate and
+    /// [`suction_scene::examples::ROBUST_OFFSETS`] points that far away.
     pub truth: Vec<f32>,
-    /// The share of octagon rotations that seal on the true scene.
+    /// The share of octagon rotations that seal on the true scene (the robust mean likewise).
     pub sealed_fraction: Vec<f32>,
     /// The patch of each candidate as the dataset generator renders it (Algorithm 1 on the
     /// true scene, the default supersampling, the generator's noise with `σ` uniform in the
@@ -115,12 +117,15 @@ impl Scorer for Recorder<'_> {
 /// Ranks the candidates of the first view of `scene` (the one a picking episode's first
 /// attempt plans on) with each of `scorers`. Every scorer plans on the same cloud with the
 /// same seed, so they all see the same candidates; the patches kept are the first scorer's.
+/// `robust_offset_m > 0` labels them with the robust label at that offset (the `scenes-mix`
+/// preset's training label, `suction_scene::examples::robust_label`), 0 with the metric's.
 pub fn rank_scene(
     scene: &SceneFile,
     episode: u64,
     scorers: &mut [&mut dyn Scorer],
     shapes: &mut ShapeCache,
     cfg: &EpisodeConfig,
+    robust_offset_m: f64,
 ) -> Result<(SceneCandidates, Vec<ScorerView>), PickError> {
     let (loaded, physics) = settled(scene, shapes, cfg)?;
     let camera = Camera::overhead(cfg.camera_height_m);
@@ -170,7 +175,22 @@ pub fn rank_scene(
     let labels: Vec<(f32, f32)> = positions
         .par_iter()
         .map(|p| {
-            evaluate(&field, Vec2::new(p.x, p.y), radius, metric)
+            let xy = Vec2::new(p.x, p.y);
+            if robust_offset_m > 0.0 {
+                let accel = cfg.exec.lift_accel_max;
+                let centre = suction_scene::examples::label(&field, xy, radius, metric, accel);
+                let (q, s) = suction_scene::examples::robust_label(
+                    &field,
+                    xy,
+                    &centre,
+                    robust_offset_m,
+                    radius,
+                    metric,
+                    accel,
+                );
+                return (q as f32, s as f32);
+            }
+            evaluate(&field, xy, radius, metric)
                 .map_or((f_n, 0.0), |e| (e.quality as f32, e.sealed_fraction as f32))
         })
         .collect();
@@ -254,7 +274,7 @@ mod tests {
         let (mut a, mut b) = (PlaneFit { f_n: 35.0 }, PlaneFit { f_n: 35.0 });
         let mut scorers: [&mut dyn Scorer; 2] = [&mut a, &mut b];
         let (c, views) =
-            rank_scene(&scene, 0, &mut scorers, &mut ShapeCache::default(), &cfg).unwrap();
+            rank_scene(&scene, 0, &mut scorers, &mut ShapeCache::default(), &cfg, 0.0).unwrap();
         let n = c.positions.len();
         assert!(n > 50, "{n} candidates");
         assert_eq!(c.patches.len(), n * PATCH_LEN);
@@ -276,6 +296,26 @@ mod tests {
         for (q, s) in c.truth.iter().zip(&c.sealed_fraction) {
             assert!((0.0..=35.0).contains(q) && (0.0..=1.0).contains(s));
             assert!(*s > 0.0 || *q == 35.0, "q {q} with no rotation sealed");
+        }
+        // With a robust offset the same candidates get the robust label: the scene crate's,
+        // which differs from the metric's somewhere (edges) and equals it on flat faces.
+        let (r, _) =
+            rank_scene(&scene, 0, &mut scorers, &mut ShapeCache::default(), &cfg, 0.001).unwrap();
+        assert_eq!(r.positions, c.positions);
+        assert_ne!(r.truth, c.truth);
+        assert!(r.truth.iter().zip(&c.truth).any(|(a, b)| (a - b).abs() < 1e-6));
+        let (loaded, _) = settled(&scene, &mut ShapeCache::default(), &cfg).unwrap();
+        let objects = loaded.objects.iter().enumerate();
+        let objects = objects.map(|(k, o)| TrueObject::new(k, &o.model, o.pose, o.mass_kg));
+        let field = SceneField { objects: objects.collect(), table: loaded.table };
+        let (radius, metric, accel) = (c.radius, &cfg.exec.metric, cfg.exec.lift_accel_max);
+        for i in [0, n / 2, n - 1] {
+            let xy = Vec2::new(c.positions[i].x, c.positions[i].y);
+            let centre = suction_scene::examples::label(&field, xy, radius, metric, accel);
+            let (q, s) = suction_scene::examples::robust_label(
+                &field, xy, &centre, 0.001, radius, metric, accel,
+            );
+            assert_eq!((r.truth[i], r.sealed_fraction[i]), (q as f32, s as f32), "candidate {i}");
         }
     }
 }

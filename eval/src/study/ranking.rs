@@ -24,6 +24,10 @@ pub struct RankingStudy {
     pub candidates: bool,
     /// Where the model runs.
     pub device: DeviceChoice,
+    /// Label the candidates with the robust label at this offset (mm; the `scenes-mix`
+    /// preset's training label) instead of the metric's, into `OUT/ranking-robust/`; 0: the
+    /// metric's, into `OUT/ranking/`.
+    pub robust_offset_mm: f64,
 }
 
 /// Runs the study, logging each scene; returns the summary table (Markdown), which
@@ -68,7 +72,8 @@ pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, Ev
             if let Ok(t) = &trained {
                 *kinds.entry(t.familiarity(&scene).name()).or_default() += 1;
             }
-            let (c, views) = rank_scene(&scene, e, &mut scorers, &mut shapes, &cfg)
+            let robust_m = study.robust_offset_mm / 1000.0;
+            let (c, views) = rank_scene(&scene, e, &mut scorers, &mut shapes, &cfg, robust_m)
                 .map_err(|err| EvalError::Scene { level, scene: e, source: Box::new(err) })?;
             let rows: Vec<SceneScore> =
                 views.iter().map(|v| score_scene(&c, v, f_n as f32)).collect();
@@ -105,12 +110,21 @@ pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, Ev
         trained.as_ref().ok(),
     ) + " "
         + &objects;
+    let robust = study.robust_offset_mm > 0.0;
+    let labels = if robust {
+        format!(
+            "the robust label on the true scene: the metric's mean over the candidate and four points {} mm from it on the diagonals (neighbours and table included; the `scenes-mix` preset's training label)",
+            study.robust_offset_mm
+        )
+    } else {
+        "the metric on the true scene (neighbours and table included)".to_string()
+    };
     let text = format!(
-        "# Ranking the planner's candidates\n\nModel `{}`; scenes of `{}` (the first view of each, as a picking episode's first attempt sees it: {per_level} per level); candidates drawn and cropped by CNNB-CL's planner, each labelled by the metric on the true scene (neighbours and table included). Mean over scenes; `top-10` tie-aware; `regret@1` the label of the best-scored candidate minus the scene's best; `pick` the grasp the planner selects (smoothed scores, first strategy); confident leak: predicted < 1 N, labelled > 5 N. The *dataset-style* columns score the same candidates, with the same labels, on patches rendered as the dataset generator renders them (Algorithm 1 on the true scene, the generator's noise): the difference to the first columns is what the camera costs the scorer. *First attempt lifts*: the selected grasp executed as the episode's first attempt would be (same wrist rotation, support and lift rules, `docs/picking.md`); it depends on more than the label (support, the lift's load at the object's centre of mass), so a better ranking of the label need not raise it.\n\n{note}\n\n{table}",
+        "# Ranking the planner's candidates\n\nModel `{}`; scenes of `{}` (the first view of each, as a picking episode's first attempt sees it: {per_level} per level); candidates drawn and cropped by CNNB-CL's planner, each labelled by {labels}. Mean over scenes; `top-10` tie-aware; `regret@1` the label of the best-scored candidate minus the scene's best; `pick` the grasp the planner selects (smoothed scores, first strategy); confident leak: predicted < 1 N, labelled > 5 N. The *dataset-style* columns score the same candidates, with the same labels, on patches rendered as the dataset generator renders them (Algorithm 1 on the true scene, the generator's noise): the difference to the first columns is what the camera costs the scorer. *First attempt lifts*: the selected grasp executed as the episode's first attempt would be (same wrist rotation, support and lift rules, `docs/picking.md`); it depends on more than the label (support, the lift's load at the object's centre of mass), so a better ranking of the label need not raise it.\n\n{note}\n\n{table}",
         study.model.display(),
         bench.dir.display(),
     );
-    let dir = bench.dir.join("ranking");
+    let dir = bench.dir.join(if robust { "ranking-robust" } else { "ranking" });
     std::fs::create_dir_all(&dir).map_err(|e| EvalError::io(&dir, e))?;
     let write = |name: &str, body: &[u8]| crate::write_file(&dir.join(name), body);
     write("scenes.csv", &csv(&scores))?;
