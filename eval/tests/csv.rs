@@ -67,8 +67,16 @@ fn every_csv_of_training_evaluation_picking_and_ranking_reads_in_pandas() {
         scenes,
         candidates: true,
         device: DeviceChoice::Cpu,
+        robust_offset_mm: 0.0,
     };
     ranking::run(&study, &mut |_| {}).unwrap();
+    // Against the robust label: its own folder, saying so; the exact-label study stays.
+    let robust = ranking::RankingStudy { robust_offset_mm: 1.0, candidates: false, ..study };
+    ranking::run(&robust, &mut |_| {}).unwrap();
+    let text = std::fs::read_to_string(bench_dir.join("ranking-robust/index.md")).unwrap();
+    assert!(text.contains("four points 1 mm from it"), "{text}");
+    let exact = std::fs::read_to_string(bench_dir.join("ranking/index.md")).unwrap();
+    assert!(!exact.contains("robust label"));
     // The tiny preset trains on every built-in shape, so the benchmark's objects are seen.
     let summary = std::fs::read_to_string(bench_dir.join("summary.csv")).unwrap();
     assert!(summary.lines().skip(1).all(|l| l.split(',').nth(2) == Some("seen")), "{summary}");
