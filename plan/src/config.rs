@@ -129,8 +129,9 @@ pub struct PlanConfig {
     /// from the failures, predicted to seal or not, so that a planner whose only grasps
     /// predicted to seal lie where it just failed chooses elsewhere, and a stop rule on the
     /// chosen score ends the episode, instead of trying the same spot again (in the picking
-    /// benchmark 3 of CNNB-CL's 18 such retries succeeded, and none of the patch metric's 7). `false`: they rank after the others
-    /// predicted to seal only (`docs/experiments.md`, "Retrying where a grasp failed").
+    /// benchmark 3 of CNNB-CL's 18 such retries succeeded, and none of the patch metric's 7).
+    /// `false`: they rank after the others predicted to seal only (`docs/experiments.md`,
+    /// "Retrying where a grasp failed").
     pub failed_rank_last: bool,
 }
 

@@ -338,8 +338,9 @@ pub fn plan(
     });
     // The ranking's gates, each moving a candidate behind those that pass it, in this order:
     // the load check (when some candidate predicted to seal passes it), the seal threshold,
-    // and the failure memory (those two swapped with `failed_rank_last`). Without a failure and without the load check this is the plain
-    // ranking by smoothed score (the seal threshold is a threshold on that score).
+    // and the failure memory (those two swapped with `failed_rank_last`). Without a failure
+    // and without the load check this is the plain ranking by smoothed score (the seal
+    // threshold is a threshold on that score).
     // A candidate the cup could lift but that is predicted not to seal (a score past F_N / 2,
     // the seal head's even odds) is no better a bet than one it cannot lift.
     let seals = (cfg.f_n / 2.0) as f32;
