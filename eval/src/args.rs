@@ -154,6 +154,16 @@ pub(crate) struct RankingArgs {
     /// 1), written to OUT/ranking-robust/. About five times the labelling time.
     #[arg(long, default_value_t = 0.0, value_parser = robust_mm)]
     pub(crate) robust_labels_mm: f64,
+    /// The label oracles' rows: `oracle` scores each candidate by its true label at its centre
+    /// (what a scorer that knows the true scene reaches; its pick regret is the smoothing's
+    /// cost), `oracle-robust-MMmm` by the robust label at this offset (mm, 0–10; 0 leaves it
+    /// out): a scorer that knows the true scene but not where within MM the cup lands, the
+    /// reference for what any scorer of a camera patch can reach against the exact label.
+    #[arg(long, default_value_t = 1.0, value_parser = robust_mm)]
+    pub(crate) oracles_mm: f64,
+    /// Leave the label oracles' rows out (they add about a minute over 60 scenes).
+    #[arg(long)]
+    pub(crate) no_oracles: bool,
     /// Where the model runs: cpu, cuda or auto.
     #[arg(long, default_value = "cpu")]
     pub(crate) device: suction_train::config::DeviceChoice,

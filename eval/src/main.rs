@@ -159,6 +159,7 @@ fn run(cli: Cli) -> Result<()> {
                 candidates: a.candidates,
                 device: a.device,
                 robust_offset_mm: a.robust_labels_mm,
+                oracles_mm: (!a.no_oracles).then_some(a.oracles_mm),
             };
             print(ranking::run(&study, &mut log)?)?;
         }

@@ -68,15 +68,30 @@ fn every_csv_of_training_evaluation_picking_and_ranking_reads_in_pandas() {
         candidates: true,
         device: DeviceChoice::Cpu,
         robust_offset_mm: 0.0,
+        oracles_mm: Some(1.0),
     };
     ranking::run(&study, &mut |_| {}).unwrap();
+    // The oracle rows: the exact label ranks itself perfectly wherever a scene has enough
+    // sealing candidates to rank.
+    let rows = std::fs::read_to_string(bench_dir.join("ranking/scenes.csv")).unwrap();
+    let oracle: Vec<&str> = rows.lines().filter(|l| l.contains(",oracle,")).collect();
+    assert_eq!(oracle.len(), 1, "{rows}");
+    let spearman = oracle[0].split(',').nth(5).unwrap();
+    assert!(spearman.is_empty() || spearman == "1.0000", "{spearman}");
+    assert!(rows.contains(",oracle-robust-1mm,"), "{rows}");
     // Against the robust label: its own folder, saying so; the exact-label study stays.
-    let robust = ranking::RankingStudy { robust_offset_mm: 1.0, candidates: false, ..study };
+    let robust = ranking::RankingStudy {
+        robust_offset_mm: 1.0,
+        candidates: false,
+        oracles_mm: None,
+        ..study
+    };
     ranking::run(&robust, &mut |_| {}).unwrap();
     let text = std::fs::read_to_string(bench_dir.join("ranking-robust/index.md")).unwrap();
     assert!(text.contains("four points 1 mm from it"), "{text}");
     let exact = std::fs::read_to_string(bench_dir.join("ranking/index.md")).unwrap();
-    assert!(!exact.contains("robust label"));
+    assert!(exact.contains("each labelled by the metric on the true scene"), "{exact}");
+    assert!(!text.contains("each labelled by the metric on"), "{text}");
     // The tiny preset trains on every built-in shape, so the benchmark's objects are seen.
     let summary = std::fs::read_to_string(bench_dir.join("summary.csv")).unwrap();
     assert!(summary.lines().skip(1).all(|l| l.split(',').nth(2) == Some("seen")), "{summary}");
@@ -87,7 +102,7 @@ fn every_csv_of_training_evaluation_picking_and_ranking_reads_in_pandas() {
         (&scored, n, &["example_id", "quality", "predicted"]),
         (&bench_dir.join("summary.csv"), 2, &["level", "planner", "objects", "ci_low_pct"]),
         (&bench_dir.join("premise.csv"), 6, &["object", "poses", "passes", "failing_rule"]),
-        (&bench_dir.join("ranking/scenes.csv"), 3, &["scorer", "sealed_spearman", "pick_regret"]),
+        (&bench_dir.join("ranking/scenes.csv"), 5, &["scorer", "sealed_spearman", "pick_regret"]),
         (&bench_dir.join("ranking/candidates.csv"), candidates, &["label", "sealed_fraction"]),
     ]);
 }

@@ -30,5 +30,5 @@ pub use execute::{ExecConfig, Failure, Trial, execute};
 pub use field::{SceneField, TrueObject};
 pub use planners::PlannerKind;
 pub use premise::PremiseRow;
-pub use ranking::{SceneCandidates, ScorerView, rank_scene};
+pub use ranking::{RankOptions, SceneCandidates, ScorerView, rank_scene};
 pub use seen::{Familiarity, TrainedMeshes};

@@ -176,9 +176,7 @@ pub fn scorer<'a>(
         PlannerKind::Pickit => Box::new(PickitLike::new(cfg.f_n)),
         PlannerKind::PlaneFit => Box::new(PlaneFit { f_n: cfg.f_n }),
         PlannerKind::PatchMetric => Box::new(PatchMetric { metric: metric.clone() }),
-        PlannerKind::Oracle | PlannerKind::Ceiling => {
-            Box::new(Oracle { field, metric: metric.clone(), at: Vec::new(), next: 0 })
-        }
+        PlannerKind::Oracle | PlannerKind::Ceiling => Box::new(Oracle::new(field, metric, None)),
         PlannerKind::CnnNoFeedback
         | PlannerKind::CnnbCl
         | PlannerKind::CnnbClSurest
@@ -292,17 +290,51 @@ impl Scorer for PickitLike {
     }
 }
 
-/// The true label (the metric on the true scene, every rotation) at each candidate's centre.
+/// The true label (the metric on the true scene, every rotation) at each candidate's centre,
+/// or, made with a robust offset, the robust label there
+/// (`suction_scene::examples::robust_label`: the mean over the centre and four points that far
+/// away) — a scorer that knows the true scene but not where within that distance the cup lands.
 pub struct Oracle<'a> {
     field: &'a SceneField<'a>,
     metric: MetricConfig,
+    /// `(offset m, lift acceleration m/s²)` of the robust label.
+    robust: Option<(f64, f64)>,
     at: Vec<DVec3>,
     next: usize,
 }
 
+impl<'a> Oracle<'a> {
+    /// The oracle on `field`; `robust = Some((offset_m, lift_accel))` scores the robust label.
+    pub fn new(
+        field: &'a SceneField<'a>,
+        metric: &MetricConfig,
+        robust: Option<(f64, f64)>,
+    ) -> Self {
+        Oracle { field, metric: metric.clone(), robust, at: Vec::new(), next: 0 }
+    }
+
+    fn label(&self, p: &DVec3, radius: Radius) -> f32 {
+        let f_n = self.metric.normal_force();
+        let xy = p.truncate();
+        match self.robust {
+            None => {
+                evaluate(self.field, xy, radius, &self.metric).map_or(f_n, |e| e.quality) as f32
+            }
+            Some((offset, accel)) => {
+                use suction_scene::examples::{label, robust_label};
+                let centre = label(self.field, xy, radius, &self.metric, accel);
+                robust_label(self.field, xy, &centre, offset, radius, &self.metric, accel).0 as f32
+            }
+        }
+    }
+}
+
 impl Scorer for Oracle<'_> {
     fn name(&self) -> String {
-        "oracle".into()
+        match self.robust {
+            None => "oracle".into(),
+            Some((offset, _)) => format!("oracle-robust-{}mm", offset * 1000.0),
+        }
     }
     fn prepare(&mut self, _: &Preprocessed, candidates: &[Candidate]) {
         self.at = candidates.iter().map(|c| c.position).collect();
@@ -311,14 +343,8 @@ impl Scorer for Oracle<'_> {
     fn score(&mut self, patches: &[f32], radius: Radius, _: &[f32]) -> Result<Vec<f32>, PlanError> {
         let n = patches.len() / PATCH_LEN;
         let end = (self.next + n).min(self.at.len());
-        let f_n = self.metric.normal_force();
-        let q: Vec<f32> = self.at[self.next..end]
-            .par_iter()
-            .map(|p| {
-                evaluate(self.field, p.truncate(), radius, &self.metric).map_or(f_n, |e| e.quality)
-                    as f32
-            })
-            .collect();
+        let q: Vec<f32> =
+            self.at[self.next..end].par_iter().map(|p| self.label(p, radius)).collect();
         self.next = end;
         Ok(q)
     }

@@ -16,7 +16,7 @@ use crate::PickError;
 use crate::episode::{EpisodeConfig, ShapeCache, render_seed, settled};
 use crate::execute::{Trial, execute};
 use crate::field::{SceneField, TrueObject};
-use crate::planners::{PlannerKind, rotation_at};
+use crate::planners::{Oracle, PlannerKind, rotation_at};
 use parry3d_f64::glamx::DVec3;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -114,18 +114,30 @@ impl Scorer for Recorder<'_> {
     }
 }
 
+/// What [`rank_scene`] labels and which reference scorers it adds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RankOptions {
+    /// `> 0`: label the candidates with the robust label at this offset (m; the `scenes-mix`
+    /// preset's training label, `suction_scene::examples::robust_label`); 0: the metric's.
+    pub robust_offset_m: f64,
+    /// Also rank with the label oracles (after the scorers given): `oracle`, the metric on the
+    /// true scene at each candidate's centre, and, for `Some(d)` with `d > 0`, the robust label
+    /// at offset `d` (`oracle-robust-…`): what a scorer that knows the true scene reaches, and
+    /// one that knows it but not where within `d` the cup lands.
+    pub oracles: Option<f64>,
+}
+
 /// Ranks the candidates of the first view of `scene` (the one a picking episode's first
-/// attempt plans on) with each of `scorers`. Every scorer plans on the same cloud with the
-/// same seed, so they all see the same candidates; the patches kept are the first scorer's.
-/// `robust_offset_m > 0` labels them with the robust label at that offset (the `scenes-mix`
-/// preset's training label, `suction_scene::examples::robust_label`), 0 with the metric's.
+/// attempt plans on) with each of `scorers` (and the oracles of `opts`). Every scorer plans on
+/// the same cloud with the same seed, so they all see the same candidates; the patches kept
+/// are the first scorer's.
 pub fn rank_scene(
     scene: &SceneFile,
     episode: u64,
     scorers: &mut [&mut dyn Scorer],
     shapes: &mut ShapeCache,
     cfg: &EpisodeConfig,
-    robust_offset_m: f64,
+    opts: RankOptions,
 ) -> Result<(SceneCandidates, Vec<ScorerView>), PickError> {
     let (loaded, physics) = settled(scene, shapes, cfg)?;
     let camera = Camera::overhead(cfg.camera_height_m);
@@ -133,35 +145,6 @@ pub fn rank_scene(
     let rendered = render(&loaded, &camera, &render_cfg)?;
     let plan_cfg = PlannerKind::CnnbCl
         .plan_config(&PlanConfig { seed: scene.seed ^ episode, ..cfg.plan.clone() });
-    let mut views = Vec::with_capacity(scorers.len());
-    let mut first: Option<(Vec<DVec3>, Vec<f32>, Vec<f32>)> = None;
-    for s in scorers.iter_mut() {
-        let mut rec = Recorder { inner: &mut **s, patches: Vec::new(), table_mm: Vec::new() };
-        let mut state = FeedbackState::new(plan_cfg.strategies.clone());
-        let planned = plan(&rendered.cloud, Some(&camera.pose), &mut rec, &mut state, &plan_cfg)?;
-        let sc = planned.scored;
-        let positions: Vec<DVec3> = sc.candidates.iter().map(|c| c.position).collect();
-        match &first {
-            None => first = Some((positions, rec.patches, rec.table_mm)),
-            Some((p, _, _)) if *p != positions => {
-                return Err(PickError::Plan(PlanError::Scorer {
-                    scorer: rec.inner.name(),
-                    problem: "planned on other candidates than the first scorer (the candidates must not depend on the scorer)".into(),
-                }));
-            }
-            Some(_) => {}
-        }
-        views.push(ScorerView {
-            name: s.name(),
-            quality: sc.quality,
-            smoothed: sc.smoothed,
-            top: sc.top,
-            selected: sc.selected,
-            quality_dataset: Vec::new(),
-            trial: None,
-        });
-    }
-    let (positions, patches, table_mm) = first.unwrap_or_default();
     let objects: Vec<TrueObject> = loaded
         .objects
         .iter()
@@ -169,21 +152,66 @@ pub fn rank_scene(
         .map(|(k, o)| TrueObject::new(k, &o.model, o.pose, o.mass_kg))
         .collect();
     let field = SceneField { objects, table: loaded.table };
-    let radius = Radius::from_mm(plan_cfg.radius_mm);
     let metric = &cfg.exec.metric;
+    let accel = cfg.exec.lift_accel_max;
+    let mut oracles: Vec<Oracle<'_>> = match opts.oracles {
+        None => Vec::new(),
+        Some(d) => std::iter::once(None)
+            .chain((d > 0.0).then_some(Some((d, accel))))
+            .map(|robust| Oracle::new(&field, metric, robust))
+            .collect(),
+    };
+    let given = scorers.len();
+    let mut views = Vec::with_capacity(given + oracles.len());
+    let mut first: Option<(Vec<DVec3>, Vec<f32>, Vec<f32>)> = None;
+    let mut plan_with = |s: &mut dyn Scorer| -> Result<(), PickError> {
+        let mut rec = Recorder { inner: s, patches: Vec::new(), table_mm: Vec::new() };
+        let mut state = FeedbackState::new(plan_cfg.strategies.clone());
+        let planned = plan(&rendered.cloud, Some(&camera.pose), &mut rec, &mut state, &plan_cfg)?;
+        let sc = planned.scored;
+        let positions: Vec<DVec3> = sc.candidates.iter().map(|c| c.position).collect();
+        let name = rec.inner.name();
+        match &first {
+            None => first = Some((positions, rec.patches, rec.table_mm)),
+            Some((p, _, _)) if *p != positions => {
+                return Err(PickError::Plan(PlanError::Scorer {
+                    scorer: name,
+                    problem: "planned on other candidates than the first scorer (the candidates must not depend on the scorer)".into(),
+                }));
+            }
+            Some(_) => {}
+        }
+        views.push(ScorerView {
+            name,
+            quality: sc.quality,
+            smoothed: sc.smoothed,
+            top: sc.top,
+            selected: sc.selected,
+            quality_dataset: Vec::new(),
+            trial: None,
+        });
+        Ok(())
+    };
+    for s in scorers.iter_mut() {
+        plan_with(&mut **s)?;
+    }
+    for o in &mut oracles {
+        plan_with(o)?;
+    }
+    let (positions, patches, table_mm) = first.unwrap_or_default();
+    let radius = Radius::from_mm(plan_cfg.radius_mm);
     let f_n = metric.normal_force() as f32;
     let labels: Vec<(f32, f32)> = positions
         .par_iter()
         .map(|p| {
             let xy = Vec2::new(p.x, p.y);
-            if robust_offset_m > 0.0 {
-                let accel = cfg.exec.lift_accel_max;
+            if opts.robust_offset_m > 0.0 {
                 let centre = suction_scene::examples::label(&field, xy, radius, metric, accel);
                 let (q, s) = suction_scene::examples::robust_label(
                     &field,
                     xy,
                     &centre,
-                    robust_offset_m,
+                    opts.robust_offset_m,
                     radius,
                     metric,
                     accel,
@@ -215,6 +243,10 @@ pub fn rank_scene(
         {
             v.quality_dataset.extend(s.score_with_seal(p, radius, t)?.0);
         }
+    }
+    // An oracle reads no patch: its scores are the same on either rendering.
+    for v in &mut views[given..] {
+        v.quality_dataset = v.quality.clone();
     }
     Ok((
         SceneCandidates {
@@ -272,9 +304,10 @@ mod tests {
         let mut cfg = EpisodeConfig::default();
         cfg.plan.candidates = 200;
         let (mut a, mut b) = (PlaneFit { f_n: 35.0 }, PlaneFit { f_n: 35.0 });
+        let exact = RankOptions { robust_offset_m: 0.0, oracles: Some(0.001) };
         let mut scorers: [&mut dyn Scorer; 2] = [&mut a, &mut b];
         let (c, views) =
-            rank_scene(&scene, 0, &mut scorers, &mut ShapeCache::default(), &cfg, 0.0).unwrap();
+            rank_scene(&scene, 0, &mut scorers, &mut ShapeCache::default(), &cfg, exact).unwrap();
         let n = c.positions.len();
         assert!(n > 50, "{n} candidates");
         assert_eq!(c.patches.len(), n * PATCH_LEN);
@@ -282,7 +315,13 @@ mod tests {
         assert_eq!(views[0].quality_dataset, views[1].quality_dataset);
         assert_eq!(views[0].quality_dataset.len(), n);
         assert_eq!((c.truth.len(), c.sealed_fraction.len(), c.table_mm.len()), (n, n, n));
-        assert_eq!(views.len(), 2);
+        assert_eq!(views.len(), 4, "the two scorers and the two oracles");
+        assert_eq!(
+            (views[2].name.as_str(), views[3].name.as_str()),
+            ("oracle", "oracle-robust-1mm")
+        );
+        assert_eq!(views[2].quality, c.truth, "the oracle scores the exact label");
+        assert_eq!(views[2].quality_dataset, c.truth, "on either rendering");
         assert_eq!(views[0].quality, views[1].quality, "the same scorer on the same patches");
         assert!(views[0].quality.len() == n && views[0].selected < n);
         assert_eq!(views[0].trial, views[1].trial, "the same pick, executed the same way");
@@ -299,9 +338,12 @@ mod tests {
         }
         // With a robust offset the same candidates get the robust label: the scene crate's,
         // which differs from the metric's somewhere (edges) and equals it on flat faces.
-        let (r, _) =
-            rank_scene(&scene, 0, &mut scorers, &mut ShapeCache::default(), &cfg, 0.001).unwrap();
+        let robust = RankOptions { robust_offset_m: 0.001, oracles: None };
+        let (r, robust_views) =
+            rank_scene(&scene, 0, &mut scorers, &mut ShapeCache::default(), &cfg, robust).unwrap();
+        assert_eq!(robust_views.len(), 2, "no oracles asked for");
         assert_eq!(r.positions, c.positions);
+        assert_eq!(views[3].quality, r.truth, "the robust oracle scores the robust label");
         assert_ne!(r.truth, c.truth);
         assert!(r.truth.iter().zip(&c.truth).any(|(a, b)| (a - b).abs() < 1e-6));
         let (loaded, _) = settled(&scene, &mut ShapeCache::default(), &cfg).unwrap();

@@ -6,7 +6,7 @@ use super::{Scenes, load_model, open_or_create};
 use crate::EvalError;
 use crate::ranking::{SceneScore, candidates_csv, csv, markdown, score_scene, summarize};
 use std::path::PathBuf;
-use suction_picking::{ShapeCache, rank_scene};
+use suction_picking::{RankOptions, ShapeCache, rank_scene};
 use suction_plan::score::{PatchMetric, PlaneFit, Scorer};
 use suction_train::config::DeviceChoice;
 
@@ -28,6 +28,9 @@ pub struct RankingStudy {
     /// preset's training label) instead of the metric's, into `OUT/ranking-robust/`; 0: the
     /// metric's, into `OUT/ranking/`.
     pub robust_offset_mm: f64,
+    /// Add the label oracles' rows (`suction_picking::RankOptions::oracles`), the robust one at
+    /// this offset (mm; 0: only the exact one); `None`: no oracle rows.
+    pub oracles_mm: Option<f64>,
 }
 
 /// Runs the study, logging each scene; returns the summary table (Markdown), which
@@ -72,8 +75,11 @@ pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, Ev
             if let Ok(t) = &trained {
                 *kinds.entry(t.familiarity(&scene).name()).or_default() += 1;
             }
-            let robust_m = study.robust_offset_mm / 1000.0;
-            let (c, views) = rank_scene(&scene, e, &mut scorers, &mut shapes, &cfg, robust_m)
+            let opts = RankOptions {
+                robust_offset_m: study.robust_offset_mm / 1000.0,
+                oracles: study.oracles_mm.map(|mm| mm / 1000.0),
+            };
+            let (c, views) = rank_scene(&scene, e, &mut scorers, &mut shapes, &cfg, opts)
                 .map_err(|err| EvalError::Scene { level, scene: e, source: Box::new(err) })?;
             let rows: Vec<SceneScore> =
                 views.iter().map(|v| score_scene(&c, v, f_n as f32)).collect();
@@ -119,8 +125,23 @@ pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, Ev
     } else {
         "the metric on the true scene (neighbours and table included)".to_string()
     };
+    let oracles = match study.oracles_mm {
+        None => String::new(),
+        Some(mm) => {
+            let robust = if mm > 0.0 {
+                format!(
+                    " `oracle-robust-{mm}mm` scores by the robust label at {mm} mm (the mean over the centre and four points {mm} mm from it): a scorer that knows the true scene but not where within {mm} mm the cup lands. A scorer of camera patches, which cannot see sub-millimetre detail, should not be expected above it."
+                )
+            } else {
+                String::new()
+            };
+            format!(
+                " *Oracle rows* are references, not planners: `oracle` scores each candidate by its true label at its centre (its sealed Spearman and top-10 against that label are 1; its pick regret is what the planner's smoothing costs).{robust}"
+            )
+        }
+    };
     let text = format!(
-        "# Ranking the planner's candidates\n\nModel `{}`; scenes of `{}` (the first view of each, as a picking episode's first attempt sees it: {per_level} per level); candidates drawn and cropped by CNNB-CL's planner, each labelled by {labels}. Mean over scenes; `top-10` tie-aware; `regret@1` the label of the best-scored candidate minus the scene's best; `pick` the grasp the planner selects (smoothed scores, first strategy); confident leak: predicted < 1 N, labelled > 5 N. The *dataset-style* columns score the same candidates, with the same labels, on patches rendered as the dataset generator renders them (Algorithm 1 on the true scene, the generator's noise): the difference to the first columns is what the camera costs the scorer. *First attempt lifts*: the selected grasp executed as the episode's first attempt would be (same wrist rotation, support and lift rules, `docs/picking.md`); it depends on more than the label (support, the lift's load at the object's centre of mass), so a better ranking of the label need not raise it.\n\n{note}\n\n{table}",
+        "# Ranking the planner's candidates\n\nModel `{}`; scenes of `{}` (the first view of each, as a picking episode's first attempt sees it: {per_level} per level); candidates drawn and cropped by CNNB-CL's planner, each labelled by {labels}. Mean over scenes; `top-10` tie-aware; `regret@1` the label of the best-scored candidate minus the scene's best; `pick` the grasp the planner selects (smoothed scores, first strategy); confident leak: predicted < 1 N, labelled > 5 N. The *dataset-style* columns score the same candidates, with the same labels, on patches rendered as the dataset generator renders them (Algorithm 1 on the true scene, the generator's noise): the difference to the first columns is what the camera costs the scorer. *First attempt lifts*: the selected grasp executed as the episode's first attempt would be (same wrist rotation, support and lift rules, `docs/picking.md`); it depends on more than the label (support, the lift's load at the object's centre of mass), so a better ranking of the label need not raise it.{oracles}\n\n{note}\n\n{table}",
         study.model.display(),
         bench.dir.display(),
     );
