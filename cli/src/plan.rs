@@ -143,6 +143,12 @@ pub struct Args {
     /// after the others, so the next try lands elsewhere. Not the paper's.
     #[arg(long, value_name = "MM", help_heading = "Algorithm")]
     avoid_failed_mm: Option<f64>,
+    /// With the failure memory: rank the spots near a failure after the other grasps predicted
+    /// to seal only, not after every other candidate, so that the planner tries such a spot
+    /// again rather than one predicted not to seal (the default ranks them last: in simulated
+    /// picking a retry near a failure seldom succeeded; docs/picking.md).
+    #[arg(long, help_heading = "Algorithm")]
+    retry_near_failure: bool,
 
     /// The feedback state file: the strategy, the attempt and where the grasps that failed
     /// since the last success were carry over between calls.
@@ -220,6 +226,7 @@ impl Args {
             centre_on_point: self.centre_on_point,
             load_check: self.load_check,
             avoid_failed_mm: self.avoid_failed_mm,
+            retry_near_failure: self.retry_near_failure,
         }
     }
 

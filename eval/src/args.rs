@@ -161,7 +161,7 @@ pub(crate) struct RankingArgs {
     /// reference for what any scorer of a camera patch can reach against the exact label.
     #[arg(long, default_value_t = 1.0, value_parser = robust_mm)]
     pub(crate) oracles_mm: f64,
-    /// Leave the label oracles' rows out (they add about a minute over 60 scenes).
+    /// Leave the label oracles' rows out (they add about a quarter to the study's time).
     #[arg(long)]
     pub(crate) no_oracles: bool,
     /// Where the model runs: cpu, cuda or auto.

@@ -265,6 +265,9 @@ pub struct Overrides {
     pub load_check: bool,
     /// [`PlanConfig::avoid_failed_mm`] (0 turns the failure memory off).
     pub avoid_failed_mm: Option<f64>,
+    /// Rank the spots near a failure after the others predicted to seal only
+    /// ([`PlanConfig::failed_rank_last`] off).
+    pub retry_near_failure: bool,
 }
 
 impl PlanConfig {
@@ -300,6 +303,9 @@ impl PlanConfig {
         if o.avoid_failed_mm.is_some() {
             self.avoid_failed_mm = o.avoid_failed_mm;
         }
+        if o.retry_near_failure {
+            self.failed_rank_last = false;
+        }
         self.validate()?;
         Ok(self)
     }
@@ -319,11 +325,13 @@ mod tests {
             smoothing_mm: Some(0.0),
             centre_on_point: true,
             load_check: true,
+            retry_near_failure: true,
             ..Overrides::default()
         };
         let c = base.clone().with(&o).unwrap();
         assert_eq!((c.radius_mm, c.smoothing_radius_mm), (15.0, Some(0.0)));
         assert!(!c.centre_on_surface && c.load_check.is_some());
+        assert!(base.failed_rank_last && !c.failed_rank_last);
         assert_eq!((c.candidates, c.table_z_m), (base.candidates, 0.7));
         let bad = Overrides { radius_mm: Some(-1.0), ..Overrides::default() };
         assert!(matches!(
