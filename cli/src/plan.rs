@@ -149,6 +149,12 @@ pub struct Args {
     /// picking a retry near a failure seldom succeeded; docs/picking.md).
     #[arg(long, help_heading = "Algorithm")]
     retry_near_failure: bool,
+    /// The selected grasp moves onto the crest of the convex surface its points show (a
+    /// quadric fitted under the cup) when the crest is at most MM away (default 3; 0 turns
+    /// it off): a cup on a lying cylinder seals on a ridge about a millimetre wide, finer than
+    /// the patch's cells. plan.json's `crest_step_mm` says how far it moved. Not the paper's.
+    #[arg(long, value_name = "MM", help_heading = "Algorithm")]
+    refine_crest: Option<f64>,
 
     /// The feedback state file: the strategy, the attempt and where the grasps that failed
     /// since the last success were carry over between calls.
@@ -227,6 +233,7 @@ impl Args {
             load_check: self.load_check,
             avoid_failed_mm: self.avoid_failed_mm,
             retry_near_failure: self.retry_near_failure,
+            refine_crest_mm: self.refine_crest,
         }
     }
 

@@ -324,6 +324,7 @@ mod tests {
             quality: q,
             top: vec![],
             selected,
+            aim: Default::default(),
             trial: None,
         }
     }

@@ -5,9 +5,11 @@ use crate::PickError;
 use crate::execute::{ExecConfig, Failure, execute, position_offset};
 use crate::field::{SceneField, TrueObject};
 use crate::planners::{PlannerKind, rotation_at, scorer};
+use parry3d_f64::glamx::DVec3;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 use suction_grasp::math::Vec2;
+use suction_plan::refine::{CrestFit, to_crest};
 use suction_plan::score::Scorer;
 use suction_plan::{FeedbackState, Outcome, PlanConfig, Planned, Scored, plan};
 use suction_scene::physics::{Body, Physics, PhysicsConfig, collision_shape};
@@ -201,6 +203,9 @@ pub fn run_episode(
     let mut ids: Vec<usize> = (0..n).collect();
     let plan_cfg = kind.plan_config(&PlanConfig { seed: scene.seed ^ episode, ..cfg.plan.clone() });
     let camera = Camera::overhead(cfg.camera_height_m);
+    // The crest refinement of the episode's plan config, which the ceiling's own plan leaves off.
+    let crest_fit = (cfg.plan.refine_crest_mm > 0.0)
+        .then(|| CrestFit::new(cfg.plan.radius_mm, cfg.plan.refine_crest_mm));
     let mut state = FeedbackState::new(plan_cfg.strategies.clone());
     let mut attempts = Vec::new();
     let mut streak = 0;
@@ -260,8 +265,20 @@ pub fn run_episode(
             let support = |k: usize| physics.support_points(k);
             // The ceiling executes the oracle's candidates in its order on the true scene and
             // takes the first that succeeds.
+            // Each also at its crest, where the other planners may aim (rule 8).
+            let crest = crest_fit.map(|fit| (&planned.pre.scene[..], fit));
             let ceiling = (kind == PlannerKind::Ceiling)
-                .then(|| first_success(&planned.scored, &field, &support, rotation, off, &cfg.exec))
+                .then(|| {
+                    first_success(
+                        &planned.scored,
+                        crest,
+                        &field,
+                        &support,
+                        rotation,
+                        off,
+                        &cfg.exec,
+                    )
+                })
                 .flatten();
             // A classifier predicts a level, not newtons: it never gives up.
             let in_newtons = kind.predicts_quality() && !s.name().contains("classifier");
@@ -273,10 +290,7 @@ pub fn run_episode(
                 break Stop::NothingGraspable;
             }
             let (position, predicted, trial) = match ceiling {
-                Some((i, trial)) => {
-                    let sc = &planned.scored;
-                    (sc.candidates[i].position.to_array(), sc.quality[i], trial)
-                }
+                Some((i, at, trial)) => (at.to_array(), planned.scored.quality[i], trial),
                 None => {
                     let sel = &planned.plan.selected;
                     let p = sel.position_world;
@@ -335,22 +349,34 @@ pub fn run_episode(
 
 /// The ceiling's choice: the first of `scored`'s candidates, in order of their (oracle)
 /// quality, that succeeds when executed at `rotation` with force–torque feedback and the
-/// attempt's positioning error `offset` (the same robot, wherever it aims), and its trial;
-/// `None` when none does.
+/// attempt's positioning error `offset` (the same robot, wherever it aims), with where it was
+/// aimed and its trial; `None` when none does. With `crest` (the cloud's points and the fit of
+/// [`suction_plan::PlanConfig::refine_crest_mm`]) a candidate whose centre fails is tried
+/// again where the crest refinement would move it, so the ceiling bounds the planners that
+/// refine too.
 pub fn first_success(
     scored: &Scored,
+    crest: Option<(&[DVec3], CrestFit)>,
     field: &SceneField<'_>,
     support: &dyn Fn(usize) -> Vec<Vec2>,
     rotation: u32,
     offset: Vec2,
     exec: &ExecConfig,
-) -> Option<(usize, crate::Trial)> {
+) -> Option<(usize, DVec3, crate::Trial)> {
     let mut order: Vec<usize> = (0..scored.candidates.len()).collect();
     order.sort_by(|&a, &b| scored.quality[a].total_cmp(&scored.quality[b]).then(a.cmp(&b)));
+    let attempt = |p: DVec3| {
+        let trial = execute(field, support, Vec2::new(p.x, p.y) + offset, rotation, true, exec);
+        trial.success().then_some((p, trial))
+    };
     order.into_iter().find_map(|i| {
         let p = scored.candidates[i].position;
-        let trial = execute(field, support, Vec2::new(p.x, p.y) + offset, rotation, true, exec);
-        trial.success().then_some((i, trial))
+        attempt(p)
+            .or_else(|| {
+                let (points, fit) = crest?;
+                to_crest(points, p, &fit).and_then(attempt)
+            })
+            .map(|(at, trial)| (i, at, trial))
     })
 }
 

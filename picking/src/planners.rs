@@ -156,6 +156,11 @@ impl PlannerKind {
         if self == PlannerKind::Ceiling {
             cfg.failed_rank_last = false;
         }
+        // The oracle's and the ceiling's grasps are the candidates whose true label they know:
+        // moved, they would execute a grasp nobody labelled.
+        if matches!(self, PlannerKind::Oracle | PlannerKind::Ceiling) {
+            cfg.refine_crest_mm = 0.0;
+        }
         cfg
     }
 }
@@ -380,6 +385,16 @@ mod tests {
         for kind in PlannerKind::ALL {
             let cfg = kind.plan_config(&PlanConfig::default());
             assert_eq!(cfg.failed_rank_last, kind != PlannerKind::Ceiling, "{}", kind.name());
+        }
+    }
+
+    #[test]
+    fn every_planner_but_the_label_oracles_refines_its_grasp_onto_the_crest() {
+        for kind in PlannerKind::ALL {
+            let cfg = kind.plan_config(&PlanConfig::default());
+            let knows_labels = matches!(kind, PlannerKind::Oracle | PlannerKind::Ceiling);
+            let want = if knows_labels { 0.0 } else { suction_plan::config::REFINE_CREST_MM };
+            assert_eq!(cfg.refine_crest_mm, want, "{}", kind.name());
         }
     }
 }

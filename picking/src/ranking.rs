@@ -74,6 +74,9 @@ pub struct ScorerView {
     pub top: Vec<usize>,
     /// The grasp the planner would execute (its first strategy).
     pub selected: usize,
+    /// Where it aims that grasp (world frame, m): the selected candidate's centre, or where the
+    /// crest refinement moved it ([`PlanConfig::refine_crest_mm`]).
+    pub aim: DVec3,
     /// Raw predicted quality of the same candidates' [`SceneCandidates::dataset_patches`]:
     /// the same centres, labels and scorer, only the patch rendered as the dataset renders it.
     pub quality_dataset: Vec<f32>,
@@ -168,6 +171,7 @@ pub fn rank_scene(
         let mut rec = Recorder { inner: s, patches: Vec::new(), table_mm: Vec::new() };
         let mut state = FeedbackState::new(plan_cfg.strategies.clone());
         let planned = plan(&rendered.cloud, Some(&camera.pose), &mut rec, &mut state, &plan_cfg)?;
+        let aim = DVec3::from_array(planned.plan.selected.position_world);
         let sc = planned.scored;
         let positions: Vec<DVec3> = sc.candidates.iter().map(|c| c.position).collect();
         let name = rec.inner.name();
@@ -187,6 +191,7 @@ pub fn rank_scene(
             smoothed: sc.smoothed,
             top: sc.top,
             selected: sc.selected,
+            aim,
             quality_dataset: Vec::new(),
             trial: None,
         });
@@ -227,8 +232,7 @@ pub fn rank_scene(
     let support = |k: usize| physics.support_points(k);
     let off = crate::execute::position_offset(cfg.exec.position_error_mm, scene.seed ^ episode, 0);
     for v in &mut views {
-        let p = positions[v.selected];
-        let xy = Vec2::new(p.x, p.y) + off;
+        let xy = Vec2::new(v.aim.x, v.aim.y) + off;
         let feedback = PlannerKind::CnnbCl.feedback();
         v.trial = Some(execute(&field, &support, xy, rotation, feedback, &cfg.exec));
     }

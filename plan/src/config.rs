@@ -50,6 +50,11 @@ impl Strategy {
 /// (`docs/experiments.md`, "the sure pick"); the metric `suction-train` reports uses it too.
 pub const SURE_PICK_TOLERANCE_N: f64 = 0.2;
 
+/// The crest refinement's largest step (mm, [`PlanConfig::refine_crest_mm`]): under a patch
+/// cell (4 mm), so that it corrects where within its cell the network's pick lands and never
+/// moves it to a spot the network did not score; the one value measured in picking.
+pub const REFINE_CREST_MM: f64 = 3.0;
+
 /// The bar of the patch check ([`PlanConfig::check_below_n`]) the project measured (N): a
 /// candidate whose observed patch the analytic metric scores at or above it is passed over.
 /// Chosen in the 2026-12-18 run on fresh sets of seeds 9, 7 and 8 (of 2, 3, 5, 8 and 10 N) and held
@@ -133,6 +138,13 @@ pub struct PlanConfig {
     /// `false`: they rank after the others predicted to seal only (`docs/experiments.md`,
     /// "Retrying where a grasp failed").
     pub failed_rank_last: bool,
+    /// Not the paper's: the selected grasp moves onto the crest of the convex surface its
+    /// cloud points show (a quadric fitted under the cup, [`crate::refine::to_crest`]) when
+    /// that crest is at most this far (mm; [`REFINE_CREST_MM`]; 0 turns it off). A cup on a
+    /// lying cylinder seals on a ridge about a millimetre wide, finer than the patch's 4 mm
+    /// cells and the 10 mm smoothing (`docs/experiments.md`, "Moving the grasp onto the
+    /// crest").
+    pub refine_crest_mm: f64,
 }
 
 impl Default for PlanConfig {
@@ -161,6 +173,7 @@ impl Default for PlanConfig {
             load_check: None,
             avoid_failed_mm: None,
             failed_rank_last: true,
+            refine_crest_mm: REFINE_CREST_MM,
         }
     }
 }
@@ -226,6 +239,14 @@ impl PlanConfig {
         {
             return bad("avoid-failed-mm", a.to_string(), "must be 0 (off) or positive");
         }
+        let m = self.refine_crest_mm;
+        if !(m.is_finite() && (0.0..=self.radius_mm).contains(&m)) {
+            return bad(
+                "refine-crest",
+                m.to_string(),
+                "must be a step in mm from 0 (off) to the cup radius",
+            );
+        }
         if let Some((name, v, problem)) = self.load_check.as_ref().and_then(LoadCheck::invalid) {
             return bad(name, v.to_string(), problem);
         }
@@ -268,6 +289,8 @@ pub struct Overrides {
     /// Rank the spots near a failure after the others predicted to seal only
     /// ([`PlanConfig::failed_rank_last`] off).
     pub retry_near_failure: bool,
+    /// [`PlanConfig::refine_crest_mm`] (0 turns the crest refinement off).
+    pub refine_crest_mm: Option<f64>,
 }
 
 impl PlanConfig {
@@ -306,6 +329,7 @@ impl PlanConfig {
         if o.retry_near_failure {
             self.failed_rank_last = false;
         }
+        self.refine_crest_mm = o.refine_crest_mm.unwrap_or(self.refine_crest_mm);
         self.validate()?;
         Ok(self)
     }
@@ -326,12 +350,19 @@ mod tests {
             centre_on_point: true,
             load_check: true,
             retry_near_failure: true,
+            refine_crest_mm: Some(0.0),
             ..Overrides::default()
         };
         let c = base.clone().with(&o).unwrap();
         assert_eq!((c.radius_mm, c.smoothing_radius_mm), (15.0, Some(0.0)));
         assert!(!c.centre_on_surface && c.load_check.is_some());
         assert!(base.failed_rank_last && !c.failed_rank_last);
+        assert_eq!((base.refine_crest_mm, c.refine_crest_mm), (REFINE_CREST_MM, 0.0));
+        let far = Overrides { refine_crest_mm: Some(25.0), ..Overrides::default() };
+        assert!(matches!(
+            base.clone().with(&far),
+            Err(PlanError::Setting { name: "refine-crest", .. })
+        ));
         assert_eq!((c.candidates, c.table_z_m), (base.candidates, 0.7));
         let bad = Overrides { radius_mm: Some(-1.0), ..Overrides::default() };
         assert!(matches!(

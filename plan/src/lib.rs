@@ -32,6 +32,7 @@ pub mod export;
 pub mod input;
 pub mod load;
 pub mod planner;
+pub mod refine;
 pub mod repeat;
 pub mod score;
 pub mod select;

@@ -8,6 +8,7 @@ use crate::config::{PlanConfig, Strategy};
 use crate::error::PlanError;
 use crate::load::{Lift, Load, LoadCheck, estimate};
 use crate::preprocess::Preprocessed;
+use crate::refine::CrestFit;
 use crate::score::Scorer;
 use crate::select::{
     FeedbackState, SureScores, first_passing, near_failure, select, smooth, strategy_pool,
@@ -60,6 +61,10 @@ pub struct Grasp {
     /// "elastic torque", "torsion"), when the plan checks the load and it does not hold.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lift_breaks: Option<String>,
+    /// How far the crest refinement moved this grasp from its candidate's centre (mm), when
+    /// the plan refines ([`PlanConfig::refine_crest_mm`]) and it moved.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crest_step_mm: Option<f64>,
 }
 
 /// How many candidates went where.
@@ -428,14 +433,26 @@ pub fn plan(
         }
     };
     let selected_rank = top.iter().position(|&i| i == selected).expect("eligible ⊆ top") + 1;
+    // The selected grasp onto the crest its cloud shows (after the ranking: it moves the one
+    // grasp the robot executes, by less than a patch cell).
+    let crest = (cfg.refine_crest_mm > 0.0)
+        .then(|| {
+            let fit = CrestFit::new(cfg.radius_mm, cfg.refine_crest_mm);
+            crate::refine::to_crest(&pre.scene, positions[selected], &fit)
+        })
+        .flatten();
+    let aim = |i: usize| match crest {
+        Some(p) if i == selected => p,
+        _ => positions[i],
+    };
     t.select = ms(step);
     t.total = ms(start);
     state.attempts += 1;
-    state.last_selected = Some(positions[selected].to_array());
+    state.last_selected = Some(aim(selected).to_array());
 
     let world_to_camera = pre.camera_to_world.inverse();
     let grasp = |rank: usize, i: usize| {
-        let p = positions[i];
+        let p = aim(i);
         let down = DVec3::NEG_Z;
         Grasp {
             rank,
@@ -457,6 +474,8 @@ pub fn plan(
                 .and_then(|l| l[i])
                 .and_then(|l| l.breaks)
                 .map(|b| b.name().into()),
+            crest_step_mm: (p != positions[i])
+                .then(|| 1000.0 * (p.truncate() - positions[i].truncate()).length()),
         }
     };
     let plan = Plan {

@@ -677,3 +677,32 @@ fn the_load_check_keeps_the_top_k_where_the_cup_can_lift_the_object() {
     let bad = with(LoadCheck { density_kg_m3: -1.0, ..LoadCheck::default() });
     assert!(bad.validate().unwrap_err().to_string().contains("density-kg-m3"));
 }
+
+#[test]
+fn the_crest_refinement_moves_a_grasp_onto_a_lying_capsules_ridge_and_leaves_a_box_alone() {
+    let mesh = suction_mesh::procedural::builtin("capsule_r25_l120").unwrap();
+    let model = MeshModel::new(mesh).unwrap();
+    let lying = suction_grasp::math::Quat::from_rotation_y(std::f64::consts::FRAC_PI_2);
+    let pose = model.rest_on_table(lying);
+    let scene = LoadedScene {
+        table: Table::default(),
+        objects: vec![PlacedObject { model: model.into(), pose, mass_kg: 0.1 }],
+    };
+    let r = render(&scene, &Camera::overhead(1.0), &RenderConfig { seed: 5, ..Default::default() })
+        .unwrap();
+    let plain = PlanConfig { refine_crest_mm: 0.0, ..PlanConfig::default() };
+    let refined = PlanConfig::default();
+    let before = plan_with_plane_fit(&r, &plain).plan.selected;
+    let after = plan_with_plane_fit(&r, &refined).plan.selected;
+    assert_eq!(before.crest_step_mm, None, "off: not moved");
+    // The capsule lies along x through the camera's foot (the fitted world frame's origin):
+    // its ridge is y = 0, and the plane fit's pick lies beside it.
+    let ([x0, y0, _], [x1, y1, _]) = (before.position_world, after.position_world);
+    assert!(y0.abs() > 0.001, "the plain pick is {:.2} mm off the ridge", 1000.0 * y0);
+    assert!(y1.abs() < 0.0006, "refined: {:.2} mm off the ridge", 1000.0 * y1);
+    assert!((x1 - x0).abs() < 0.0002, "moved across the ridge only");
+    let step = after.crest_step_mm.expect("it moved");
+    assert!((step - 1000.0 * (y1 - y0).abs()).abs() < 0.2, "{step} mm");
+    let box_plan = plan_with_plane_fit(&rendered_box(), &refined).plan.selected;
+    assert_eq!(box_plan.crest_step_mm, None, "a flat top has no crest");
+}

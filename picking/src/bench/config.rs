@@ -23,9 +23,12 @@ pub const CONFIG_FILE: &str = "bench.toml";
 /// candidates that pass the load check while any does, `suction_plan::select::strategy_pool`,
 /// which changes `cnnb-cl-load` alone; 7: a candidate near a failure ranks after every
 /// candidate away from the failures, predicted to seal or not,
-/// [`suction_plan::PlanConfig::failed_rank_last`]). A folder of another version is refused,
+/// [`suction_plan::PlanConfig::failed_rank_last`]; 8: every planner but the oracle and the
+/// ceiling moves its selected grasp onto the crest its cloud shows,
+/// [`suction_plan::PlanConfig::refine_crest_mm`], and the ceiling tries each candidate whose
+/// centre fails there too, [`crate::episode::first_success`]). A folder of another version is refused,
 /// so its episodes never mix with this build's.
-pub const PLANNER_RULES: u32 = 7;
+pub const PLANNER_RULES: u32 = 8;
 
 /// The first rule version whose `bench.toml` states `[episode.give_up_share_of]`: an older
 /// file without the table ran every planner at `give_up_share`.
