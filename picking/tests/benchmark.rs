@@ -231,3 +231,43 @@ fn an_episode_whose_camera_sees_no_object_ends_without_an_attempt() {
     assert!(r.attempts.is_empty(), "{r:#?}");
     assert_eq!(r.stop, suction_picking::episode::Stop::NoCandidates);
 }
+
+#[test]
+fn the_ceiling_also_tries_where_the_crest_refinement_would_aim() {
+    // A capsule lying on its side seals only within about a millimetre of its ridge: with 40
+    // candidates few centres land there, and their crests do.
+    let name = "capsule_r25_l120";
+    let m = builtin(name);
+    let p = m.rest_on_table(Quat::from_rotation_y(std::f64::consts::FRAC_PI_2));
+    let mut scene = hand_made_scene();
+    scene.objects = vec![SceneObject {
+        mesh: name.into(),
+        pose: p,
+        mass_kg: 0.1,
+        mass_source: None,
+        sha256: m.mesh.sha256.clone(),
+    }];
+    let mut refined = EpisodeConfig::default();
+    refined.plan.candidates = 40;
+    let plain = EpisodeConfig {
+        plan: suction_plan::PlanConfig { refine_crest_mm: 0.0, ..refined.plan.clone() },
+        ..refined.clone()
+    };
+    let mut shapes = ShapeCache::default();
+    let mut at_crest = 0;
+    for e in 0..6 {
+        let run = |cfg: &EpisodeConfig, shapes: &mut ShapeCache| {
+            run_episode(&scene, e, PlannerKind::Ceiling, None, shapes, cfg).unwrap()
+        };
+        let (with, without) = (run(&refined, &mut shapes), run(&plain, &mut shapes));
+        let first = |o: &suction_picking::episode::EpisodeOutput| o.record.attempts[0].clone();
+        // The same candidates in the same order, each tried also at its crest.
+        assert!(first(&with).success >= first(&without).success, "episode {e}");
+        let centres = &with.first_plan.as_ref().unwrap().scored.candidates;
+        let aimed = first(&with).position;
+        if first(&with).success && centres.iter().all(|c| c.position.to_array() != aimed) {
+            at_crest += 1;
+        }
+    }
+    assert!(at_crest > 0, "no first attempt succeeded at a crest off every candidate's centre");
+}
