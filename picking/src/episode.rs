@@ -204,8 +204,7 @@ pub fn run_episode(
     let plan_cfg = kind.plan_config(&PlanConfig { seed: scene.seed ^ episode, ..cfg.plan.clone() });
     let camera = Camera::overhead(cfg.camera_height_m);
     // The crest refinement of the episode's plan config, which the ceiling's own plan leaves off.
-    let crest_fit = (cfg.plan.refine_crest_mm > 0.0)
-        .then(|| CrestFit::new(cfg.plan.radius_mm, cfg.plan.refine_crest_mm));
+    let crest_fit = cfg.plan.crest_fit();
     let mut state = FeedbackState::new(plan_cfg.strategies.clone());
     let mut attempts = Vec::new();
     let mut streak = 0;

@@ -319,17 +319,30 @@ impl<'a> Oracle<'a> {
     }
 
     fn label(&self, p: &DVec3, radius: Radius) -> f32 {
-        let f_n = self.metric.normal_force();
-        let xy = p.truncate();
-        match self.robust {
-            None => {
-                evaluate(self.field, xy, radius, &self.metric).map_or(f_n, |e| e.quality) as f32
-            }
-            Some((offset, accel)) => {
-                use suction_scene::examples::{label, robust_label};
-                let centre = label(self.field, xy, radius, &self.metric, accel);
-                robust_label(self.field, xy, &centre, offset, radius, &self.metric, accel).0 as f32
-            }
+        true_label(self.field, p.truncate(), radius, &self.metric, self.robust).0
+    }
+}
+
+/// The label of a grasp at `xy` on the true scene, `(quality, sealed fraction)`: the metric's
+/// (every rotation; `F_N` and 0 where the cup seals nothing), or with `robust = Some((offset m,
+/// lift acceleration m/s²))` the robust label (`suction_scene::examples::robust_label`).
+pub(crate) fn true_label(
+    field: &SceneField<'_>,
+    xy: suction_grasp::math::Vec2,
+    radius: Radius,
+    metric: &MetricConfig,
+    robust: Option<(f64, f64)>,
+) -> (f32, f32) {
+    match robust {
+        None => evaluate(field, xy, radius, metric)
+            .map_or((metric.normal_force() as f32, 0.0), |e| {
+                (e.quality as f32, e.sealed_fraction as f32)
+            }),
+        Some((offset, accel)) => {
+            use suction_scene::examples::{label, robust_label};
+            let centre = label(field, xy, radius, metric, accel);
+            let (q, s) = robust_label(field, xy, &centre, offset, radius, metric, accel);
+            (q as f32, s as f32)
         }
     }
 }

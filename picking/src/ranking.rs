@@ -16,16 +16,16 @@ use crate::PickError;
 use crate::episode::{EpisodeConfig, ShapeCache, render_seed, settled};
 use crate::execute::{Trial, execute};
 use crate::field::{SceneField, TrueObject};
-use crate::planners::{Oracle, PlannerKind, rotation_at};
+use crate::planners::{Oracle, PlannerKind, rotation_at, true_label};
 use parry3d_f64::glamx::DVec3;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
+use suction_grasp::Radius;
 use suction_grasp::config::{PatchConfig, SamplingConfig};
 use suction_grasp::math::Vec2;
 use suction_grasp::patch::{PATCH_LEN, add_noise, render_clean};
 use suction_grasp::raycast::HeightField;
-use suction_grasp::{Radius, evaluate};
 use suction_plan::candidates::Candidate;
 use suction_plan::preprocess::Preprocessed;
 use suction_plan::score::Scorer;
@@ -205,27 +205,10 @@ pub fn rank_scene(
     }
     let (positions, patches, table_mm) = first.unwrap_or_default();
     let radius = Radius::from_mm(plan_cfg.radius_mm);
-    let f_n = metric.normal_force() as f32;
+    let robust = (opts.robust_offset_m > 0.0).then_some((opts.robust_offset_m, accel));
     let labels: Vec<(f32, f32)> = positions
         .par_iter()
-        .map(|p| {
-            let xy = Vec2::new(p.x, p.y);
-            if opts.robust_offset_m > 0.0 {
-                let centre = suction_scene::examples::label(&field, xy, radius, metric, accel);
-                let (q, s) = suction_scene::examples::robust_label(
-                    &field,
-                    xy,
-                    &centre,
-                    opts.robust_offset_m,
-                    radius,
-                    metric,
-                    accel,
-                );
-                return (q as f32, s as f32);
-            }
-            evaluate(&field, xy, radius, metric)
-                .map_or((f_n, 0.0), |e| (e.quality as f32, e.sealed_fraction as f32))
-        })
+        .map(|p| true_label(&field, Vec2::new(p.x, p.y), radius, metric, robust))
         .collect();
     let (truth, sealed_fraction) = labels.into_iter().unzip();
     let rotation = rotation_at(scene.seed ^ episode, 0, metric.rotations);

@@ -179,6 +179,12 @@ impl Default for PlanConfig {
 }
 
 impl PlanConfig {
+    /// The crest refinement's fit for this cup ([`Self::refine_crest_mm`]); `None` when off.
+    pub fn crest_fit(&self) -> Option<crate::refine::CrestFit> {
+        (self.refine_crest_mm > 0.0)
+            .then(|| crate::refine::CrestFit::new(self.radius_mm, self.refine_crest_mm))
+    }
+
     /// The settings of steps 2.1–2.4 ([`suction_sensor::crop_candidates`]).
     pub fn crop(&self) -> CropConfig {
         CropConfig {

@@ -8,7 +8,6 @@ use crate::config::{PlanConfig, Strategy};
 use crate::error::PlanError;
 use crate::load::{Lift, Load, LoadCheck, estimate};
 use crate::preprocess::Preprocessed;
-use crate::refine::CrestFit;
 use crate::score::Scorer;
 use crate::select::{
     FeedbackState, SureScores, first_passing, near_failure, select, smooth, strategy_pool,
@@ -435,12 +434,9 @@ pub fn plan(
     let selected_rank = top.iter().position(|&i| i == selected).expect("eligible ⊆ top") + 1;
     // The selected grasp onto the crest its cloud shows (after the ranking: it moves the one
     // grasp the robot executes, by less than a patch cell).
-    let crest = (cfg.refine_crest_mm > 0.0)
-        .then(|| {
-            let fit = CrestFit::new(cfg.radius_mm, cfg.refine_crest_mm);
-            crate::refine::to_crest(&pre.scene, positions[selected], &fit)
-        })
-        .flatten();
+    let crest = cfg
+        .crest_fit()
+        .and_then(|fit| crate::refine::to_crest(&pre.scene, positions[selected], &fit));
     let aim = |i: usize| match crest {
         Some(p) if i == selected => p,
         _ => positions[i],
