@@ -4,7 +4,9 @@ use anyhow::{Context, Result, bail};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use suction_plan::score::{PatchMetric, PlaneFit, RandomScorer, Scorer};
-use suction_plan::{FeedbackState, Input, Outcome, Overrides, PlanConfig, Rigid, Strategy};
+use suction_plan::{
+    FeedbackState, ForgetFailures, Input, Outcome, Overrides, PlanConfig, Rigid, Strategy,
+};
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ScorerKind {
@@ -24,6 +26,23 @@ pub enum Feedback {
     Success,
     /// The seal did not form or the object dropped: the next plan switches strategy.
     Failed,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ForgetArg {
+    /// At the next success anywhere (every failure since the last success is forgotten).
+    OnSuccess,
+    /// Where the surface at the failed grasp has moved since (no cloud point within 4 mm).
+    WhereMoved,
+}
+
+impl From<ForgetArg> for ForgetFailures {
+    fn from(a: ForgetArg) -> Self {
+        match a {
+            ForgetArg::OnSuccess => ForgetFailures::OnSuccess,
+            ForgetArg::WhereMoved => ForgetFailures::WhereMoved,
+        }
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -149,6 +168,12 @@ pub struct Args {
     /// picking a retry near a failure seldom succeeded; docs/picking.md).
     #[arg(long, help_heading = "Algorithm")]
     retry_near_failure: bool,
+    /// When the failure memory forgets a failed grasp: where-moved (the default) keeps it past a
+    /// success elsewhere until the surface there moves (in simulated picking 138 of 153 retries at
+    /// a spot that failed before a success failed again); on-success forgets every failure at the
+    /// next success. Not the paper's.
+    #[arg(long, value_enum, value_name = "WHEN", help_heading = "Algorithm")]
+    forget_failures: Option<ForgetArg>,
     /// The selected grasp moves onto the crest of the convex surface its points show (a
     /// quadric fitted under the cup) when the crest is at most MM away (default 3; 0 turns
     /// it off): a cup on a lying cylinder seals on a ridge about a millimetre wide, finer than
@@ -233,6 +258,7 @@ impl Args {
             load_check: self.load_check,
             avoid_failed_mm: self.avoid_failed_mm,
             retry_near_failure: self.retry_near_failure,
+            forget_failures: self.forget_failures.map(ForgetFailures::from),
             refine_crest_mm: self.refine_crest,
         }
     }

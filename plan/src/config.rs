@@ -124,8 +124,9 @@ pub struct PlanConfig {
     /// `[load_check]` in a config file; `suction plan --load-check`.
     pub load_check: Option<LoadCheck>,
     /// Not the paper's: the failure memory. Candidates within this distance (mm, 3-D) of a
-    /// grasp that failed since the last success ([`crate::FeedbackState::failed_at`]) rank
-    /// after every other candidate predicted to seal, and the strategy chooses among the
+    /// remembered failed grasp ([`crate::FeedbackState::failed_at`] and, by
+    /// [`PlanConfig::forget_failures`], `failed_before`) rank after every other candidate
+    /// predicted to seal, and the strategy chooses among the
     /// others while any is in the top k. `None`: the cup radius; 0 turns it off. The paper's
     /// strategies alone retry the same spot: the top k of a smoothed ranking lie within a few
     /// millimetres of each other (`docs/experiments.md`, "the failure memory").
@@ -138,6 +139,13 @@ pub struct PlanConfig {
     /// `false`: they rank after the others predicted to seal only (`docs/experiments.md`,
     /// "Retrying where a grasp failed").
     pub failed_rank_last: bool,
+    /// Not the paper's: when the failure memory forgets a failed grasp.
+    /// [`ForgetFailures::WhereMoved`] (the default) keeps each until the surface at it moves,
+    /// so that a spot that failed before another object was picked is not tried again while it
+    /// lies as it did (in the picking benchmark 138 of 153 such retries failed);
+    /// [`ForgetFailures::OnSuccess`] forgets every failure at the next success anywhere
+    /// (`docs/experiments.md`, "Remembering a failure past a success").
+    pub forget_failures: ForgetFailures,
     /// Not the paper's: the selected grasp moves onto the crest of the convex surface its
     /// cloud points show (a quadric fitted under the cup, [`crate::refine::to_crest`]) when
     /// that crest is at most this far (mm; [`REFINE_CREST_MM`]; 0 turns it off). A cup on a
@@ -146,6 +154,24 @@ pub struct PlanConfig {
     /// crest").
     pub refine_crest_mm: f64,
 }
+
+/// When the failure memory forgets a failed grasp ([`PlanConfig::forget_failures`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ForgetFailures {
+    /// At the next success, anywhere: a success means the scene has changed.
+    OnSuccess,
+    /// Where the observed surface has moved since: no cloud point within
+    /// [`UNMOVED_TOLERANCE_MM`] of the failed grasp ([`crate::FeedbackState::forget_moved`]).
+    /// A success elsewhere leaves the spots where it failed as they were.
+    #[default]
+    WhereMoved,
+}
+
+/// How close (mm, 3-D) a cloud point must lie to a failed grasp for
+/// [`ForgetFailures::WhereMoved`] to count the surface there as unmoved: about the depth
+/// noise and quantisation of a camera a metre away, and under the 4 mm patch cell.
+pub const UNMOVED_TOLERANCE_MM: f64 = 4.0;
 
 impl Default for PlanConfig {
     fn default() -> Self {
@@ -173,6 +199,7 @@ impl Default for PlanConfig {
             load_check: None,
             avoid_failed_mm: None,
             failed_rank_last: true,
+            forget_failures: ForgetFailures::WhereMoved,
             refine_crest_mm: REFINE_CREST_MM,
         }
     }
@@ -295,6 +322,8 @@ pub struct Overrides {
     /// Rank the spots near a failure after the others predicted to seal only
     /// ([`PlanConfig::failed_rank_last`] off).
     pub retry_near_failure: bool,
+    /// [`PlanConfig::forget_failures`].
+    pub forget_failures: Option<ForgetFailures>,
     /// [`PlanConfig::refine_crest_mm`] (0 turns the crest refinement off).
     pub refine_crest_mm: Option<f64>,
 }
@@ -335,6 +364,7 @@ impl PlanConfig {
         if o.retry_near_failure {
             self.failed_rank_last = false;
         }
+        self.forget_failures = o.forget_failures.unwrap_or(self.forget_failures);
         self.refine_crest_mm = o.refine_crest_mm.unwrap_or(self.refine_crest_mm);
         self.validate()?;
         Ok(self)
@@ -356,6 +386,7 @@ mod tests {
             centre_on_point: true,
             load_check: true,
             retry_near_failure: true,
+            forget_failures: Some(ForgetFailures::OnSuccess),
             refine_crest_mm: Some(0.0),
             ..Overrides::default()
         };
@@ -363,6 +394,7 @@ mod tests {
         assert_eq!((c.radius_mm, c.smoothing_radius_mm), (15.0, Some(0.0)));
         assert!(!c.centre_on_surface && c.load_check.is_some());
         assert!(base.failed_rank_last && !c.failed_rank_last);
+        assert_eq!(c.forget_failures, ForgetFailures::OnSuccess);
         assert_eq!((base.refine_crest_mm, c.refine_crest_mm), (REFINE_CREST_MM, 0.0));
         let far = Overrides { refine_crest_mm: Some(25.0), ..Overrides::default() };
         assert!(matches!(

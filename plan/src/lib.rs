@@ -38,7 +38,7 @@ pub mod score;
 pub mod select;
 pub mod speed;
 
-pub use config::{Overrides, PlanConfig, Strategy};
+pub use config::{ForgetFailures, Overrides, PlanConfig, Strategy};
 pub use error::PlanError;
 pub use input::Input;
 pub use planner::{Plan, Planned, Scored, plan};

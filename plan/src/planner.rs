@@ -4,7 +4,7 @@
 use crate::camera::Rigid;
 use crate::candidates::Candidate;
 use crate::cloud::PointCloud;
-use crate::config::{PlanConfig, Strategy};
+use crate::config::{ForgetFailures, PlanConfig, Strategy, UNMOVED_TOLERANCE_MM};
 use crate::error::PlanError;
 use crate::load::{Lift, Load, LoadCheck, estimate};
 use crate::preprocess::Preprocessed;
@@ -364,15 +364,37 @@ pub fn plan(
         }
         (_, ok) => ok,
     };
-    let near = near_failure(&positions, &state.failed_at, cfg.avoid_failed_m());
+    match cfg.forget_failures {
+        ForgetFailures::WhereMoved => state.forget_moved(&pre.scene, UNMOVED_TOLERANCE_MM / 1000.0),
+        // Nothing reads them: a long robot session's state file stays small.
+        ForgetFailures::OnSuccess => state.failed_before.clear(),
+    }
+    let memory_m = cfg.avoid_failed_m();
+    let mut near = near_failure(&positions, &state.failed_at, memory_m);
     let avoided = near.iter().filter(|&&n| n).count();
     if avoided > 0 {
         warnings.push(format!(
             "{avoided} candidates within {:.0} mm of the {} grasps that failed since the last success ranked after the others",
-            1000.0 * cfg.avoid_failed_m(),
+            1000.0 * memory_m,
             state.failed_at.len()
         ));
     }
+    if cfg.forget_failures == ForgetFailures::WhereMoved {
+        let before = near_failure(&positions, &state.failed_before, memory_m);
+        let mut more = 0;
+        for (n, b) in near.iter_mut().zip(before) {
+            more += usize::from(b && !*n);
+            *n |= b;
+        }
+        if more > 0 {
+            warnings.push(format!(
+                "{more} more candidates within {:.0} mm of the {} grasps that failed before the last success, where the surface has not moved, ranked after the others",
+                1000.0 * memory_m,
+                state.failed_before.len()
+            ));
+        }
+    }
+    let avoided = near.iter().filter(|&&n| n).count();
     let heavy: Vec<bool> =
         (0..candidates.len()).map(|i| lifts_ok.as_ref().is_some_and(|ok| !ok[i])).collect();
     let tier: Vec<u8> = (0..candidates.len())

@@ -5,9 +5,11 @@
 //! The feedback loop lives in [`FeedbackState`], a small JSON file a robot loop or script keeps
 //! between calls: `suction plan --state s.json` plans with its current strategy, `suction plan
 //! --feedback failed --state s.json` records a failure and moves to the next strategy in
-//! priority order (a success keeps the strategy that worked). It also remembers where the grasps
-//! that failed since the last success were ([`FeedbackState::failed_at`]), so that the next plan
-//! tries elsewhere first ([`near_failure`], [`crate::config::PlanConfig::avoid_failed_mm`]).
+//! priority order (a success keeps the strategy that worked). It also remembers where grasps
+//! failed ([`FeedbackState::failed_at`] since the last success, [`FeedbackState::failed_before`]
+//! before it, kept while the surface there stays put), so that the next plan tries elsewhere
+//! first ([`near_failure`], [`crate::config::PlanConfig::avoid_failed_mm`],
+//! [`crate::config::PlanConfig::forget_failures`]).
 
 use crate::config::Strategy;
 use crate::error::PlanError;
@@ -208,6 +210,11 @@ pub struct FeedbackState {
     /// clears it: the scene has changed.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub failed_at: Vec<[f64; 3]>,
+    /// Where the grasps that failed before the last success were (world frame, m): what
+    /// [`crate::config::ForgetFailures::WhereMoved`] keeps remembering while the surface there
+    /// stays put ([`FeedbackState::forget_moved`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub failed_before: Vec<[f64; 3]>,
 }
 
 impl FeedbackState {
@@ -220,6 +227,7 @@ impl FeedbackState {
             history: Vec::new(),
             last_selected: None,
             failed_at: Vec::new(),
+            failed_before: Vec::new(),
         }
     }
 
@@ -230,7 +238,8 @@ impl FeedbackState {
 
     /// Records a trial's result at the last plan's selected grasp: a failure moves to the next
     /// strategy in priority order (wrapping around) and is remembered where it happened; a
-    /// success keeps the current strategy and forgets the failures.
+    /// success keeps the current strategy and moves the failures since the last success to
+    /// [`FeedbackState::failed_before`].
     pub fn record(&mut self, outcome: Outcome) {
         let at = self.last_selected;
         self.record_at(outcome, at);
@@ -247,8 +256,22 @@ impl FeedbackState {
                 self.current = (self.current + 1) % self.order.len();
                 self.failed_at.extend(position_world);
             }
-            Outcome::Success => self.failed_at.clear(),
+            Outcome::Success => self.failed_before.append(&mut self.failed_at),
         }
+    }
+
+    /// Forgets every remembered failure, since the last success or before it, where the
+    /// observed surface has moved: no point of `scene` (world frame, m) lies within
+    /// `tolerance` metres of the failed grasp. The object there was picked, pushed or fell
+    /// when another was picked, and its new pose is worth a new try.
+    pub fn forget_moved(&mut self, scene: &[DVec3], tolerance: f64) {
+        let t2 = tolerance * tolerance;
+        let stays = |f: &[f64; 3]| {
+            let f = DVec3::from_array(*f);
+            scene.iter().any(|p| p.distance_squared(f) <= t2)
+        };
+        self.failed_at.retain(stays);
+        self.failed_before.retain(stays);
     }
 
     /// Reads a state file; a missing file is a fresh state with `order`.
@@ -339,6 +362,12 @@ mod tests {
         s.last_selected = Some([0.3, 0.0, 0.05]);
         s.record(Outcome::Success);
         assert!(s.failed_at.is_empty() && s.last_selected.is_none(), "a success forgets");
+        assert_eq!(s.failed_before, vec![[0.1, 0.0, 0.05], [0.2, 0.0, 0.05]], "...for now");
+        // The surface still at the first spot, 2 mm off, and gone from the second.
+        let scene = [DVec3::new(0.1, 0.002, 0.05), DVec3::new(0.2, 0.0, 0.02)];
+        s.failed_at.push([0.2, 0.0, 0.051]);
+        s.forget_moved(&scene, 0.004);
+        assert_eq!((s.failed_before, s.failed_at), (vec![[0.1, 0.0, 0.05]], vec![]));
     }
 
     #[test]

@@ -8,8 +8,8 @@ use suction_grasp::{MeshModel, Pose, Radius, RaycastBackend};
 use suction_plan::candidates::Cropper;
 use suction_plan::score::{PatchMetric, PlaneFit};
 use suction_plan::{
-    DepthImage, FeedbackState, Intrinsics, Outcome, PlanConfig, PlanError, PointCloud, Strategy,
-    depth_to_cloud, plan,
+    DepthImage, FeedbackState, ForgetFailures, Intrinsics, Outcome, PlanConfig, PlanError,
+    PointCloud, Strategy, depth_to_cloud, plan,
 };
 use suction_scene::{Camera, LoadedScene, PlacedObject, RenderConfig, Rendered, Table, render};
 
@@ -217,10 +217,55 @@ fn after_a_failure_the_next_plan_tries_elsewhere_until_a_success() {
     let third = plan(&r.cloud, None, &mut fit, &mut plain, &off).unwrap().plan;
     assert_eq!(third.counts.near_failure, 0);
     assert!(away(&third) < off.radius_mm / 1000.0, "the box's best spot is where it failed");
-    // A success forgets the failures.
+    // Forgetting on success, a success (elsewhere) forgets the failures; by default they stay
+    // while the box lies as it did (`where_moved_…` below).
     retry.record(Outcome::Success);
-    let fourth = plan(&r.cloud, None, &mut fit, &mut retry, &cfg).unwrap().plan;
+    let on_success = PlanConfig { forget_failures: ForgetFailures::OnSuccess, ..cfg.clone() };
+    let fourth = plan(&r.cloud, None, &mut fit, &mut retry.clone(), &on_success).unwrap().plan;
     assert_eq!(fourth.counts.near_failure, 0);
+    let fifth = plan(&r.cloud, None, &mut fit, &mut retry, &cfg).unwrap().plan;
+    assert!(fifth.counts.near_failure > 0, "{:?}", fifth.counts);
+}
+
+#[test]
+fn where_moved_remembers_a_failure_past_a_success_elsewhere_until_its_surface_moves() {
+    let r = rendered_box();
+    let kept = PlanConfig { strategies: vec![Strategy::Highest], ..PlanConfig::default() };
+    assert_eq!(kept.forget_failures, ForgetFailures::WhereMoved, "the default");
+    let cfg = PlanConfig { forget_failures: ForgetFailures::OnSuccess, ..kept.clone() };
+    let mut fit = PlaneFit { f_n: cfg.f_n };
+    let mut state = FeedbackState::new(cfg.strategies.clone());
+    let first = plan(&r.cloud, None, &mut fit, &mut state, &cfg).unwrap().plan;
+    let at = DVec3::from_array(first.selected.position_world);
+    state.record(Outcome::Failed);
+    // Another object, off this cloud, was picked: the box lies as it did.
+    state.record_at(Outcome::Success, Some([0.5, 0.5, 0.03]));
+    assert!(state.failed_at.is_empty());
+    let from_it =
+        |p: &suction_plan::Plan| DVec3::from_array(p.selected.position_world).distance(at);
+    let forgot = plan(&r.cloud, None, &mut fit, &mut state.clone(), &cfg).unwrap().plan;
+    assert!(from_it(&forgot) < cfg.avoid_failed_m(), "on success: back to the best spot");
+    let mut s = state.clone();
+    let still = plan(&r.cloud, None, &mut fit, &mut s, &kept).unwrap().plan;
+    assert!(from_it(&still) >= cfg.avoid_failed_m(), "{} m", from_it(&still));
+    assert!(still.warnings.iter().any(|w| w.contains("before the last success")));
+    assert_eq!(s.failed_before.len(), 1, "the surface there has not moved");
+    // The box 10 mm higher: the surface at the failed grasp moved, the spot is new.
+    let mut raised = box_scene();
+    raised.objects[0].pose.translation[2] += 0.010;
+    let moved =
+        render(&raised, &Camera::overhead(1.0), &RenderConfig { seed: 3, ..Default::default() })
+            .unwrap();
+    let mut s = state.clone();
+    let again = plan(&moved.cloud, None, &mut fit, &mut s, &kept).unwrap().plan;
+    assert!(s.failed_before.is_empty(), "{:?}", s.failed_before);
+    let xy = |p: DVec3| p.truncate();
+    let back = xy(DVec3::from_array(again.selected.position_world)).distance(xy(at));
+    assert!(back < cfg.avoid_failed_m(), "{back} m");
+    // Forgetting on success keeps no list in the state.
+    let mut s = state.clone();
+    plan(&r.cloud, None, &mut fit, &mut s, &cfg).unwrap();
+    assert!(s.failed_before.is_empty());
 }
 
 /// Predicts a seal only within 5 mm of one point of the world (every other patch F_N).

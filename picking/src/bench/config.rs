@@ -26,9 +26,11 @@ pub const CONFIG_FILE: &str = "bench.toml";
 /// [`suction_plan::PlanConfig::failed_rank_last`]; 8: every planner but the oracle and the
 /// ceiling moves its selected grasp onto the crest its cloud shows,
 /// [`suction_plan::PlanConfig::refine_crest_mm`], and the ceiling tries each candidate whose
-/// centre fails there too, [`crate::episode::first_success`]). A folder of another version is refused,
-/// so its episodes never mix with this build's.
-pub const PLANNER_RULES: u32 = 8;
+/// centre fails there too, [`crate::episode::first_success`]; 9: the failure memory keeps a
+/// failed grasp past a success elsewhere until the surface there moves,
+/// [`suction_plan::PlanConfig::forget_failures`]). A folder of another version is refused, so
+/// its episodes never mix with this build's.
+pub const PLANNER_RULES: u32 = 9;
 
 /// The first rule version whose `bench.toml` states `[episode.give_up_share_of]`: an older
 /// file without the table ran every planner at `give_up_share`.
