@@ -87,6 +87,23 @@ fn generate_render_plan_and_feedback() {
     let second = ok(&["plan", "--cloud", &p(d, "s/cloud.ply"), "--state", &state]);
     assert!(second.contains("(highest)"), "{second}");
     assert!(second.contains("failed since the last success"), "{second}");
+    // A success (of another object: this cloud does not change) keeps the failure remembered
+    // while the surface there stays put, unless told to forget at a success.
+    ok(&["plan", "--feedback", "success", "--state", &state]);
+    let saved: serde_json::Value = serde_json::from_slice(&bytes("loop.json")).unwrap();
+    assert_eq!(saved["failed_before"].as_array().map(Vec::len), Some(1), "{saved}");
+    let plan_again = |extra: &[&str]| {
+        let st = p(d, "loop-copy.json");
+        std::fs::copy(&state, &st).unwrap();
+        let cloud = p(d, "s/cloud.ply");
+        let mut args = vec!["plan", "--cloud", cloud.as_str(), "--state", st.as_str()];
+        args.extend_from_slice(extra);
+        ok(&args)
+    };
+    let kept = plan_again(&[]);
+    assert!(kept.contains("failed before the last success"), "{kept}");
+    let forgot = plan_again(&["--forget-failures", "on-success"]);
+    assert!(!forgot.contains("failed before the last success"), "{forgot}");
 }
 
 #[test]
