@@ -371,10 +371,10 @@ pub fn plan(
     }
     let memory_m = cfg.avoid_failed_m();
     let mut near = near_failure(&positions, &state.failed_at, memory_m);
-    let avoided = near.iter().filter(|&&n| n).count();
-    if avoided > 0 {
+    let since = near.iter().filter(|&&n| n).count();
+    if since > 0 {
         warnings.push(format!(
-            "{avoided} candidates within {:.0} mm of the {} grasps that failed since the last success ranked after the others",
+            "{since} candidates within {:.0} mm of the {} grasps that failed since the last success ranked after the others",
             1000.0 * memory_m,
             state.failed_at.len()
         ));

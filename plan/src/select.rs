@@ -207,7 +207,7 @@ pub struct FeedbackState {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub last_selected: Option<[f64; 3]>,
     /// Where the grasps that failed since the last success were (world frame, m). A success
-    /// clears it: the scene has changed.
+    /// moves them to [`FeedbackState::failed_before`].
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub failed_at: Vec<[f64; 3]>,
     /// Where the grasps that failed before the last success were (world frame, m): what
