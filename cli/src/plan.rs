@@ -158,7 +158,7 @@ pub struct Args {
     #[arg(long, help_heading = "Algorithm")]
     load_check: bool,
     /// The failure memory's radius (mm; default the cup radius; 0 turns it off): with
-    /// --state, candidates this close to a grasp that failed since the last success rank
+    /// --state, candidates this close to a remembered failed grasp (--forget-failures) rank
     /// after the others, so the next try lands elsewhere. Not the paper's.
     #[arg(long, value_name = "MM", help_heading = "Algorithm")]
     avoid_failed_mm: Option<f64>,
@@ -181,8 +181,8 @@ pub struct Args {
     #[arg(long, value_name = "MM", help_heading = "Algorithm")]
     refine_crest: Option<f64>,
 
-    /// The feedback state file: the strategy, the attempt and where the grasps that failed
-    /// since the last success were carry over between calls.
+    /// The feedback state file: the strategy, the attempt and where grasps failed carry over
+    /// between calls.
     #[arg(long, value_name = "FILE", help_heading = "Feedback")]
     state: Option<PathBuf>,
     /// Record the last trial's result (at the grasp the last plan selected) in --state and
