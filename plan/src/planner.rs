@@ -379,20 +379,19 @@ pub fn plan(
             state.failed_at.len()
         ));
     }
-    if cfg.forget_failures == ForgetFailures::WhereMoved {
-        let before = near_failure(&positions, &state.failed_before, memory_m);
-        let mut more = 0;
-        for (n, b) in near.iter_mut().zip(before) {
-            more += usize::from(b && !*n);
-            *n |= b;
-        }
-        if more > 0 {
-            warnings.push(format!(
-                "{more} more candidates within {:.0} mm of the {} grasps that failed before the last success, where the surface has not moved, ranked after the others",
-                1000.0 * memory_m,
-                state.failed_before.len()
-            ));
-        }
+    // Empty unless `WhereMoved` (the match above clears it otherwise).
+    let before = near_failure(&positions, &state.failed_before, memory_m);
+    let mut more = 0;
+    for (n, b) in near.iter_mut().zip(before) {
+        more += usize::from(b && !*n);
+        *n |= b;
+    }
+    if more > 0 {
+        warnings.push(format!(
+            "{more} more candidates within {:.0} mm of the {} grasps that failed before the last success, where the surface has not moved, ranked after the others",
+            1000.0 * memory_m,
+            state.failed_before.len()
+        ));
     }
     let avoided = near.iter().filter(|&&n| n).count();
     let heavy: Vec<bool> =
