@@ -18,6 +18,7 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use parry3d_f64::glamx::DVec3;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -33,8 +34,9 @@ pub fn smooth(positions: &[DVec3], scores: &[f32], radius: f64) -> Vec<f32> {
     let coords: Vec<[f64; 3]> = positions.iter().map(|p| p.to_array()).collect();
     let tree: ImmutableKdTree<f64, 3> =
         ImmutableKdTree::new_from_slice(&coords).expect("non-empty");
+    // Each mean is its own (the tree's answer order is fixed): every core takes a share.
     coords
-        .iter()
+        .par_iter()
         .map(|q| {
             let near =
                 tree.query(q).within::<SquaredEuclidean<f64>>(radius * radius).unsorted().execute();

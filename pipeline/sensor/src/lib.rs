@@ -22,10 +22,11 @@ pub use error::SensorError;
 use candidates::{Candidate, Cropper, is_leaky, sample_candidates};
 use parry3d_f64::glamx::DVec3;
 use preprocess::{Preprocessed, preprocess};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 use suction_grasp::Radius;
-use suction_grasp::patch::PATCH_LEN;
+use suction_grasp::patch::{PATCH_LEN, Patch};
 
 /// The settings of steps 2.1, 2.2 and 2.4 (the planner's `PlanConfig` holds them under the
 /// same names and gives them with `PlanConfig::crop`).
@@ -138,6 +139,10 @@ pub struct Cropped {
     pub ms: [f64; 3],
 }
 
+/// Pool candidates cropped together on every core ([`crop_candidates`]): large enough to
+/// share out, small enough that the crops past the last one needed stay few.
+const CROP_BLOCK: usize = 256;
+
 /// Runs steps 2.1 (preprocessing), 2.2 (sampling) and 2.4 (cropping, leaky candidates
 /// excluded) for attempt `attempt` of `cfg`: see [`Cropped`].
 pub fn crop_candidates(
@@ -171,26 +176,40 @@ pub fn crop_candidates(
     let mut leaky = 0;
     let mut valid = Vec::with_capacity(pool.len());
     let mut drawn_positions = Vec::with_capacity(pool.len());
-    for c in &pool {
+    // Crops are independent: each block of the pool is cropped on every core, then taken in
+    // the pool's order as before, so the result is the sequential loop's; at most one block
+    // is cropped beyond the last candidate needed.
+    for block in pool.chunks(CROP_BLOCK) {
         if candidates.len() == cfg.candidates {
             break;
         }
-        let (patch, centre) = if cfg.centre_on_surface {
-            cropper.crop_on_surface(c.position)
-        } else {
-            (cropper.crop(c.position), c.position)
-        };
-        let c = Candidate { position: centre, ..*c };
-        drawn_positions.push(centre);
-        let hole = is_leaky(&patch, c.position, radius);
-        valid.push(!hole);
-        if hole {
-            leaky += 1;
-            continue;
+        let cropped: Vec<(Patch, DVec3, bool)> = block
+            .par_iter()
+            .map(|c| {
+                let (patch, centre) = if cfg.centre_on_surface {
+                    cropper.crop_on_surface(c.position)
+                } else {
+                    (cropper.crop(c.position), c.position)
+                };
+                let hole = is_leaky(&patch, centre, radius);
+                (patch, centre, hole)
+            })
+            .collect();
+        for (c, (patch, centre, hole)) in block.iter().zip(cropped) {
+            if candidates.len() == cfg.candidates {
+                break;
+            }
+            let c = Candidate { position: centre, ..*c };
+            drawn_positions.push(centre);
+            valid.push(!hole);
+            if hole {
+                leaky += 1;
+                continue;
+            }
+            candidates.push(c);
+            patches.extend_from_slice(&patch);
+            table_mm.push((-c.position.z * 1000.0) as f32);
         }
-        candidates.push(c);
-        patches.extend_from_slice(&patch);
-        table_mm.push((-c.position.z * 1000.0) as f32);
     }
     let t_crop = ms(step);
     Ok(Cropped {
@@ -219,4 +238,59 @@ pub(crate) fn extension(path: &std::path::Path) -> String {
 
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1000.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A camera 1 m above a 300 × 300 mm table (a point every 2 mm), looking straight down at
+    /// a 100 × 100 × 50 mm box and a 16 × 16 × 30 mm block narrower than the cup, where most
+    /// candidates are leaky.
+    fn table_with_two_boxes() -> PointCloud {
+        let mut points = Vec::new();
+        for i in -75..=75 {
+            for j in -75..=75 {
+                let (x, y) = (i as f32 * 0.002, j as f32 * 0.002);
+                let h = if x.abs() <= 0.05 && y.abs() <= 0.05 {
+                    0.05
+                } else if (x - 0.1).abs() <= 0.008 && (y - 0.1).abs() <= 0.008 {
+                    0.03
+                } else {
+                    0.0
+                };
+                points.push([x, -y, 1.0 - h]);
+            }
+        }
+        PointCloud { points, source: "two boxes".into() }
+    }
+
+    #[test]
+    fn the_crop_is_the_same_on_any_number_of_threads_and_keeps_the_pool_order() {
+        let cloud = table_with_two_boxes();
+        let cfg = CropConfig { candidates: 300, ..CropConfig::default() };
+        let run = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| crop_candidates(&cloud, None, 3, &cfg).unwrap())
+        };
+        let (one, three) = (run(1), run(3));
+        assert_eq!(one.candidates.len(), 300, "{} points, {} leaky", one.points, one.leaky);
+        assert!(one.leaky > 0, "the narrow block gives leaky candidates");
+        assert!(one.drawn_positions.len() > CROP_BLOCK, "the pool is cropped in several blocks");
+        assert_eq!(one.valid.len(), one.drawn_positions.len());
+        assert_eq!(one.valid.iter().filter(|v| !**v).count(), one.leaky);
+        // The valid drawn candidates, in the order drawn, are the candidates.
+        let kept: Vec<DVec3> = one
+            .drawn_positions
+            .iter()
+            .zip(&one.valid)
+            .filter(|(_, v)| **v)
+            .map(|(p, _)| *p)
+            .collect();
+        assert_eq!(kept, one.candidates.iter().map(|c| c.position).collect::<Vec<_>>());
+        assert_eq!(one.candidates, three.candidates);
+        assert_eq!(one.patches, three.patches);
+        assert_eq!(one.table_mm, three.table_mm);
+        assert_eq!((one.drawn_positions, one.valid), (three.drawn_positions, three.valid));
+    }
 }

@@ -43,32 +43,40 @@ pub struct Trees {
 ///
 /// forust's `predict` walks its 80-byte nodes one tree at a time, handing every tree's rows
 /// to rayon and collecting them into a vector of its own: with the `default` preset's 2 × 150
-/// trees of up to 255 leaves, the trees added 70–80 ms to the scoring of a 2,000-candidate
-/// plan (`suction plan --repeat 20` with and without `--no-trees` on `make bench-plan`'s
-/// scene, 2 cores). Here the nodes are 32 bytes in one array, each rayon task walks every tree
-/// over a block of rows that stays in cache, and eight rows walk a tree side by side so that
-/// their loads overlap: the trees' part of the same plans took 31–42 ms (timed inside the
-/// scorer, 8 plans). A row's sum is the booster's: its base score,
-/// then each tree's leaf (`f32` widened) in the trees' order, with the same comparisons
-/// (`value < split`, missing values to the missing branch), so the predictions are the same
-/// numbers to the last bit (tested).
+/// trees of up to 255 leaves (paths of up to 32 splits), the trees added 70–80 ms to the
+/// scoring of a 2,000-candidate plan. Here a node is 16 bytes in one array, each rayon task
+/// walks every tree over a block of rows that stays in cache, and eight rows walk a tree side
+/// by side without a branch per step (a leaf is its own child, so a row that has reached one
+/// stays there until the slowest of the eight has), so that their loads overlap and no
+/// mispredicted branch stalls them.
+///
+/// A row's sum is the booster's to the last bit (tested): its base score, then each tree's
+/// leaf (`f32` widened) in the trees' order, with the same comparisons. forust compares the
+/// feature widened to `f64` with its `f64` split (`v < split` goes left); for an `f32` value
+/// that is exactly `v < t` with `t` the smallest `f32` not below the split, which is what a
+/// node keeps. A row with a missing value (a NaN, or the booster's `missing` number; the
+/// features never are one, proptested in `features`) is scored by forust itself, which
+/// sends it down the missing branches.
 struct Flat {
     base_score: f64,
     missing: f64,
     /// Each tree's root in `nodes`.
     roots: Vec<u32>,
     nodes: Vec<FlatNode>,
+    /// The leaf value of each node of `nodes` (0 for a split).
+    leaves: Vec<f32>,
 }
 
+/// A split, or a leaf: then both children are the node itself and the threshold is never
+/// reached (+∞), so that a walk that reached it stays.
 #[derive(Debug, Clone, Copy)]
+#[repr(C, align(16))]
 struct FlatNode {
-    split_value: f64,
+    /// The row goes right when its feature is at least this.
+    threshold: f32,
     feature: u32,
     left: u32,
     right: u32,
-    missing: u32,
-    leaf: f32,
-    is_leaf: bool,
 }
 
 /// Rows one rayon task scores through every tree.
@@ -77,71 +85,123 @@ const FLAT_BLOCK: usize = 64;
 /// Rows that walk a tree side by side.
 const LANES: usize = 8;
 
+/// The smallest `f32` `t` with `t as f64 >= split`: for every `f32` `v`, `(v as f64) < split`
+/// exactly when `v < t` (an `f32` below `t` is below the split, or `t` would not be the
+/// smallest).
+fn f32_threshold(split: f64) -> f32 {
+    let t = split as f32; // round to nearest: at most one step either side
+    if f64::from(t) >= split { t } else { t.next_up() }
+}
+
 impl Flat {
     fn new(b: &GradientBooster) -> Self {
         let trees = &b.trees[..b.prediction_iteration.unwrap_or(b.trees.len()).min(b.trees.len())];
-        let (mut roots, mut nodes) = (Vec::with_capacity(trees.len()), Vec::new());
+        let (mut roots, mut nodes, mut leaves) = (Vec::with_capacity(trees.len()), vec![], vec![]);
         for t in trees {
             let at = nodes.len() as u32;
             roots.push(at);
-            nodes.extend(t.nodes.iter().map(|n| FlatNode {
-                split_value: n.split_value,
-                feature: n.split_feature as u32,
-                left: at + n.left_child as u32,
-                right: at + n.right_child as u32,
-                missing: at + n.missing_node as u32,
-                leaf: n.weight_value,
-                is_leaf: n.is_leaf,
-            }));
+            for (i, n) in t.nodes.iter().enumerate() {
+                let me = at + i as u32;
+                nodes.push(if n.is_leaf {
+                    FlatNode { threshold: f32::INFINITY, feature: 0, left: me, right: me }
+                } else {
+                    FlatNode {
+                        threshold: f32_threshold(n.split_value),
+                        feature: n.split_feature as u32,
+                        left: at + n.left_child as u32,
+                        right: at + n.right_child as u32,
+                    }
+                });
+                leaves.push(if n.is_leaf { n.weight_value } else { 0.0 });
+            }
         }
-        Self { base_score: b.base_score, missing: b.missing, roots, nodes }
+        Self { base_score: b.base_score, missing: b.missing, roots, nodes, leaves }
     }
 
-    fn is_missing(&self, v: f64) -> bool {
-        // forust's rule; it panics on a NaN when `missing` is a number, which the features
-        // never are (finite by construction, proptested in `features`).
-        if self.missing.is_nan() { v.is_nan() } else { v.is_nan() || v == self.missing }
+    fn is_missing(&self, v: f32) -> bool {
+        v.is_nan() || f64::from(v) == self.missing
     }
 
-    fn predict(&self, rows: &[[f32; FEATURES]]) -> Vec<f64> {
+    /// The sums of `rows` (none with a missing value) through every tree.
+    fn predict_block(&self, rows: &[[f32; FEATURES]]) -> Vec<f64> {
+        let mut sum = vec![self.base_score; rows.len()];
+        for &root in &self.roots {
+            for (sums, rows) in sum.chunks_mut(LANES).zip(rows.chunks(LANES)) {
+                let mut at = [root; LANES];
+                loop {
+                    let mut moved = false;
+                    for (a, row) in at.iter_mut().zip(rows) {
+                        let n = self.nodes[*a as usize];
+                        let next =
+                            if row[n.feature as usize] < n.threshold { n.left } else { n.right };
+                        moved |= next != *a;
+                        *a = next;
+                    }
+                    if !moved {
+                        break;
+                    }
+                }
+                for (s, &a) in sums.iter_mut().zip(&at) {
+                    *s += f64::from(self.leaves[a as usize]);
+                }
+            }
+        }
+        sum
+    }
+
+    /// The booster `b` (this layout's source) scores `rows`: each row is scored here unless
+    /// it holds a missing value, which only `b` knows how to send down.
+    fn predict(&self, b: &GradientBooster, rows: &[[f32; FEATURES]]) -> Vec<f64> {
         use rayon::prelude::*;
         rows.par_chunks(FLAT_BLOCK)
             .flat_map_iter(|block| {
-                let mut sum = vec![self.base_score; block.len()];
-                for &root in &self.roots {
-                    // LANES rows walk the tree together: their node loads overlap instead of
-                    // waiting on each other.
-                    for (sums, rows) in sum.chunks_mut(LANES).zip(block.chunks(LANES)) {
-                        let mut at = [root as usize; LANES];
-                        let mut done = [false; LANES];
-                        done[rows.len()..].fill(true);
-                        while !done.iter().all(|&d| d) {
-                            for l in 0..rows.len() {
-                                if done[l] {
-                                    continue;
-                                }
-                                let n = &self.nodes[at[l]];
-                                if n.is_leaf {
-                                    sums[l] += f64::from(n.leaf);
-                                    done[l] = true;
-                                    continue;
-                                }
-                                let v = f64::from(rows[l][n.feature as usize]);
-                                at[l] = if self.is_missing(v) {
-                                    n.missing
-                                } else if v < n.split_value {
-                                    n.left
-                                } else {
-                                    n.right
-                                } as usize;
-                            }
-                        }
-                    }
+                if !block.iter().flatten().any(|&v| self.is_missing(v)) {
+                    return self.predict_block(block);
                 }
-                sum
+                block
+                    .iter()
+                    .map(|r| {
+                        let cols: Vec<f64> = r.iter().map(|&v| f64::from(v)).collect();
+                        b.predict(&Matrix::new(&cols, 1, FEATURES), false)[0]
+                    })
+                    .collect()
             })
             .collect()
     }
+}
+
+/// Refuses trees that would send a row outside its tree or back up it, or read a feature the
+/// patch does not have (a damaged or foreign `trees.json`), before [`Flat`] walks them.
+fn check_nodes(b: &GradientBooster) -> Result<(), String> {
+    for (t, tree) in b.trees.iter().enumerate() {
+        let n = tree.nodes.len();
+        if n == 0 {
+            return Err(format!("tree {t} has no node"));
+        }
+        for (i, node) in tree.nodes.iter().enumerate() {
+            if node.is_leaf {
+                continue;
+            }
+            if node.split_feature >= FEATURES {
+                return Err(format!(
+                    "tree {t}, node {i}: splits on feature {} of {FEATURES}",
+                    node.split_feature
+                ));
+            }
+            // forust numbers a node's children after it: a walk always ends.
+            if [node.left_child, node.right_child, node.missing_node]
+                .iter()
+                .any(|&c| c <= i || c >= n)
+            {
+                return Err(format!(
+                    "tree {t}, node {i}: a child outside nodes {} to {} of the tree",
+                    i + 1,
+                    n - 1
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 fn booster(objective: ObjectiveType, s: &TreeSettings, min_leaf_weight: f32) -> GradientBooster {
@@ -240,8 +300,8 @@ impl Trees {
     /// Predicted quality (N) and seal probability of each flattened raw patch.
     pub fn predict(&self, patches: &[f32]) -> (Vec<f32>, Vec<f32>) {
         let rows = feature_rows(patches);
-        let logit = self.flat[0].predict(&rows);
-        let q_s = self.flat[1].predict(&rows);
+        let logit = self.flat[0].predict(&self.file.seal, &rows);
+        let q_s = self.flat[1].predict(&self.file.quality, &rows);
         let f_n = self.file.f_n;
         logit
             .iter()
@@ -293,6 +353,11 @@ impl Trees {
             )));
         }
         file.settings.validate()?;
+        for (name, b) in [("seal", &file.seal), ("quality", &file.quality)] {
+            check_nodes(b).map_err(|why| {
+                TrainError::Trees(format!("{}: the {name} trees: {why}", path.display()))
+            })?;
+        }
         Ok(Self::new(file))
     }
 
@@ -401,7 +466,31 @@ mod tests {
         for (b, flat) in [&trees.file.seal, &trees.file.quality].into_iter().zip(&trees.flat) {
             assert!(b.trees.iter().any(|t| t.nodes.len() >= 5), "the trees must branch");
             let want: Vec<u64> = b.predict(&x, true).iter().map(|v| v.to_bits()).collect();
-            let got: Vec<u64> = flat.predict(&rows).iter().map(|v| v.to_bits()).collect();
+            let got: Vec<u64> = flat.predict(b, &rows).iter().map(|v| v.to_bits()).collect();
+            assert_eq!(got, want);
+        }
+        // Split values that fall between two `f32`s and on one: the node's threshold sends
+        // every `f32` the way the `f64` comparison does.
+        for split in [0.1f64, -0.3, 1.0 / 3.0, 0.5, 0.0, 1e-40, -1e300, 1e300] {
+            let t = f32_threshold(split);
+            for v in [t.next_down(), t, t.next_up(), split as f32] {
+                assert_eq!(f64::from(v) < split, v < t, "split {split}, value {v}");
+            }
+        }
+        // A row holding a NaN goes down the booster's missing branches.
+        let mut odd = rows.clone();
+        odd[3][5] = f32::NAN;
+        odd[200][30] = f32::NAN;
+        let mut cols: Vec<f64> = vec![0.0; odd.len() * FEATURES];
+        for (i, r) in odd.iter().enumerate() {
+            for (j, v) in r.iter().enumerate() {
+                cols[j * odd.len() + i] = f64::from(*v);
+            }
+        }
+        let x = Matrix::new(&cols, odd.len(), FEATURES);
+        for (b, flat) in [&trees.file.seal, &trees.file.quality].into_iter().zip(&trees.flat) {
+            let want: Vec<u64> = b.predict(&x, true).iter().map(|v| v.to_bits()).collect();
+            let got: Vec<u64> = flat.predict(b, &odd).iter().map(|v| v.to_bits()).collect();
             assert_eq!(got, want);
         }
     }
@@ -446,6 +535,12 @@ mod tests {
         trees.save(&path).unwrap();
         let err = Trees::load(&path).err().unwrap().to_string();
         assert!(err.contains("trees.json") && err.contains("something/9"), "{err}");
+        trees.file.format = FORMAT.into();
+        let node = trees.file.seal.trees[0].nodes.iter_mut().find(|n| !n.is_leaf).unwrap();
+        node.split_feature = FEATURES + 2;
+        trees.save(&path).unwrap();
+        let err = Trees::load(&path).err().unwrap().to_string();
+        assert!(err.contains("trees.json") && err.contains("seal trees"), "{err}");
         std::fs::write(&path, b"{not json").unwrap();
         let err = Trees::load(&path).err().unwrap().to_string();
         assert!(err.contains("trees.json"), "{err}");
