@@ -23,7 +23,8 @@
 #   make build-torch        the `suction` binary with the trained-model scorer, as target/release/suction-torch
 #                           (suction-torch plan --model RUN)
 #   make plan-demo          a rendered level-1 scene planned with MODEL (or plane-fit) into plan-demo/
-#   make bench-plan         planning time per step, median of 20 runs, each scorer (MODEL if it exists)
+#   make bench-plan         planning time per step, median of 20 runs, each scorer (MODEL if it exists,
+#                           also on a level-3 pile)
 #   make bench-picking      simulated random picking, levels 1-6, every planner (Table 4), into reports/picking
 #   make bench-picking LEVELS=1-3 EPISODES=5 OUT=/tmp/picking
 #   make bench-ranking      how MODEL and the baselines rank the planner's own candidates in the
@@ -122,14 +123,17 @@ plan-demo: build-torch
 	  $(if $(HAS_MODEL),--model $(MODEL_RUN),--scorer plane-fit) \
 	  --radius-mm 20 --out $(PLAN_DIR)/plan.json --png $(PLAN_DIR)/plan.png
 
-# A level-1 scene (Kinect-like, about 26,000 points), 2,000 scored candidates, 20 runs per scorer.
+# A level-1 scene (Kinect-like, about 26,000 points), 2,000 scored candidates, 20 runs per scorer;
+# then the model on a level-3 pile of the same seed, where more drawn candidates are leaky.
 bench-plan: build-torch
-	$(TORCH_ENV) $(SUCTION_TORCH) scene generate --level 1 --seed 6 --out target/bench-plan/scene.json
-	$(TORCH_ENV) $(SUCTION_TORCH) scene render target/bench-plan/scene.json --out target/bench-plan/scene
+	for l in 1 3; do \
+	  $(TORCH_ENV) $(SUCTION_TORCH) scene generate --level $$l --seed 6 --out target/bench-plan/level$$l.json || exit 1; \
+	  $(TORCH_ENV) $(SUCTION_TORCH) scene render target/bench-plan/level$$l.json --out target/bench-plan/level$$l || exit 1; done
 	for s in random plane-fit patch-metric; do \
-	  $(TORCH_ENV) $(SUCTION_TORCH) plan --cloud target/bench-plan/scene/cloud.ply --scorer $$s --repeat 20 || exit 1; done
+	  $(TORCH_ENV) $(SUCTION_TORCH) plan --cloud target/bench-plan/level1/cloud.ply --scorer $$s --repeat 20 || exit 1; done
 	if [ -n "$(HAS_MODEL)" ]; then \
-	  $(TORCH_ENV) $(SUCTION_TORCH) plan --cloud target/bench-plan/scene/cloud.ply --model $(MODEL_RUN) --device cpu --repeat 20; \
+	  for l in 1 3; do \
+	    $(TORCH_ENV) $(SUCTION_TORCH) plan --cloud target/bench-plan/level$$l/cloud.ply --model $(MODEL_RUN) --device cpu --repeat 20 || exit 1; done; \
 	else echo "no trained model at $(MODEL_RUN) (MODEL=...): model scoring skipped"; fi
 
 build-eval: release

@@ -54,12 +54,10 @@ pub struct Trees {
 /// leaf (`f32` widened) in the trees' order, with the same comparisons. forust compares the
 /// feature widened to `f64` with its `f64` split (`v < split` goes left); for an `f32` value
 /// that is exactly `v < t` with `t` the smallest `f32` not below the split, which is what a
-/// node keeps. A row with a missing value (a NaN, or the booster's `missing` number; the
-/// features never are one, proptested in `features`) is scored by forust itself, which
-/// sends it down the missing branches.
+/// node keeps. A row with a missing value (a NaN; the features never are one, proptested in
+/// `features`) is scored by forust itself, which sends it down the missing branches.
 struct Flat {
     base_score: f64,
-    missing: f64,
     /// Each tree's root in `nodes`.
     roots: Vec<u32>,
     nodes: Vec<FlatNode>,
@@ -115,11 +113,7 @@ impl Flat {
                 leaves.push(if n.is_leaf { n.weight_value } else { 0.0 });
             }
         }
-        Self { base_score: b.base_score, missing: b.missing, roots, nodes, leaves }
-    }
-
-    fn is_missing(&self, v: f32) -> bool {
-        v.is_nan() || f64::from(v) == self.missing
+        Self { base_score: b.base_score, roots, nodes, leaves }
     }
 
     /// The sums of `rows` (none with a missing value) through every tree.
@@ -155,7 +149,8 @@ impl Flat {
         use rayon::prelude::*;
         rows.par_chunks(FLAT_BLOCK)
             .flat_map_iter(|block| {
-                if !block.iter().flatten().any(|&v| self.is_missing(v)) {
+                // The missing value is NaN (`Trees::fit`; `Trees::load` checks).
+                if !block.iter().flatten().any(|v| v.is_nan()) {
                     return self.predict_block(block);
                 }
                 block
@@ -170,9 +165,15 @@ impl Flat {
     }
 }
 
-/// Refuses trees that would send a row outside its tree or back up it, or read a feature the
-/// patch does not have (a damaged or foreign `trees.json`), before [`Flat`] walks them.
+/// Refuses trees that would send a row outside its tree or back up it, read a feature the
+/// patch does not have, or take another missing value than NaN (a damaged or foreign
+/// `trees.json`), before [`Flat`] walks them.
 fn check_nodes(b: &GradientBooster) -> Result<(), String> {
+    // forust panics on a NaN feature when its missing value is a number; `Trees::fit` never
+    // sets one.
+    if !b.missing.is_nan() {
+        return Err(format!("missing value {} (trees are fitted with NaN)", b.missing));
+    }
     for (t, tree) in b.trees.iter().enumerate() {
         let n = tree.nodes.len();
         if n == 0 {
@@ -541,6 +542,11 @@ mod tests {
         trees.save(&path).unwrap();
         let err = Trees::load(&path).err().unwrap().to_string();
         assert!(err.contains("trees.json") && err.contains("seal trees"), "{err}");
+        let mut trees = Trees::fit(&ex, 35.0, small(), "d".into(), "s".into()).unwrap();
+        trees.file.quality.missing = 0.0;
+        trees.save(&path).unwrap();
+        let err = Trees::load(&path).err().unwrap().to_string();
+        assert!(err.contains("quality trees") && err.contains("missing value 0"), "{err}");
         std::fs::write(&path, b"{not json").unwrap();
         let err = Trees::load(&path).err().unwrap().to_string();
         assert!(err.contains("trees.json"), "{err}");
