@@ -178,23 +178,28 @@ pub fn crop_candidates(
     let mut drawn_positions = Vec::with_capacity(pool.len());
     // Crops are independent: each block of the pool is cropped on every core, then taken in
     // the pool's order as before, so the result is the sequential loop's; at most one block
-    // is cropped beyond the last candidate needed.
-    for block in pool.chunks(CROP_BLOCK) {
+    // is cropped beyond the last candidate needed. Called on a rayon worker (the dataset's
+    // scene source, which crops a view per task on every core), the cores are already busy:
+    // one candidate at a time, none cropped beyond the last.
+    let parallel = rayon::current_thread_index().is_none();
+    let crop_one = |c: &Candidate| {
+        let (patch, centre) = if cfg.centre_on_surface {
+            cropper.crop_on_surface(c.position)
+        } else {
+            (cropper.crop(c.position), c.position)
+        };
+        let hole = is_leaky(&patch, centre, radius);
+        (patch, centre, hole)
+    };
+    for block in pool.chunks(if parallel { CROP_BLOCK } else { 1 }) {
         if candidates.len() == cfg.candidates {
             break;
         }
-        let cropped: Vec<(Patch, DVec3, bool)> = block
-            .par_iter()
-            .map(|c| {
-                let (patch, centre) = if cfg.centre_on_surface {
-                    cropper.crop_on_surface(c.position)
-                } else {
-                    (cropper.crop(c.position), c.position)
-                };
-                let hole = is_leaky(&patch, centre, radius);
-                (patch, centre, hole)
-            })
-            .collect();
+        let cropped: Vec<(Patch, DVec3, bool)> = if parallel {
+            block.par_iter().map(crop_one).collect()
+        } else {
+            block.iter().map(crop_one).collect()
+        };
         for (c, (patch, centre, hole)) in block.iter().zip(cropped) {
             if candidates.len() == cfg.candidates {
                 break;
@@ -266,17 +271,22 @@ mod tests {
     }
 
     #[test]
-    fn the_crop_is_the_same_on_any_number_of_threads_and_keeps_the_pool_order() {
+    fn the_crop_is_the_same_in_blocks_on_every_core_and_one_by_one_and_keeps_the_pool_order() {
         let cloud = table_with_two_boxes();
         let cfg = CropConfig { candidates: 300, ..CropConfig::default() };
         let run = |threads| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| crop_candidates(&cloud, None, 3, &cfg).unwrap())
         };
+        // `install` runs the call on a worker of the pool, which crops one candidate at a
+        // time; called from outside a pool, it crops in blocks on every core.
         let (one, three) = (run(1), run(3));
+        let blocks = crop_candidates(&cloud, None, 3, &cfg).unwrap();
+        assert_eq!(blocks.patches, one.patches);
+        assert_eq!(blocks.drawn_positions, one.drawn_positions);
         assert_eq!(one.candidates.len(), 300, "{} points, {} leaky", one.points, one.leaky);
         assert!(one.leaky > 0, "the narrow block gives leaky candidates");
-        assert!(one.drawn_positions.len() > CROP_BLOCK, "the pool is cropped in several blocks");
+        assert!(blocks.drawn_positions.len() > CROP_BLOCK, "the pool is cropped in several blocks");
         assert_eq!(one.valid.len(), one.drawn_positions.len());
         assert_eq!(one.valid.iter().filter(|v| !**v).count(), one.leaky);
         // The valid drawn candidates, in the order drawn, are the candidates.
