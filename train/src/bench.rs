@@ -1,6 +1,6 @@
 //! The model benchmark (`suction-train bench`, `make bench-train`): training throughput and
-//! the time to score 2,000 candidates (what the planner needs) for one width, on random
-//! inputs.
+//! the time to score 2,000 candidates (what the planner needs: the network alone, in the
+//! planner's chunks and layout) for one width, on random inputs.
 
 use crate::ModelConfig;
 use crate::model::{GraspNet, parameter_count};
@@ -38,16 +38,15 @@ pub fn width(c: i64, repeats: usize, steps: usize, device: tch::Device) -> Width
     }
     let _ = f64::try_from(net.forward(&x).sum(tch::Kind::Float));
     let train_examples_per_s = (steps * 256) as f64 / t.elapsed().as_secs_f64();
+    // Random inputs, scored the way the planner scores its candidates (chunks, layout).
     let cand = tch::Tensor::randn(suction_schema::patch_shape(2000), (tch::Kind::Float, device));
+    let cand = Vec::<f32>::try_from(cand.reshape([-1])).unwrap_or_default();
     let mut times = Vec::new();
-    tch::no_grad(|| {
-        for _ in 0..repeats.max(1) {
-            let t = Instant::now();
-            let s = net.forward(&cand).to_device(tch::Device::Cpu);
-            let _ = s.double_value(&[0]);
-            times.push(t.elapsed().as_secs_f64() * 1e3);
-        }
-    });
+    for _ in 0..repeats.max(1) {
+        let t = Instant::now();
+        std::hint::black_box(crate::infer::forward_in_chunks(&net, &cand, device, |_| ()));
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
     times.sort_by(f64::total_cmp);
     WidthResult {
         parameters: parameter_count(&vs),
@@ -60,10 +59,12 @@ pub fn width(c: i64, repeats: usize, steps: usize, device: tch::Device) -> Width
 /// examples/s and the median time to score 2,000 candidates.
 pub fn table(repeats: usize, steps: usize, device: tch::Device) -> String {
     let mut s = format!(
-        "suction-train benchmark on {device:?}, {} libtorch threads (k = 3, u = 2; random inputs)\n\n\
+        "suction-train benchmark on {device:?}, {} libtorch threads (k = 3, u = 2; random inputs; \
+         scored as the planner scores: the network alone, {} rows a pass, channels-last)\n\n\
          | c | parameters | train examples/s (batch 256) | score 2,000 candidates, median (ms) |\n\
          |---:|---:|---:|---:|\n",
-        tch::get_num_threads()
+        tch::get_num_threads(),
+        crate::infer::SCORE_CHUNK
     );
     for c in [1, 2, 4, 8] {
         let r = width(c, repeats, steps, device);

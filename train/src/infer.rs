@@ -53,12 +53,24 @@ pub(crate) fn raw_outputs(
     patches: &[f32],
     device: Device,
 ) -> Vec<f32> {
+    forward_in_chunks(net, patches, device, |x| norm.patches(x))
+}
+
+/// The network's raw outputs for flattened patches, scored as the planner scores them: in
+/// chunks of [`SCORE_CHUNK`] rows, channels-last, without gradients; `prepare` turns each
+/// chunk's copy into network-ready inputs (the normalisation).
+pub(crate) fn forward_in_chunks(
+    net: &GraspNet,
+    patches: &[f32],
+    device: Device,
+    prepare: impl Fn(&mut [f32]),
+) -> Vec<f32> {
     let n = patches.len() / suction_schema::PATCH_LEN;
     let mut out = Vec::with_capacity(n * net.outputs() as usize);
     tch::no_grad(|| {
         for chunk in patches.chunks(SCORE_CHUNK * suction_schema::PATCH_LEN) {
             let mut x = chunk.to_vec();
-            norm.patches(&mut x);
+            prepare(&mut x);
             out.extend(outputs(net, &x, device));
         }
     });
