@@ -261,7 +261,7 @@ pub fn csv(scores: &[SceneScore]) -> Vec<u8> {
 pub fn candidates_csv(c: &SceneCandidates, views: &[ScorerView], header: bool) -> Vec<u8> {
     let mut w = csv::Writer::from_writer(Vec::new());
     if header {
-        let mut h: Vec<String> = "level,episode,candidate,x,y,z,label,sealed_fraction"
+        let mut h: Vec<String> = "level,episode,candidate,x,y,z,object,label,sealed_fraction"
             .split(',')
             .map(String::from)
             .collect();
@@ -282,6 +282,7 @@ pub fn candidates_csv(c: &SceneCandidates, views: &[ScorerView], header: bool) -
             format!("{:.5}", p.x),
             format!("{:.5}", p.y),
             format!("{:.5}", p.z),
+            c.object.get(i).cloned().flatten().unwrap_or_default(),
             format!("{:.4}", c.truth[i]),
             format!("{:.3}", c.sealed_fraction[i]),
         ];
@@ -292,6 +293,141 @@ pub fn candidates_csv(c: &SceneCandidates, views: &[ScorerView], header: bool) -
         w.write_record(&row).expect("in memory");
     }
     w.into_inner().expect("in memory")
+}
+
+/// The sealing candidates of every scene, pooled per object: how well each scorer ranks the
+/// candidates on one object, wherever it lies. A scene's sealed Spearman mixes its objects;
+/// this says which objects the ranking loses on.
+#[derive(Debug, Clone, Default)]
+pub struct ObjectRanking {
+    scorers: Vec<String>,
+    objects: std::collections::BTreeMap<String, ObjectRows>,
+}
+
+#[derive(Debug, Clone, Default)]
+struct ObjectRows {
+    scenes: usize,
+    truth: Vec<f32>,
+    sealed_fraction: Vec<f32>,
+    /// One column per scorer, in [`ObjectRanking::scorers`]' order.
+    scores: Vec<Vec<f32>>,
+}
+
+/// One object's row of [`ObjectRanking::rows`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectRow {
+    /// The mesh's name.
+    pub object: String,
+    /// Scenes with at least one sealing candidate on it.
+    pub scenes: usize,
+    /// Its sealing candidates (label under `F_N`) over those scenes.
+    pub sealing: usize,
+    /// The share of them sealed in only some rotations.
+    pub partial: f64,
+    /// Per scorer: Spearman over the pooled sealing candidates (`None` under 10 of them).
+    pub sealed_spearman: Vec<Option<f64>>,
+    /// Per scorer: its mean score minus the mean label over them (N; < 0: optimistic).
+    pub bias: Vec<f64>,
+}
+
+impl ObjectRanking {
+    /// Adds the sealing candidates of one scene (candidates on the table are left out).
+    pub fn add(&mut self, c: &SceneCandidates, views: &[ScorerView], f_n: f32) {
+        if self.scorers.is_empty() {
+            self.scorers = views.iter().map(|v| v.name.clone()).collect();
+        }
+        let mut seen: std::collections::BTreeSet<&str> = Default::default();
+        for (i, o) in c.object.iter().enumerate() {
+            let Some(o) = o else { continue };
+            if c.truth[i] >= f_n {
+                continue;
+            }
+            let rows = self.objects.entry(o.clone()).or_default();
+            if seen.insert(o) {
+                rows.scenes += 1;
+            }
+            rows.truth.push(c.truth[i]);
+            rows.sealed_fraction.push(c.sealed_fraction[i]);
+            rows.scores.resize(views.len(), Vec::new());
+            for (col, v) in rows.scores.iter_mut().zip(views) {
+                col.push(v.quality[i]);
+            }
+        }
+    }
+
+    /// The scorers' names, in the columns' order.
+    pub fn scorers(&self) -> &[String] {
+        &self.scorers
+    }
+
+    /// One row per object, worst-ranked by the first scorer first (`None`s last).
+    pub fn rows(&self) -> Vec<ObjectRow> {
+        let mut out: Vec<ObjectRow> = self
+            .objects
+            .iter()
+            .map(|(name, r)| {
+                let n = r.truth.len();
+                let mean_truth = mean(r.truth.iter().map(|&t| f64::from(t)));
+                ObjectRow {
+                    object: name.clone(),
+                    scenes: r.scenes,
+                    sealing: n,
+                    partial: mean(r.sealed_fraction.iter().map(|&f| f64::from(u8::from(f < 1.0)))),
+                    sealed_spearman: r
+                        .scores
+                        .iter()
+                        .map(|q| (n >= MIN_SEALING).then(|| spearman(q, &r.truth)))
+                        .collect(),
+                    bias: r
+                        .scores
+                        .iter()
+                        .map(|q| mean(q.iter().map(|&x| f64::from(x))) - mean_truth)
+                        .collect(),
+                }
+            })
+            .collect();
+        let key = |r: &ObjectRow| r.sealed_spearman.first().copied().flatten();
+        out.sort_by(|a, b| match (key(a), key(b)) {
+            (Some(x), Some(y)) => x.total_cmp(&y),
+            (Some(_), None) => std::cmp::Ordering::Less,
+            (None, Some(_)) => std::cmp::Ordering::Greater,
+            (None, None) => a.object.cmp(&b.object),
+        });
+        out
+    }
+
+    /// The Markdown table of [`Self::rows`]: each scorer's sealed Spearman, and the first
+    /// scorer's bias.
+    pub fn markdown(&self) -> String {
+        let mut s = String::from("| object | scenes | sealing candidates | partial seals |");
+        for n in &self.scorers {
+            let _ = write!(s, " {n} |");
+        }
+        let first = self.scorers.first().map_or("", String::as_str);
+        let _ = write!(s, " {first}: mean score − mean label (N) |\n|---|---:|---:|---:|");
+        s.push_str(&"---:|".repeat(self.scorers.len() + 1));
+        s.push('\n');
+        for r in self.rows() {
+            let _ = write!(
+                s,
+                "| {} | {} | {} | {:.0} % |",
+                r.object,
+                r.scenes,
+                r.sealing,
+                100.0 * r.partial
+            );
+            for x in &r.sealed_spearman {
+                match x {
+                    Some(x) => {
+                        let _ = write!(s, " {x:.3} |");
+                    }
+                    None => s.push_str(" – |"),
+                }
+            }
+            let _ = writeln!(s, " {:+.2} |", r.bias.first().copied().unwrap_or(f64::NAN));
+        }
+        s
+    }
 }
 
 #[cfg(test)]
@@ -311,6 +447,7 @@ mod tests {
             patches: vec![0.0; n * 363],
             table_mm: vec![0.0; n],
             sealed_fraction: truth.iter().map(|&q| if q < 35.0 { 1.0 } else { 0.0 }).collect(),
+            object: vec![Some("box".into()); n],
             dataset_patches: vec![0.0; n * 363],
             truth,
         }
@@ -379,6 +516,41 @@ mod tests {
     }
 
     #[test]
+    fn objects_pool_their_sealing_candidates_over_scenes_and_the_worst_ranked_comes_first() {
+        // Per scene: 12 sealing candidates on "good" (scored in order), 12 on "bad" (scored in
+        // reverse, and 1 N too low), 3 unsealed ones on "bad" and 2 on the table.
+        let truth: Vec<f32> =
+            (1..=12).chain(1..=12).map(|i| i as f32).chain(std::iter::repeat_n(35.0, 5)).collect();
+        let mut c = scene(truth.clone());
+        c.object = std::iter::repeat_n(Some("good".to_string()), 12)
+            .chain(std::iter::repeat_n(Some("bad".to_string()), 15))
+            .chain([None, None])
+            .collect();
+        c.sealed_fraction[12] = 0.5;
+        let q: Vec<f32> = truth
+            .iter()
+            .enumerate()
+            .map(|(i, &t)| if (12..24).contains(&i) { 12.0 - t } else { t })
+            .collect();
+        let mut objects = ObjectRanking::default();
+        for _ in 0..2 {
+            objects.add(&c, &[view(q.clone(), 0)], 35.0);
+        }
+        let rows = objects.rows();
+        assert_eq!(rows.len(), 2, "the table is no object");
+        let (bad, good) = (&rows[0], &rows[1]);
+        assert_eq!((bad.object.as_str(), bad.scenes, bad.sealing), ("bad", 2, 24));
+        assert!((bad.partial - 1.0 / 12.0).abs() < 1e-12);
+        assert!(bad.sealed_spearman[0].unwrap() < -0.9, "{bad:?}");
+        assert!((bad.bias[0] + 1.0).abs() < 1e-9, "mean score 5.5 against mean label 6.5");
+        assert_eq!((good.object.as_str(), good.sealing), ("good", 24));
+        assert!((good.sealed_spearman[0].unwrap() - 1.0).abs() < 1e-12 && good.bias[0] == 0.0);
+        let md = objects.markdown();
+        assert!(md.lines().nth(2).unwrap().starts_with("| bad | 2 | 24 | 8 % |"), "{md}");
+        assert!(md.contains("| m | m: mean score − mean label (N) |"), "{md}");
+    }
+
+    #[test]
     fn few_sealing_candidates_give_no_sealed_spearman_and_csv_rows_line_up() {
         let c = scene(vec![1.0, 35.0, 35.0]);
         let s = score_scene(&c, &view(vec![3.0, 2.0, 1.0], 2), 35.0);
@@ -388,7 +560,7 @@ mod tests {
         let rows: Vec<csv::StringRecord> =
             csv::Reader::from_reader(&text[..]).records().map(Result::unwrap).collect();
         assert_eq!(rows.len(), 3);
-        assert!(rows.iter().all(|r| r.len() == 11));
+        assert!(rows.iter().all(|r| r.len() == 12 && &r[6] == "box"));
         let scenes = csv(&[s]);
         let row = csv::Reader::from_reader(&scenes[..]).records().next().unwrap().unwrap();
         assert_eq!(&row[5], "");

@@ -91,6 +91,12 @@ fn every_csv_of_training_evaluation_picking_and_ranking_reads_in_pandas() {
     assert!(text.contains("four points 1 mm from it"), "{text}");
     let exact = std::fs::read_to_string(bench_dir.join("ranking/index.md")).unwrap();
     assert!(exact.contains("each labelled by the metric on the true scene"), "{exact}");
+    // Each object of the scenes gets a row under "By object", the scorers as columns.
+    let by_object = exact.split("## By object").nth(1).expect("a By object section");
+    assert!(by_object.contains("| object | scenes | sealing candidates |"), "{by_object}");
+    let object_rows =
+        by_object.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| object")).count();
+    assert!(object_rows >= 1, "{by_object}");
     assert!(!text.contains("each labelled by the metric on"), "{text}");
     // The tiny preset trains on every built-in shape, so the benchmark's objects are seen.
     let summary = std::fs::read_to_string(bench_dir.join("summary.csv")).unwrap();
@@ -103,6 +109,10 @@ fn every_csv_of_training_evaluation_picking_and_ranking_reads_in_pandas() {
         (&bench_dir.join("summary.csv"), 2, &["level", "planner", "objects", "ci_low_pct"]),
         (&bench_dir.join("premise.csv"), 6, &["object", "poses", "passes", "failing_rule"]),
         (&bench_dir.join("ranking/scenes.csv"), 5, &["scorer", "sealed_spearman", "pick_regret"]),
-        (&bench_dir.join("ranking/candidates.csv"), candidates, &["label", "sealed_fraction"]),
+        (
+            &bench_dir.join("ranking/candidates.csv"),
+            candidates,
+            &["object", "label", "sealed_fraction"],
+        ),
     ]);
 }

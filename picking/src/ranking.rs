@@ -15,7 +15,7 @@
 use crate::PickError;
 use crate::episode::{EpisodeConfig, ShapeCache, render_seed, settled};
 use crate::execute::{Trial, execute};
-use crate::field::{SceneField, TrueObject};
+use crate::field::{Hit, SceneField, TrueObject};
 use crate::planners::{Oracle, PlannerKind, rotation_at, true_label};
 use parry3d_f64::glamx::DVec3;
 use rand::{RngExt, SeedableRng};
@@ -25,7 +25,7 @@ use suction_grasp::Radius;
 use suction_grasp::config::{PatchConfig, SamplingConfig};
 use suction_grasp::math::Vec2;
 use suction_grasp::patch::{PATCH_LEN, add_noise, render_clean};
-use suction_grasp::raycast::HeightField;
+use suction_grasp::raycast::SurfaceHit;
 use suction_plan::candidates::Candidate;
 use suction_plan::preprocess::Preprocessed;
 use suction_plan::score::Scorer;
@@ -55,6 +55,9 @@ pub struct SceneCandidates {
     pub truth: Vec<f32>,
     /// The share of octagon rotations that seal on the true scene (the robust mean likewise).
     pub sealed_fraction: Vec<f32>,
+    /// The mesh each candidate's centre line meets first on the true scene (its name in the
+    /// scene file); `None` where it meets the table or nothing.
+    pub object: Vec<Option<String>>,
     /// The patch of each candidate as the dataset generator renders it (Algorithm 1 on the
     /// true scene, the default supersampling, the generator's noise with `σ` uniform in the
     /// default `[1 %, 7 %]`, seeded by scene and candidate): what the scorers were trained on.
@@ -219,8 +222,16 @@ pub fn rank_scene(
         let feedback = PlannerKind::CnnbCl.feedback();
         v.trial = Some(execute(&field, &support, xy, rotation, feedback, &cfg.exec));
     }
-    let heights: Vec<f64> =
-        positions.iter().map(|p| field.probe(p.x, p.y).map_or(0.0, |h| h.height)).collect();
+    let hits: Vec<Option<(SurfaceHit, Hit)>> =
+        positions.iter().map(|p| field.probe_hit(p.x, p.y)).collect();
+    let heights: Vec<f64> = hits.iter().map(|h| h.map_or(0.0, |(h, _)| h.height)).collect();
+    let object = hits
+        .iter()
+        .map(|h| match h {
+            Some((_, Hit::Object(k))) => scene.objects.get(*k).map(|o| o.mesh.clone()),
+            _ => None,
+        })
+        .collect();
     let dataset_patches =
         dataset_patches(&field, &positions, &heights, radius, scene.seed ^ episode);
     let table: Vec<f32> = heights.iter().map(|z| (-z * 1000.0) as f32).collect();
@@ -246,6 +257,7 @@ pub fn rank_scene(
             table_mm,
             truth,
             sealed_fraction,
+            object,
             dataset_patches,
         },
         views,

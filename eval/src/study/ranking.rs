@@ -4,7 +4,9 @@
 
 use super::{Scenes, load_model, open_or_create};
 use crate::EvalError;
-use crate::ranking::{SceneScore, candidates_csv, csv, markdown, score_scene, summarize};
+use crate::ranking::{
+    ObjectRanking, SceneScore, candidates_csv, csv, markdown, score_scene, summarize,
+};
 use std::path::PathBuf;
 use suction_picking::{RankOptions, ShapeCache, rank_scene};
 use suction_plan::score::{PatchMetric, PlaneFit, Scorer};
@@ -66,6 +68,7 @@ pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, Ev
     log(&format!("scorers: {}", names.join(", ")));
     let mut shapes = ShapeCache::default();
     let mut scores: Vec<SceneScore> = Vec::new();
+    let mut by_object = ObjectRanking::default();
     let mut all_candidates: Vec<u8> = Vec::new();
     let (mut camera, mut dataset): (Vec<u8>, Vec<u8>) = (Vec::new(), Vec::new());
     let per_level = study.scenes.per_level;
@@ -98,6 +101,7 @@ pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, Ev
                 camera.extend(c.patches.iter().flat_map(|v| v.to_le_bytes()));
                 dataset.extend(c.dataset_patches.iter().flat_map(|v| v.to_le_bytes()));
             }
+            by_object.add(&c, &views, f_n as f32);
             scores.extend(rows);
         }
     }
@@ -141,9 +145,10 @@ pub fn run(study: &RankingStudy, log: &mut dyn FnMut(&str)) -> Result<String, Ev
         }
     };
     let text = format!(
-        "# Ranking the planner's candidates\n\nModel `{}`; scenes of `{}` (the first view of each, as a picking episode's first attempt sees it: {per_level} per level); candidates drawn and cropped by CNNB-CL's planner, each labelled by {labels}. Mean over scenes; `top-10` tie-aware; `regret@1` the label of the best-scored candidate minus the scene's best; `pick` the grasp the planner selects (smoothed scores, first strategy); confident leak: predicted < 1 N, labelled > 5 N. The *dataset-style* columns score the same candidates, with the same labels, on patches rendered as the dataset generator renders them (Algorithm 1 on the true scene, the generator's noise): the difference to the first columns is what the camera costs the scorer. *First attempt lifts*: the selected grasp executed as the episode's first attempt would be (same wrist rotation, support and lift rules, `docs/picking.md`); it depends on more than the label (support, the lift's load at the object's centre of mass), so a better ranking of the label need not raise it.{oracles}\n\n{note}\n\n{table}",
+        "# Ranking the planner's candidates\n\nModel `{}`; scenes of `{}` (the first view of each, as a picking episode's first attempt sees it: {per_level} per level); candidates drawn and cropped by CNNB-CL's planner, each labelled by {labels}. Mean over scenes; `top-10` tie-aware; `regret@1` the label of the best-scored candidate minus the scene's best; `pick` the grasp the planner selects (smoothed scores, first strategy); confident leak: predicted < 1 N, labelled > 5 N. The *dataset-style* columns score the same candidates, with the same labels, on patches rendered as the dataset generator renders them (Algorithm 1 on the true scene, the generator's noise): the difference to the first columns is what the camera costs the scorer. *First attempt lifts*: the selected grasp executed as the episode's first attempt would be (same wrist rotation, support and lift rules, `docs/picking.md`); it depends on more than the label (support, the lift's load at the object's centre of mass), so a better ranking of the label need not raise it.{oracles}\n\n{note}\n\n{table}\n## By object\n\nEvery scene's sealing candidates pooled per object (the mesh each candidate's centre line meets first on the true scene; candidates on the table left out): each scorer's sealed Spearman over them, and the first scorer's mean score minus the mean label (negative: it rates the object's grasps better than they are). The table above averages each scene's Spearman over its mix of objects; this says which objects the ranking loses on. *Partial seals*: sealing candidates that seal in only some octagon rotations.\n\n{}",
         study.model.display(),
         bench.dir.display(),
+        by_object.markdown(),
     );
     let dir = bench.dir.join(if robust { "ranking-robust" } else { "ranking" });
     std::fs::create_dir_all(&dir).map_err(|e| EvalError::io(&dir, e))?;
