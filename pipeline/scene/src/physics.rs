@@ -17,10 +17,12 @@
 //! switch parry's maths for the dataset generator too, changing label bytes).
 
 use crate::{Table, volume};
+use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry3d_f64::math::Vector;
 use parry3d_f64::transformation::vhacd::VHACDParameters;
 use rapier3d_f64::prelude::{
-    ColliderBuilder, ColliderHandle, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle, SharedShape,
+    Collider, ColliderBuilder, ColliderHandle, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle,
+    SharedShape,
 };
 use serde::{Deserialize, Serialize};
 use suction_grasp::{MeshModel, Pose};
@@ -253,17 +255,44 @@ impl Physics {
     /// hull. (Contact manifolds alone hold at most a few points per pair, which would shrink
     /// a cylinder's round base to a sliver.)
     pub fn support_points(&self, k: usize) -> Vec<parry3d_f64::math::Vec2> {
-        let Some(Some((_, me))) = self.bodies.get(k).copied() else { return Vec::new() };
+        let Some((mut out, mine, supporters)) = self.contacts_from_below(k) else {
+            return Vec::new();
+        };
+        // A vertex outside a supporter's box grown by the gap is farther than the gap from it:
+        // the box skips most of the exact distance queries (without it they were a third of a
+        // scene example's cost), and never one that could count.
+        let supporters: Vec<(&Collider, Aabb)> = supporters
+            .iter()
+            .map(|c| (*c, c.compute_aabb().loosened(2.0 * SUPPORT_GAP_M)))
+            .collect();
+        let pose = *mine.position();
+        for v in shape_vertices(mine.shape()) {
+            let w = pose.transform_point(v);
+            let touching = supporters.iter().any(|(c, near)| {
+                near.contains_local_point(w)
+                    && c.shape().distance_to_point(c.position(), w, true) <= SUPPORT_GAP_M
+            });
+            if touching {
+                out.push(w.truncate());
+            }
+        }
+        out
+    }
+
+    /// Body `k`'s settled contact points on what holds it up ([`Self::support_points`]), its
+    /// collider and those of its supporters; `None` once removed.
+    fn contacts_from_below(
+        &self,
+        k: usize,
+    ) -> Option<(Vec<parry3d_f64::math::Vec2>, &Collider, Vec<&Collider>)> {
+        let Some(Some((_, me))) = self.bodies.get(k).copied() else { return None };
+        let mine = self.world.colliders.get(me)?;
+        let pose = *mine.position();
         let mut out = Vec::new();
         let mut supporters = Vec::new();
         for pair in self.world.narrow_phase.contact_pairs_with(me) {
             let first = pair.collider1 == me;
-            let (Some(mine), other) =
-                (self.world.colliders.get(me), if first { pair.collider2 } else { pair.collider1 })
-            else {
-                continue;
-            };
-            let pose = *mine.position();
+            let other = if first { pair.collider2 } else { pair.collider1 };
             for m in pair.manifolds() {
                 // The normal points from collider 1 to collider 2: down, when 2 holds 1 up.
                 let up = if first { -m.data.normal.z } else { m.data.normal.z };
@@ -281,19 +310,8 @@ impl Physics {
                 }
             }
         }
-        let Some(mine) = self.world.colliders.get(me) else { return out };
-        let pose = *mine.position();
-        for v in shape_vertices(mine.shape()) {
-            let w = pose.transform_point(v);
-            let touching = supporters
-                .iter()
-                .filter_map(|h| self.world.colliders.get(*h))
-                .any(|c| c.shape().distance_to_point(c.position(), w, true) <= SUPPORT_GAP_M);
-            if touching {
-                out.push(w.truncate());
-            }
-        }
-        out
+        let supporters = supporters.iter().filter_map(|h| self.world.colliders.get(*h)).collect();
+        Some((out, mine, supporters))
     }
 
     /// Bodies whose centre of mass lies off the table's rectangle (they fell off).
@@ -365,5 +383,50 @@ mod tests {
         p.settle();
         let z = p.pose(1).unwrap().apply(small.center_of_mass).z;
         assert!((z - 0.015).abs() < 2e-3, "after removing its support the cube fell to {z}");
+    }
+
+    #[test]
+    fn support_points_in_a_pile_are_those_of_the_exhaustive_distance_query() {
+        let cfg = PhysicsConfig::default();
+        let models: Vec<MeshModel> = procedural::builtin_set()
+            .into_iter()
+            .take(6)
+            .map(|m| MeshModel::new(m).unwrap())
+            .collect();
+        let shapes: Vec<SharedShape> = models.iter().map(|m| collision_shape(m, &cfg)).collect();
+        // Stacked a little off centre and tilted, so that they settle onto each other.
+        let bodies: Vec<Body<'_>> = models
+            .iter()
+            .zip(&shapes)
+            .enumerate()
+            .map(|(i, (m, shape))| {
+                let r =
+                    Quat::from_rotation_x(0.4 * i as f64) * Quat::from_rotation_z(0.9 * i as f64);
+                let at = Vector::new(0.01 * i as f64, -0.008 * i as f64, 0.08 + 0.16 * i as f64);
+                Body { shape, pose: Pose::new(r, at - r * m.center_of_mass), mass_kg: 0.2 }
+            })
+            .collect();
+        let mut p = Physics::new(Table::default(), &bodies, &cfg);
+        p.settle();
+        let mut on_others = 0;
+        for k in 0..bodies.len() {
+            let (mut expected, mine, supporters) = p.contacts_from_below(k).unwrap();
+            let objects: Vec<&Collider> =
+                p.bodies.iter().flatten().filter_map(|(_, h)| p.world.colliders.get(*h)).collect();
+            on_others +=
+                supporters.iter().filter(|c| objects.iter().any(|o| std::ptr::eq(*o, **c))).count();
+            let pose = *mine.position();
+            for v in shape_vertices(mine.shape()) {
+                let w = pose.transform_point(v);
+                if supporters
+                    .iter()
+                    .any(|c| c.shape().distance_to_point(c.position(), w, true) <= SUPPORT_GAP_M)
+                {
+                    expected.push(w.truncate());
+                }
+            }
+            assert_eq!(p.support_points(k), expected, "body {k}");
+        }
+        assert!(on_others >= 2, "the pile has objects resting on objects: {on_others}");
     }
 }
