@@ -259,8 +259,8 @@ impl Physics {
             return Vec::new();
         };
         // A vertex outside a supporter's box grown by the gap is farther than the gap from it:
-        // the box skips most of the exact distance queries (without it they were a third of a
-        // scene example's cost), and never one that could count.
+        // the box skips most of the exact distance queries (GJK on a hull, tens of thousands
+        // of instructions each), and never one that could count.
         let supporters: Vec<(&Collider, Aabb)> = supporters
             .iter()
             .map(|c| (*c, c.compute_aabb().loosened(2.0 * SUPPORT_GAP_M)))
@@ -285,7 +285,7 @@ impl Physics {
         &self,
         k: usize,
     ) -> Option<(Vec<parry3d_f64::math::Vec2>, &Collider, Vec<&Collider>)> {
-        let Some(Some((_, me))) = self.bodies.get(k).copied() else { return None };
+        let (_, me) = (*self.bodies.get(k)?)?;
         let mine = self.world.colliders.get(me)?;
         let pose = *mine.position();
         let mut out = Vec::new();
