@@ -258,9 +258,10 @@ impl Physics {
         let Some((mut out, mine, supporters)) = self.contacts_from_below(k) else {
             return Vec::new();
         };
-        // A vertex outside a supporter's box grown by the gap is farther than the gap from it:
-        // the box skips most of the exact distance queries (GJK on a hull, tens of thousands
-        // of instructions each), and never one that could count.
+        // A vertex outside a supporter's box grown by the gap is farther than the gap from it
+        // (grown by twice the gap, so rounding never drops one that counts): the box skips
+        // most of the exact distance queries (GJK on a hull, tens of thousands of
+        // instructions each).
         let supporters: Vec<(&Collider, Aabb)> = supporters
             .iter()
             .map(|c| (*c, c.compute_aabb().loosened(2.0 * SUPPORT_GAP_M)))
