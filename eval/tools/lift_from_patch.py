@@ -41,9 +41,9 @@ def main():
     ap.add_argument("data", help="a dataset folder with scene rows (source = scenes or a mix)")
     ap.add_argument("--seed", type=int, default=0, help="draw of the meshes left out")
     args = ap.parse_args()
-    files = sorted(glob.glob(os.path.join(args.data, "*.parquet")))
+    files = sorted(glob.glob(os.path.join(args.data, "part-*.parquet")))
     if not files:
-        sys.exit(f"{args.data}: no Parquet shards")
+        sys.exit(f"error: no part-*.parquet shards in {args.data}")
     t = pa.concat_tables(pq.read_table(f, columns=COLUMNS) for f in files)
     # Scene rows (object rows have no level) whose every rotation seals.
     scene = pc.greater(pc.fill_null(t["level"], 0), 0)
